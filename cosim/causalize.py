@@ -1,0 +1,346 @@
+"""DAE → explicit ODE ``x' = f(t, x, u, p)``, ``y = g(t, x, u, p)`` as CasADi Functions.
+
+The unknowns of the DAE residual (the derivatives ``der(x)`` and the algebraic variables)
+are sorted into block-lower-triangular form (Dulmage–Mendelsohn, ``Sparsity.btf``) and the
+blocks are solved in order:
+
+* a scalar block linear in its unknown is solved symbolically;
+* a larger linear block is *torn*: equations whose unknown has a constant, non-zero
+  coefficient are solved one after the other, the remaining unknowns (tear variables,
+  derivatives preferred) are found from the small linear system that is left. For a
+  Newton–Euler arm model the tear variables are the joint accelerations and that system's
+  matrix is the mass matrix ``M(q)``;
+* a nonlinear block is solved at run time by CasADi's Newton rootfinder.
+
+Structurally singular and high-index systems are rejected with the equations and
+variables at fault.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import maximum_bipartite_matching
+
+from .modelica import DAE, ModelicaError, Variable
+
+__all__ = ["CausalizationError", "Block", "ExplicitODE", "causalize"]
+
+
+class CausalizationError(ModelicaError):
+    """The DAE cannot be brought into explicit ODE form (singular or high-index)."""
+
+
+@dataclass(frozen=True)
+class Block:
+    """One block of the block-lower-triangular form."""
+
+    kind: str
+    """``"explicit"`` (scalar, linear), ``"linear"`` (torn, linear) or ``"nonlinear"``."""
+    variables: tuple[str, ...]
+    tear: tuple[str, ...] = ()
+    """Tear variables of a torn block (the unknowns of its residual linear system)."""
+
+    @property
+    def size(self) -> int:
+        return len(self.variables)
+
+
+@dataclass
+class ExplicitODE:
+    """A model in explicit state-space form, with CasADi Functions of ``(t, x, u, p)``."""
+
+    dae: DAE
+    f: ca.Function
+    """``x' = f(t, x, u, p)``."""
+    g: ca.Function
+    """``y = g(t, x, u, p)``, in the order of :attr:`output_names`."""
+    algebraics: ca.Function
+    """Every algebraic variable, ``z = algebraics(t, x, u, p)``."""
+    x0: ca.Function
+    """Start values of the states as a function of the parameters."""
+    blocks: list[Block] = field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        return self.dae.name
+
+    @property
+    def state_names(self) -> list[str]:
+        return [v.name for v in self.dae.states]
+
+    @property
+    def input_names(self) -> list[str]:
+        return [v.name for v in self.dae.inputs]
+
+    @property
+    def output_names(self) -> list[str]:
+        return list(self.dae.outputs)
+
+    @property
+    def parameter_names(self) -> list[str]:
+        return [p.name for p in self.dae.parameters]
+
+    def parameters(self, **overrides: float) -> np.ndarray:
+        """Default parameter vector, with values overridden by name (``exo.b_joint[1]``...)."""
+        p = self.dae.parameter_values()
+        index = {name: k for k, name in enumerate(self.parameter_names)}
+        for name, value in overrides.items():
+            if name not in index:
+                self.dae.parameter(name)  # raises with close matches, or for calculated ones
+                raise KeyError(f"{self.name}: parameter {name!r} is calculated from others; "
+                               "set the parameters it is computed from instead")
+            p[index[name]] = value
+        return p
+
+    def rhs(self, t: float, x, u, p) -> np.ndarray:
+        """Numeric ``f`` as a flat numpy array."""
+        return np.asarray(self.f(t, x, u, p), dtype=float).ravel()
+
+
+def causalize(dae: DAE) -> ExplicitODE:
+    """Bring ``dae`` into explicit ODE form; see the module docstring for the method."""
+    unknowns = [*dae.derivatives, *[v.symbol for v in dae.algebraics]]
+    names = [f"der({v.name})" for v in dae.states] + [v.name for v in dae.algebraics]
+    w = ca.vertcat(*unknowns)
+    r = dae.residual
+    incidence = ca.jacobian(r, w).sparsity()
+    _check_structure(dae, incidence, names)
+
+    steps = [_solve_block(dae, r, w, names, eqs, cols, n_derivatives=len(dae.states))
+             for eqs, cols in _blocks(incidence)]
+    return _assemble(dae, steps, w, names)
+
+
+# ------------------------------------------------------------------------- structure
+
+
+def _check_structure(dae: DAE, incidence: ca.Sparsity, names: list[str]) -> None:
+    rows, cols = incidence.get_triplet()
+    n = incidence.size1()
+    free_eqs = sorted(set(range(n)) - set(rows))
+    if free_eqs:
+        shown = "; ".join(_equation_text(dae, k) for k in free_eqs[:3])
+        raise CausalizationError(
+            f"{dae.name}: {len(free_eqs)} equation(s) contain no derivative or algebraic "
+            f"unknown, only states, inputs and parameters: {shown}. Such a constraint on the "
+            "states makes the DAE high-index; index reduction is not supported, so write the "
+            "model in minimal coordinates (e.g. joint angles)."
+        )
+    graph = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    match = maximum_bipartite_matching(graph, perm_type="column")
+    unmatched_eqs = [k for k in range(n) if match[k] < 0]
+    if unmatched_eqs:
+        matched_cols = set(match[match >= 0])
+        lost = [names[c] for c in range(n) if c not in matched_cols]
+        shown = "; ".join(_equation_text(dae, k) for k in unmatched_eqs[:3])
+        raise CausalizationError(
+            f"{dae.name}: the DAE is structurally singular: no equation is left to determine "
+            f"{', '.join(lost[:6])}, while equation(s) {shown} over-determine the others. "
+            "Check for a missing or duplicated equation, or a high-index constraint."
+        )
+
+
+def _equation_text(dae: DAE, k: int, limit: int = 80) -> str:
+    text = str(dae.residual[k])
+    return f"#{k + 1} 0 = {text if len(text) <= limit else text[:limit] + '...'}"
+
+
+def _blocks(incidence: ca.Sparsity) -> list[tuple[list[int], list[int]]]:
+    """Blocks (equation rows, unknown columns) in an order in which they can be solved."""
+    _, rowperm, colperm, rowblock, colblock, _, _ = incidence.btf()
+    blocks = [(list(rowperm[rowblock[k]:rowblock[k + 1]]), list(colperm[colblock[k]:colblock[k + 1]]))
+              for k in range(len(rowblock) - 1)]
+    rows, cols = incidence.get_triplet()
+    for order in (blocks, blocks[::-1]):
+        block_of = {c: b for b, (_, bc) in enumerate(order) for c in bc}
+        eq_block = {e: b for b, (be, _) in enumerate(order) for e in be}
+        if all(block_of[c] <= eq_block[e] for e, c in zip(rows, cols)):
+            return order
+    raise CausalizationError("internal error: the block triangular form is not triangular")
+
+
+# --------------------------------------------------------------------------- blocks
+
+
+@dataclass
+class _Assign:
+    """Unknowns given explicitly by expressions of earlier unknowns and (t, x, u, p)."""
+
+    symbols: list[ca.SX]
+    definitions: list[ca.SX]
+    block: Block
+
+
+@dataclass
+class _Implicit:
+    """Unknowns defined implicitly by ``0 = residual``, solved by Newton's method."""
+
+    symbols: list[ca.SX]
+    residual: ca.SX
+    guess: list[float]
+    block: Block
+
+
+def _solve_block(dae, r, w, names, eqs, cols, n_derivatives):
+    res = r[eqs]
+    unknowns = [w[c] for c in cols]
+    var_names = tuple(names[c] for c in cols)
+    jac = ca.jacobian(res, ca.vertcat(*unknowns))
+    if ca.depends_on(jac, ca.vertcat(*unknowns)):
+        guess = [0.0] * len(cols)
+        return _Implicit(unknowns, res, guess, Block("nonlinear", var_names))
+    if len(cols) == 1:
+        definition = -ca.substitute(res, unknowns[0], 0) / jac
+        return _Assign(unknowns, [ca.simplify(definition)], Block("explicit", var_names))
+    return _tear(res, unknowns, jac, var_names, is_derivative=[c < n_derivatives for c in cols])
+
+
+def _tear(res, unknowns, jac, var_names, is_derivative):
+    """Solve a linear block by tearing: sequential assignments plus a small dense solve."""
+    n = len(unknowns)
+    incidence = [set() for _ in range(n)]  # unknowns (local indices) in each equation
+    for e, v in zip(*jac.sparsity().get_triplet()):
+        incidence[e].add(v)
+
+    def pivot(e: int, v: int) -> bool:
+        c = jac[e, v]
+        return c.is_constant() and float(ca.evalf(c)) != 0.0
+
+    unknown = set(range(n))
+    remaining = list(range(n))
+    assigned: list[tuple[int, int]] = []  # (equation, unknown)
+    tears: list[int] = []
+    residual_eqs: list[int] = []
+    while remaining:
+        progress = False
+        for e in list(remaining):
+            open_vars = incidence[e] & unknown
+            if not open_vars:
+                residual_eqs.append(e)
+                remaining.remove(e)
+                progress = True
+            elif len(open_vars) == 1 and pivot(e, v := next(iter(open_vars))):
+                assigned.append((e, v))
+                unknown.discard(v)
+                remaining.remove(e)
+                progress = True
+        if not progress:
+            tears.append(_choose_tear(unknown, remaining, incidence, is_derivative))
+            unknown.discard(tears[-1])
+
+    # Each assignment is v = -(res_e with v = 0) / coefficient, in terms of earlier unknowns.
+    a_syms = [unknowns[v] for _, v in assigned]
+    a_defs = [-ca.substitute(res[e], unknowns[v], 0) / jac[e, v] for e, v in assigned]
+    t_syms = [unknowns[v] for v in tears]
+    torn = res[residual_eqs] if residual_eqs else ca.SX(0, 1)
+    if a_syms:
+        _, (torn,) = ca.substitute_inplace(a_syms, list(a_defs), [torn], False)
+    t_vec = ca.vertcat(*t_syms)
+    matrix = ca.jacobian(torn, t_vec)
+    offset = ca.substitute(torn, t_vec, ca.DM.zeros(len(t_syms)))
+    solution = -offset / matrix if len(t_syms) == 1 else ca.solve(matrix, -offset)
+    block = Block("linear", var_names, tuple(var_names[v] for v in tears))
+    return _Assign([*t_syms, *a_syms], [*ca.vertsplit(solution), *a_defs], block)
+
+
+def _choose_tear(unknown, remaining, incidence, is_derivative) -> int:
+    """Tear a derivative if one is open (accelerations of mechanisms), else the most used unknown."""
+    counts = Counter(v for e in remaining for v in incidence[e] & unknown)
+    return max(counts, key=lambda v: (is_derivative[v], counts[v], -v))
+
+
+# ------------------------------------------------------------------------- assembly
+
+
+def _assemble(dae: DAE, steps, w, names) -> ExplicitODE:
+    t = dae.time
+    x = ca.vertcat(*[v.symbol for v in dae.states])
+    u = ca.vertcat(*[v.symbol for v in dae.inputs])
+    p = dae.parameter_vector()
+    n_x = len(dae.states)
+    w_list = ca.vertsplit(w)
+    if any(isinstance(s, _Implicit) for s in steps):
+        w_list = _assemble_mx_values(dae, steps, w_list)
+        t, x, u, p = w_list[-4:]
+        w_list = w_list[:-4]
+    else:
+        syms = [s for step in steps for s in step.symbols]
+        defs = [d for step in steps for d in step.definitions]
+        _, w_list = ca.substitute_inplace(syms, defs, w_list, False)
+
+    xdot = ca.vertcat(*w_list[:n_x])
+    z = ca.vertcat(*w_list[n_x:])
+    value_of = {v.name: e for v, e in zip(dae.algebraics, w_list[n_x:])}
+    value_of.update({v.name: s for v, s in zip(dae.states, ca.vertsplit(x))})
+    value_of.update({v.name: s for v, s in zip(dae.inputs, ca.vertsplit(u))})
+    y = ca.vertcat(*[value_of[n] for n in dae.outputs])
+    args, arg_names = [t, x, u, p], ["t", "x", "u", "p"]
+    f = ca.Function("f", args, [xdot], arg_names, ["xdot"])
+    g = ca.Function("g", args, [y], arg_names, ["y"])
+    alg = ca.Function("z", args, [z], arg_names, ["z"])
+    starts = ca.vertcat(*[v.start for v in dae.states])
+    p_sx = dae.parameter_vector()
+    if ca.depends_on(starts, ca.vertcat(*[v.symbol for v in dae.all_variables()], dae.time)):
+        raise CausalizationError(f"{dae.name}: start values may depend on parameters only")
+    x0 = ca.Function("x0", [p_sx], [starts], ["p"], ["x0"])
+    _check_finite_defaults(dae, f)
+    return ExplicitODE(dae, f, g, alg, x0, [s.block for s in steps])
+
+
+def _key(sym: ca.SX) -> str:
+    return sym.name()
+
+
+def _assemble_mx_values(dae: DAE, steps, w_list):
+    """Values of the unknowns as MX when a Newton rootfinder is needed."""
+    t = ca.MX.sym("t")
+    x = ca.MX.sym("x", len(dae.states))
+    u = ca.MX.sym("u", len(dae.inputs))
+    p = ca.MX.sym("p", len(dae.parameters))
+    value = {}
+    for sym, mx in zip([dae.time], [t]):
+        value[_key(sym)] = mx
+    for group, vec in ((dae.states, x), (dae.inputs, u)):
+        for k, v in enumerate(group):
+            value[v.name] = vec[k]
+    for k, par in enumerate(dae.parameters):
+        value[par.name] = p[k]
+
+    for n, step in enumerate(steps):
+        exprs = step.definitions if isinstance(step, _Assign) else [step.residual]
+        deps = [s for s in ca.symvar(ca.vertcat(*exprs)) if _key(s) in value]
+        dep_vec = ca.vertcat(*deps) if deps else ca.SX(0, 1)
+        dep_mx = ca.vertcat(*[value[_key(s)] for s in deps]) if deps else ca.MX(0, 1)
+        if isinstance(step, _Assign):
+            fn = ca.Function(f"block{n}", [dep_vec], [ca.vertcat(*step.definitions)])
+            out = fn(dep_mx)
+        else:
+            z = ca.vertcat(*step.symbols)
+            residual = ca.Function(f"block{n}", [z, dep_vec], [step.residual])
+            solver = ca.rootfinder(f"newton{n}", "newton", residual,
+                                   {"abstol": 1e-12, "max_iter": 50, "error_on_fail": True})
+            out = solver(ca.DM(step.guess), dep_mx)
+        for k, s in enumerate(step.symbols):
+            value[_key(s)] = out[k]
+    return [value[_key(s)] for s in w_list] + [t, x, u, p]
+
+
+def _check_finite_defaults(dae: DAE, f: ca.Function) -> None:
+    """Catch a division by zero or similar at the model's default point early."""
+    try:
+        x0 = ca.Function("x0", [dae.parameter_vector()], [ca.vertcat(*[v.start for v in dae.states])])
+        p = dae.parameter_values()
+        value = np.asarray(f(0.0, x0(p), np.zeros(len(dae.inputs)), p), dtype=float)
+    except RuntimeError:
+        return  # a rootfinder may legitimately fail at an arbitrary point; the FMU reports it
+    if not np.all(np.isfinite(value)):
+        bad = [f"der({dae.states[k].name})" for k in np.flatnonzero(~np.isfinite(value.ravel()))]
+        raise CausalizationError(
+            f"{dae.name}: the explicit ODE is not finite at the start values with default "
+            f"parameters and zero inputs ({', '.join(bad[:5])}); a block may be singular there"
+        )

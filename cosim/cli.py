@@ -1,0 +1,163 @@
+"""The ``rehab-cosim`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from itertools import groupby
+from pathlib import Path
+
+from .causalize import ExplicitODE, causalize
+from .modelica import ModelicaError, library_path, load
+
+DESCRIPTION = """\
+rehab-cosim: Modelica/FMU co-simulation for rehabilitation-robot control research.
+
+The arm and patient models live in models/RehabLib (Modelica). rehab-cosim compiles them
+(pymoca front end -> CasADi -> explicit ODE) for analysis and, later, FMU export and
+co-simulation studies.
+"""
+
+EPILOG = """\
+examples:
+  rehab-cosim inspect Exoskeleton5DOF
+  rehab-cosim inspect ExoPatient --json > exopatient.json
+  rehab-cosim inspect MyArm --source path/to/MyArm.mo
+"""
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return 2
+    try:
+        return args.run(args)
+    except ModelicaError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="rehab-cosim", description=DESCRIPTION, epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    inspect = sub.add_parser(
+        "inspect", help="show a model's inputs, outputs, parameters, states and structure",
+        description="Compile a Modelica model to an explicit ODE and summarise it: inputs, "
+                    "outputs, states (start values), parameters (value, unit) and the block "
+                    "structure the causalizer found.")
+    inspect.add_argument("model", help="class name, e.g. Exoskeleton5DOF or RehabLib.ExoPatient")
+    inspect.add_argument("--source", type=Path, default=None,
+                         help="Modelica file or package directory (default: models/RehabLib)")
+    inspect.add_argument("--json", action="store_true", help="print the summary as JSON")
+    inspect.set_defaults(run=_inspect)
+    return parser
+
+
+def _inspect(args) -> int:
+    ode = causalize(load(args.source or library_path(), args.model))
+    summary = model_summary(ode)
+    print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
+    return 0
+
+
+def model_summary(ode: ExplicitODE) -> dict:
+    """A JSON-ready description of a compiled model."""
+    dae = ode.dae
+    p = dae.parameter_values()
+    x0 = [float(v) for v in ode.x0(p).full().ravel()] if dae.states else []
+
+    def variables(vs):
+        return [{"name": v.name, "unit": v.unit, "description": v.description} for v in vs]
+
+    kinds = {kind: [b for b in ode.blocks if b.kind == kind]
+             for kind in ("explicit", "linear", "nonlinear")}
+    return {
+        "model": dae.name,
+        "description": dae.description,
+        "source": str(dae.source),
+        "inputs": variables(dae.inputs),
+        "outputs": [{"name": n, **_unit_description(dae, n)} for n in dae.outputs],
+        "states": [{**d, "start": s} for d, s in zip(variables(dae.states), x0)],
+        "parameters": [{"name": q.name, "value": q.value, "unit": q.unit,
+                        "description": q.description} for q in dae.parameters],
+        "calculated_parameters": [{"name": q.name, "value": q.value, "unit": q.unit,
+                                   "expression": str(q.expression)} for q in dae.calculated],
+        "structural_parameters": dae.structural,
+        "structure": {
+            "unknowns": len(dae.states) + len(dae.algebraics),
+            "derivatives": len(dae.states),
+            "algebraics": len(dae.algebraics),
+            "blocks": len(ode.blocks),
+            "block_sizes": sorted((b.size for b in ode.blocks), reverse=True),
+            "explicit_blocks": len(kinds["explicit"]),
+            "linear_blocks": [{"size": b.size, "tear": list(b.tear)} for b in kinds["linear"]],
+            "nonlinear_blocks": [{"size": b.size, "variables": list(b.variables)}
+                                 for b in kinds["nonlinear"]],
+            "rhs_instructions": ode.f.n_instructions(),
+        },
+    }
+
+
+def _unit_description(dae, name: str) -> dict:
+    v = dae.variable(name)
+    return {"unit": v.unit, "description": v.description}
+
+
+def format_summary(s: dict) -> str:
+    """The inspect summary as aligned text; arrays are shown one line per array."""
+    lines = [f"{s['model']}  ({s['source']})"]
+    if s["description"]:
+        lines.append(f"  {s['description']}")
+    for title, key, value_key in (("Inputs", "inputs", None), ("Outputs", "outputs", None),
+                                  ("States", "states", "start"),
+                                  ("Parameters", "parameters", "value"),
+                                  ("Calculated parameters", "calculated_parameters", "value")):
+        rows = s[key]
+        lines += ["", f"{title} ({len(rows)} scalars)"]
+        lines += _grouped(rows, value_key)
+    st = s["structure"]
+    lines += ["", "Structure",
+              f"  unknowns          {st['unknowns']} ({st['derivatives']} derivatives, "
+              f"{st['algebraics']} algebraic)",
+              f"  BLT blocks        {st['blocks']}: {st['explicit_blocks']} scalar explicit, "
+              f"{len(st['linear_blocks'])} linear torn, {len(st['nonlinear_blocks'])} nonlinear",
+              f"  block sizes       {_sizes(st['block_sizes'])}"]
+    for b in st["linear_blocks"]:
+        lines.append(f"  linear block      {b['size']} unknowns, torn on {len(b['tear'])}: "
+                     + ", ".join(b["tear"]))
+    for b in st["nonlinear_blocks"]:
+        lines.append(f"  nonlinear block   {b['size']} unknowns (Newton): "
+                     + ", ".join(b["variables"][:6]))
+    lines.append(f"  f(t, x, u, p)     {st['rhs_instructions']} CasADi SX instructions")
+    return "\n".join(lines)
+
+
+def _grouped(rows: list[dict], value_key: str | None) -> list[str]:
+    """One line per array: name, values, unit, description."""
+    out = []
+    for base, group in groupby(rows, key=lambda r: r["name"].split("[")[0]):
+        group = list(group)
+        name = base + (f"[{len(group)}]" if "[" in group[0]["name"] else "")
+        values = ""
+        if value_key:
+            vals = [f"{r[value_key]:.6g}" for r in group]
+            values = vals[0] if len(vals) == 1 else "{" + ", ".join(vals) + "}"
+        unit = group[0].get("unit") or ""
+        desc = group[0].get("description") or ""
+        out.append(f"  {name:<24} {values:<40} {unit:<10} {desc}".rstrip())
+    return out
+
+
+def _sizes(sizes: list[int]) -> str:
+    big = [str(n) for n in sizes if n > 1]
+    ones = sum(1 for n in sizes if n == 1)
+    return ", ".join(big + ([f"{ones} x 1"] if ones else []))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,472 @@
+"""Modelica front end: a Modelica class → a CasADi DAE in residual form.
+
+pymoca parses and flattens the Modelica source and translates it into CasADi MX
+expressions; this module checks the source for constructs outside the supported subset
+(``docs/modelica-subset.md``), patches two gaps of pymoca's CasADi backend that our models
+need, and rebuilds the result as a scalar :class:`DAE` over SX symbols, with every
+parameter, unit and description attached.
+
+Example
+-------
+>>> from cosim.modelica import load, library_path
+>>> dae = load(library_path(), "Exoskeleton5DOF")
+>>> [v.name for v in dae.inputs][:2]
+['u[1]', 'u[2]']
+"""
+
+from __future__ import annotations
+
+import difflib
+import itertools
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["ModelicaError", "Variable", "Parameter", "DAE", "load", "library_path"]
+
+
+class ModelicaError(ValueError):
+    """A Modelica model could not be loaded. The message names the file, class and construct."""
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One scalar model variable (state, algebraic, input or output)."""
+
+    name: str
+    symbol: ca.SX
+    unit: str = ""
+    description: str = ""
+    start: ca.SX = field(default_factory=lambda: ca.SX(0.0))
+    """Start value, an expression in the (independent) parameters."""
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One scalar parameter. ``expression`` is set for a calculated parameter."""
+
+    name: str
+    symbol: ca.SX
+    value: float
+    unit: str = ""
+    description: str = ""
+    expression: ca.SX | None = None
+    """For a calculated parameter: its value as an expression in the free parameters."""
+
+
+@dataclass
+class DAE:
+    """A flat, scalar, semi-explicit-or-implicit DAE ``0 = F(t, x, der(x), z, u, p)``."""
+
+    name: str
+    source: Path
+    time: ca.SX
+    states: list[Variable]
+    derivatives: list[ca.SX]
+    """Symbols for ``der(x)``, in the order of :attr:`states`."""
+    algebraics: list[Variable]
+    inputs: list[Variable]
+    outputs: list[str]
+    """Names of the output variables (each a state, algebraic or input)."""
+    parameters: list[Parameter]
+    """Free (tunable) parameters, in declaration order."""
+    calculated: list[Parameter]
+    """Parameters bound to expressions of other parameters; eliminated from the equations."""
+    structural: dict[str, int]
+    """Integer parameters fixing array sizes; their values are built into the equations."""
+    residual: ca.SX
+    description: str = ""
+
+    def variable(self, name: str) -> Variable:
+        """The state, algebraic or input called ``name``."""
+        for v in itertools.chain(self.states, self.algebraics, self.inputs):
+            if v.name == name:
+                return v
+        raise KeyError(_unknown(name, [v.name for v in self.all_variables()], "variable", self.name))
+
+    def parameter(self, name: str) -> Parameter:
+        """The free or calculated parameter called ``name``."""
+        for p in itertools.chain(self.parameters, self.calculated):
+            if p.name == name:
+                return p
+        names = [p.name for p in itertools.chain(self.parameters, self.calculated)]
+        raise KeyError(_unknown(name, names, "parameter", self.name))
+
+    def all_variables(self) -> list[Variable]:
+        return [*self.states, *self.algebraics, *self.inputs]
+
+    def parameter_values(self) -> np.ndarray:
+        """Default values of the free parameters, in the order of :attr:`parameters`."""
+        return np.array([p.value for p in self.parameters], dtype=float)
+
+    def parameter_vector(self) -> ca.SX:
+        return ca.vertcat(*[p.symbol for p in self.parameters])
+
+
+def library_path() -> Path:
+    """The RehabLib Modelica package shipped with rehab-cosim."""
+    return Path(__file__).resolve().parent.parent / "models" / "RehabLib"
+
+
+def load(source: str | Path, class_name: str) -> DAE:
+    """Load ``class_name`` from a Modelica file or package directory into a :class:`DAE`.
+
+    ``class_name`` may be fully qualified (``RehabLib.ExoPatient``) or relative to the
+    package in ``source`` (``ExoPatient``). Raises :class:`ModelicaError` for a syntax error,
+    an unknown class or a construct outside the supported subset.
+    """
+    source = Path(source)
+    files = _modelica_files(source)
+    tree = _parse(files)
+    qualified = _resolve_class(tree, class_name, source)
+    where = f"{source}: class {qualified}"
+    flat = _flatten(tree, qualified, where)
+    _check_supported(flat, tree, qualified, where)
+    model = _generate(flat, qualified, where)
+    return _to_dae(model, flat.classes[qualified], qualified, source, where)
+
+
+# ----------------------------------------------------------------------------- parsing
+
+
+def _modelica_files(source: Path) -> list[Path]:
+    if source.is_dir():
+        files = sorted(source.rglob("*.mo"))
+        if not files:
+            raise ModelicaError(f"{source}: no Modelica (.mo) files in this directory")
+        return files
+    if not source.is_file():
+        raise ModelicaError(f"{source}: no such Modelica file or package directory")
+    return [source]
+
+
+def _parse(files: list[Path]):
+    from pymoca import parser
+
+    tree = None
+    for path in files:
+        try:
+            parsed = parser.parse(path.read_text(encoding="utf-8"))
+        except parser.ModelicaSyntaxError as exc:
+            line = (exc.text or "").rstrip()
+            raise ModelicaError(
+                f"{path}:{exc.lineno}:{exc.offset}: Modelica syntax error: {exc.msg}\n    {line}"
+            ) from None
+        except Exception as exc:  # pymoca raises bare exceptions for some grammar it lacks
+            raise ModelicaError(f"{path}: pymoca cannot parse this file: {exc}") from None
+        if parsed is None:
+            continue
+        tree = parsed if tree is None else (tree.extend(parsed) or tree)
+    return tree
+
+
+def _class_names(tree, prefix: str = "") -> list[str]:
+    names = []
+    for name, cls in tree.classes.items():
+        full = f"{prefix}{name}"
+        names.append(full)
+        names.extend(_class_names(cls, full + "."))
+    return names
+
+
+def _resolve_class(tree, class_name: str, source: Path) -> str:
+    names = _class_names(tree)
+    if class_name in names:
+        return class_name
+    suffix = [n for n in names if n.endswith("." + class_name)]
+    if len(suffix) == 1:
+        return suffix[0]
+    if len(suffix) > 1:
+        raise ModelicaError(f"{source}: class name {class_name!r} is ambiguous: {', '.join(suffix)}")
+    raise ModelicaError(_unknown(class_name, names, "class", str(source)))
+
+
+def _unknown(name: str, known: list[str], what: str, where: str) -> str:
+    close = difflib.get_close_matches(name, known, n=3, cutoff=0.5)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    return f"{where}: unknown {what} {name!r}{hint}"
+
+
+def _flatten(tree, qualified: str, where: str):
+    from pymoca import ast
+    from pymoca.tree import flatten
+
+    try:
+        return flatten(tree, ast.ComponentRef.from_string(qualified))
+    except Exception as exc:
+        raise ModelicaError(f"{where}: cannot flatten the class: {exc}") from None
+
+
+# ------------------------------------------------------------------ supported subset
+
+
+#: Built-in operators pymoca's CasADi backend translates itself, beyond CasADi's math.
+_PYMOCA_BUILTINS = {
+    "der", "transpose", "sum", "linspace", "fill", "zeros", "ones", "identity",
+    "diagonal", "cat", "delay", "_pymoca_interp1d", "_pymoca_interp2d",
+    "min", "max", "abs", "and", "or", "not",
+}
+
+
+def _check_supported(flat, tree, qualified: str, where: str) -> None:
+    """Raise a ModelicaError naming the first construct outside the supported subset."""
+    from pymoca import ast
+    from pymoca.tree import TreeListener, TreeWalker
+
+    functions = set(_class_names(tree))
+    cls = flat.classes[qualified]
+
+    class Finder(TreeListener):
+        def __init__(self):
+            super().__init__()
+            self.problem: str | None = None
+
+        def _found(self, text: str) -> None:
+            self.problem = self.problem or text
+
+        def enterWhenEquation(self, tree):
+            self._found("when-equation (discrete events are not supported)")
+
+        def enterWhenStatement(self, tree):
+            self._found("when-statement (discrete events are not supported)")
+
+        def enterAlgorithmSection(self, tree):
+            self._found("algorithm section in a model (write equations instead)")
+
+        def enterConnectClause(self, tree):
+            pass  # pymoca expands connect() of plain connectors
+
+        def enterEquation(self, tree):
+            for side in (tree.left, tree.right):
+                if isinstance(side, ast.Array):
+                    self._found(
+                        "array or matrix literal in an equation ({...} or [a, b; c, d]); "
+                        "write the element equations out"
+                    )
+
+        def enterExpression(self, tree):
+            op = tree.operator
+            if isinstance(op, ast.ComponentRef):
+                op = op.name
+            if not isinstance(op, str) or not op[:1].isalpha():
+                return
+            if "." in op:
+                self._found(f"call of the package-qualified function {op}(); "
+                            "declare functions at the top level or inline them")
+            elif op not in _PYMOCA_BUILTINS and not hasattr(ca.MX, op) and op not in functions:
+                self._found(f"call of the built-in function {op}(), which is not supported")
+
+    if cls.initial_equations:
+        raise ModelicaError(f"{where}: unsupported construct: initial equation section "
+                            "(use start values with fixed=true)")
+    finder = Finder()
+    TreeWalker().walk(finder, cls)
+    if finder.problem:
+        raise ModelicaError(f"{where}: unsupported construct: {finder.problem}")
+
+
+# ------------------------------------------------------------------- pymoca backend
+
+
+def _generate(flat, qualified: str, where: str):
+    """pymoca's CasADi generator with the gaps our models hit mended."""
+    from pymoca import ast
+    from pymoca.backends.casadi import generator
+    from pymoca.backends.casadi._options import _merge_default_options
+
+    class Generator(generator.Generator):
+        def exitArray(self, tree):
+            # pymoca 0.12 fails on array constructors that reference parameters ({0, 0, g}).
+            self.src[tree] = [
+                self.get_mx(e) if isinstance(e, (ast.ComponentRef, ast.Symbol)) else self.src[e]
+                for e in tree.values
+            ]
+
+        def exitExpression(self, tree):
+            # pymoca 0.12 maps "/" to MX.__div__, which CasADi >= 3.7 no longer has.
+            if tree.operator == "/" and len(tree.operands) == 2:
+                lhs, rhs = (ca.MX(self.get_mx(o)) for o in tree.operands)
+                self.src[tree] = lhs / rhs
+            else:
+                super().exitExpression(tree)
+
+    try:
+        gen = Generator(flat, qualified, _merge_default_options({"check_balanced": False}))
+        generator.GeneratorWalker().walk(gen, flat)
+    except Exception as exc:
+        raise ModelicaError(f"{where}: pymoca cannot translate the class: "
+                            f"{type(exc).__name__}: {str(exc).strip().splitlines()[0]}") from None
+    return gen.model
+
+
+# --------------------------------------------------------------- MX model → scalar DAE
+
+
+def _element_names(name: str, shape: tuple[int, int], declared_dims: int) -> list[str]:
+    """Scalar Modelica names of a variable, in CasADi's column-major element order."""
+    rows, cols = shape
+    if declared_dims == 0:
+        return [name]
+    if declared_dims == 1:
+        return [f"{name}[{i + 1}]" for i in range(rows * cols)]
+    return [f"{name}[{i + 1},{j + 1}]" for j in range(cols) for i in range(rows)]
+
+
+def _declared_dims(symbol) -> int:
+    """Number of array dimensions a flattened pymoca symbol was declared with."""
+    from pymoca import ast
+
+    # Flattening prepends one entry per enclosing component; scalar entries are Primary(None).
+    return sum(1 for d in itertools.chain(*symbol.dimensions)
+               if not (isinstance(d, ast.Primary) and d.value is None))
+
+
+def _attr(symbol, name: str) -> str:
+    value = getattr(getattr(symbol, name, None), "value", None)
+    return "" if value is None else str(value)
+
+
+def _as_mx(value, shape: tuple[int, int]) -> ca.MX:
+    """A pymoca attribute value (number, nested list, MX) as an MX of ``shape``."""
+    if isinstance(value, (list, tuple)):
+        rows = [ca.horzcat(*[ca.MX(v) for v in row]) if isinstance(row, (list, tuple))
+                else ca.MX(row) for row in value]
+        mx = ca.vertcat(*rows)
+    else:
+        mx = ca.MX(value)
+    if mx.numel() == 1 and shape[0] * shape[1] > 1:
+        mx = ca.repmat(mx, *shape)
+    return ca.reshape(mx, *shape)
+
+
+class _Symbols:
+    """Scalar SX symbols standing in for pymoca's MX variables."""
+
+    def __init__(self, flat_class):
+        self.flat_class = flat_class
+        self.mx: list[ca.MX] = []
+        self.sx: list[ca.SX] = []
+
+    def add(self, mx: ca.MX, declared_as: str | None = None) -> list[Variable]:
+        """Scalar variables for ``mx``, declared in the AST as ``declared_as`` (default: itself)."""
+        name = mx.name()
+        ast_symbol = self.flat_class.symbols.get(declared_as or name)
+        dims = _declared_dims(ast_symbol) if ast_symbol is not None else 0
+        names = _element_names(name, mx.shape, dims)
+        if len(names) != mx.numel():
+            raise ModelicaError(f"{self.flat_class.name}: cannot name the {mx.numel()} "
+                                f"elements of {name} ({len(names)} names)")
+        sx = ca.SX(mx.shape[0], mx.shape[1])
+        for k, n in enumerate(names):
+            sx[k] = ca.SX.sym(n)
+        self.mx.append(mx)
+        self.sx.append(sx)
+        unit = _attr(ast_symbol, "unit") if ast_symbol is not None else ""
+        comment = getattr(ast_symbol, "comment", "") or ""
+        return [Variable(n, sx[k], unit, comment) for k, n in enumerate(names)]
+
+    def to_sx(self, exprs: list[ca.MX]) -> list[ca.SX]:
+        exprs = [ca.MX(e) for e in exprs]
+        f = ca.Function("to_sx", self.mx, exprs, {"allow_free": True})
+        return [ca.SX(r) for r in f.call(self.sx)]
+
+
+def _to_dae(model, flat_class, qualified: str, source: Path, where: str) -> DAE:
+    syms = _Symbols(flat_class)
+    time = syms.add(model.time)[0].symbol
+
+    order = {name: k for k, name in enumerate(flat_class.symbols)}
+    params_mx = sorted([*model.parameters, *model.constants],
+                       key=lambda p: order.get(p.symbol.name(), len(order)))
+    structural = {p.symbol.name(): int(p.value) for p in params_mx if p.python_type is int}
+    param_vars = {id(p): syms.add(p.symbol) for p in params_mx}
+    states = [v for s in model.states for v in syms.add(s.symbol)]
+    derivatives = [v.symbol for d, s in zip(model.der_states, model.states)
+                   for v in syms.add(d.symbol, declared_as=s.symbol.name())]
+    algebraics = [v for a in model.alg_states for v in syms.add(a.symbol)]
+    inputs = [v for i in model.inputs for v in syms.add(i.symbol)]
+
+    def sx_of(values_and_shapes):
+        mx = [_as_mx(value, shape) for value, shape in values_and_shapes]
+        return [ca.vec(e) for e in syms.to_sx(mx)]
+
+    # Parameter values and state start values, still in terms of all parameters.
+    for p in params_mx:
+        if isinstance(p.value, float) and np.isnan(p.value):
+            raise ModelicaError(f"{where}: parameter {p.symbol.name()} has no value")
+    p_values = sx_of([(p.value, p.symbol.shape) for p in params_mx])
+    s_values = sx_of([(s.start, s.symbol.shape) for s in model.states])
+    residual = ca.vertcat(*[ca.vec(e) for e in syms.to_sx(model.equations)])
+
+    free, calculated = _split_parameters(params_mx, param_vars, p_values, structural, where)
+    bound = calculated + [p for p in free if p.name in structural]
+    free = [p for p in free if p.name not in structural]
+    fixed_syms = [p.symbol for p in bound]
+    fixed_vals = [p.expression if p.expression is not None else ca.SX(p.value) for p in bound]
+
+    def eliminate(expr: ca.SX) -> ca.SX:
+        return ca.substitute(expr, ca.vertcat(*fixed_syms), ca.vertcat(*fixed_vals)) if bound else expr
+
+    residual = eliminate(residual)
+    starts = [eliminate(v) for v in s_values]
+    states = [Variable(v.name, v.symbol, v.unit, v.description, start)
+              for v, start in zip(states, ca.vertsplit(ca.vertcat(*starts)) if starts else [])]
+
+    top_outputs = [n for n in model.outputs if "." not in n]
+    output_names = [v.name for v in itertools.chain(states, algebraics, inputs)
+                    if v.name.split("[")[0] in top_outputs]
+    dae = DAE(qualified, source, time, states, derivatives, algebraics, inputs, output_names,
+              free, calculated, structural, residual, flat_class.comment or "")
+    _check_residual(dae, where)
+    return dae
+
+
+def _split_parameters(params_mx, param_vars, p_values, structural, where):
+    """Free parameters (numeric values) and calculated ones (expressions of free ones)."""
+    # An array bound to an expression of other parameters is calculated as a whole,
+    # constant elements included (Modelica binds the array, not its elements).
+    free: list[Parameter] = []
+    pending: dict[str, tuple[Variable, ca.SX]] = {}
+    for p, values in zip(params_mx, p_values):
+        elements = list(zip(param_vars[id(p)], ca.vertsplit(values)))
+        if all(e.is_constant() for _, e in elements):
+            free += [Parameter(v.name, v.symbol, float(ca.evalf(e)), v.unit, v.description)
+                     for v, e in elements]
+        else:
+            pending.update({v.name: (v, e) for v, e in elements})
+    free_syms = ca.vertcat(*[p.symbol for p in free]) if free else ca.SX(0, 1)
+    # Calculated parameters may depend on each other: substitute until only free ones remain.
+    dep_syms = ca.vertcat(*[v.symbol for v, _ in pending.values()]) if pending else ca.SX(0, 1)
+    exprs = ca.vertcat(*[e for _, e in pending.values()]) if pending else ca.SX(0, 1)
+    for _ in range(len(pending) + 1):
+        if not pending or not ca.depends_on(exprs, dep_syms):
+            break
+        exprs = ca.substitute(exprs, dep_syms, exprs)
+    else:
+        raise ModelicaError(f"{where}: parameter bindings are circular: {', '.join(pending)}")
+    evaluate = ca.Function("p", [free_syms], [exprs])
+    defaults = np.array(evaluate(np.array([p.value for p in free]))).ravel() if pending else []
+    calculated = [Parameter(v.name, v.symbol, float(val), v.unit, v.description, e)
+                  for (v, _), e, val in zip(pending.values(), ca.vertsplit(exprs), defaults)]
+    for p in calculated:
+        extra = [s for s in ca.symvar(p.expression) if not ca.depends_on(free_syms, s)]
+        if extra:
+            raise ModelicaError(f"{where}: parameter {p.name} depends on non-parameter "
+                                f"{extra[0].name()}")
+    return free, calculated
+
+
+def _check_residual(dae: DAE, where: str) -> None:
+    n_eq = dae.residual.numel()
+    n_unknown = len(dae.states) + len(dae.algebraics)
+    if n_eq != n_unknown:
+        raise ModelicaError(
+            f"{where}: the model is not balanced: {n_eq} scalar equations for {n_unknown} "
+            f"unknowns ({len(dae.states)} states, {len(dae.algebraics)} algebraic variables)")
+    known = ca.vertcat(dae.time, *[v.symbol for v in dae.all_variables()],
+                       *dae.derivatives, dae.parameter_vector())
+    stray = [s.name() for s in ca.symvar(dae.residual) if not ca.depends_on(known, s)]
+    if stray:
+        raise ModelicaError(f"{where}: equations use undeclared symbols: {', '.join(stray)}")
