@@ -1,0 +1,147 @@
+"""cosim.modelica: loading, metadata, and clear errors for bad input."""
+
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from cosim.cli import main
+from cosim.modelica import ModelicaError, library_path, load
+
+REHABLIB_CLASSES = ["SerialChain", "Exoskeleton5DOF", "SpasmTorque", "BoundedDisturbance",
+                    "PatientLimb5", "ExoPatient"]
+
+
+def write(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def assert_clean(exc_info):
+    """One clear message, not a chained traceback from a dependency."""
+    exc = exc_info.value
+    assert exc.__cause__ is None and (exc.__context__ is None or exc.__suppress_context__)
+    assert "Traceback" not in str(exc)
+
+
+@pytest.mark.parametrize("cls", REHABLIB_CLASSES)
+def test_every_parameter_and_variable_has_unit_and_description(cls):
+    dae = load(library_path(), cls)
+    items = [*dae.parameters, *dae.calculated, *dae.all_variables()]
+    assert items
+    missing_unit = [v.name for v in items if not v.unit]
+    missing_description = [v.name for v in items if not v.description]
+    assert not missing_unit and not missing_description
+
+
+def test_class_names_resolve_relative_and_qualified():
+    assert load(library_path(), "SpasmTorque").name == "RehabLib.SpasmTorque"
+    assert load(library_path(), "RehabLib.SpasmTorque").name == "RehabLib.SpasmTorque"
+    assert load(library_path() / "SpasmTorque.mo", "SpasmTorque").name == "RehabLib.SpasmTorque"
+
+
+def test_parameter_values_and_calculated_parameters(exo_dae):
+    assert exo_dae.parameter("l[3]").value == pytest.approx(0.220)
+    calculated = exo_dae.parameter("dh_d[4]")
+    assert calculated.expression is not None
+    assert calculated.value == pytest.approx(0.220 + 0.057)
+    assert exo_dae.structural == {"n": 5}
+    assert exo_dae.parameter("m_link[1]").unit == "kg"
+
+
+def test_syntax_error_names_file_and_line(tmp_path):
+    path = write(tmp_path, "Broken.mo", """\
+        model Broken
+          Real x(start=1);
+        equation
+          der(x) = -x
+        end Broken;
+        """)
+    with pytest.raises(ModelicaError, match=r"Broken\.mo:5:\d+: Modelica syntax error") as info:
+        load(path, "Broken")
+    assert_clean(info)
+
+
+def test_unknown_class_suggests_close_names():
+    with pytest.raises(ModelicaError, match=r"unknown class 'Exoskeleton5'; did you mean "
+                                            r"RehabLib\.Exoskeleton5DOF") as info:
+        load(library_path(), "Exoskeleton5")
+    assert_clean(info)
+
+
+def test_missing_source():
+    with pytest.raises(ModelicaError, match="no such Modelica file"):
+        load("no/such/dir", "X")
+
+
+@pytest.mark.parametrize("body, construct", [
+    ("Real y[3];\nequation\n  y = cross(x, {1, 0, 0});\n  der(x) = y;",
+     r"call of the built-in function cross\(\)"),
+    ("Real A[3,3];\nequation\n  A = [1, 0, 0; 0, 1, 0; 0, 0, 1];\n  der(x) = A*x;",
+     r"array or matrix literal in an equation"),
+    ("discrete Real c;\nequation\n  der(x) = -x;\n  when x[1] < 0.5 then\n    c = 1;\n  end when;",
+     r"when-equation"),
+])
+def test_unsupported_construct_is_named(tmp_path, body, construct):
+    body = textwrap.indent(body, "  ")
+    path = write(tmp_path, "Odd.mo", f"model Odd\n  Real x[3](each start=1);\n{body}\nend Odd;\n")
+    with pytest.raises(ModelicaError, match=rf"Odd\.mo: class Odd: unsupported construct: {construct}") as info:
+        load(path, "Odd")
+    assert_clean(info)
+
+
+def test_package_qualified_function_is_named(tmp_path):
+    path = write(tmp_path, "P.mo", """\
+        package P
+          function sq
+            input Real a;
+            output Real b;
+          algorithm
+            b := a*a;
+          end sq;
+          model M
+            Real x(start=1);
+          equation
+            der(x) = -P.sq(x);
+          end M;
+        end P;
+        """)
+    with pytest.raises(ModelicaError, match=r"package-qualified function P\.sq\(\)"):
+        load(path, "M")
+
+
+def test_unbalanced_model(tmp_path):
+    path = write(tmp_path, "U.mo", """\
+        model U
+          Real x(start=1);
+          Real y;
+        equation
+          der(x) = -x;
+        end U;
+        """)
+    with pytest.raises(ModelicaError, match=r"not balanced: 1 scalar equations for 2 unknowns"):
+        load(path, "U")
+
+
+def test_cli_reports_errors_without_traceback(capsys):
+    assert main(["inspect", "Exoskeleton5"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "did you mean RehabLib.Exoskeleton5DOF" in err
+    assert "Traceback" not in err
+
+
+def test_cli_inspect_prints_interface_and_structure(capsys):
+    assert main(["inspect", "Exoskeleton5DOF"]) == 0
+    out = capsys.readouterr().out
+    for text in ("Inputs (10 scalars)", "u[5]", "tau_ext[5]", "Outputs (10 scalars)",
+                 "States (10 scalars)", "m_link[5]", "{2.37123, 0.9926, 3.477, 0.618, 0.237}",
+                 "kg", "linear block      95 unknowns, torn on 5"):
+        assert text in out
+
+
+def test_console_script_help():
+    result = subprocess.run([sys.executable, "-m", "cosim.cli", "--help"],
+                            capture_output=True, text=True, check=True)
+    assert "inspect" in result.stdout and "rehab-cosim" in result.stdout
