@@ -105,15 +105,16 @@ class ExplicitODE:
 def causalize(dae: DAE) -> ExplicitODE:
     """Bring ``dae`` into explicit ODE form; see the module docstring for the method."""
     unknowns = [*dae.derivatives, *[v.symbol for v in dae.algebraics]]
-    names = [f"der({v.name})" for v in dae.states] + [v.name for v in dae.algebraics]
+    names = [s.name() for s in unknowns]
     w = ca.vertcat(*unknowns)
     r = dae.residual
     incidence = ca.jacobian(r, w).sparsity()
     _check_structure(dae, incidence, names)
 
-    steps = [_solve_block(dae, r, w, names, eqs, cols, n_derivatives=len(dae.states))
+    guesses = _algebraic_guesses(dae)
+    steps = [_solve_block(r, w, names, eqs, cols, len(dae.states), guesses)
              for eqs, cols in _blocks(incidence)]
-    return _assemble(dae, steps, w, names)
+    return _assemble(dae, steps, w)
 
 
 # ------------------------------------------------------------------------- structure
@@ -186,13 +187,22 @@ class _Implicit:
     block: Block
 
 
-def _solve_block(dae, r, w, names, eqs, cols, n_derivatives):
+def _algebraic_guesses(dae: DAE) -> dict[str, float]:
+    """Start values of the algebraic variables at default parameters: Newton's first guess."""
+    if not dae.algebraics:
+        return {}
+    starts = ca.Function("z0", [dae.parameter_vector()], [_vector(dae.algebraics, lambda v: v.start)])
+    values = np.asarray(starts(dae.parameter_values()), dtype=float).ravel()
+    return {v.name: float(x) for v, x in zip(dae.algebraics, values)}
+
+
+def _solve_block(r, w, names, eqs, cols, n_derivatives, guesses):
     res = r[eqs]
     unknowns = [w[c] for c in cols]
     var_names = tuple(names[c] for c in cols)
     jac = ca.jacobian(res, ca.vertcat(*unknowns))
     if ca.depends_on(jac, ca.vertcat(*unknowns)):
-        guess = [0.0] * len(cols)
+        guess = [guesses.get(n, 0.0) for n in var_names]
         return _Implicit(unknowns, res, guess, Block("nonlinear", var_names))
     if len(cols) == 1:
         definition = -ca.substitute(res, unknowns[0], 0) / jac
@@ -257,90 +267,71 @@ def _choose_tear(unknown, remaining, incidence, is_derivative) -> int:
 # ------------------------------------------------------------------------- assembly
 
 
-def _assemble(dae: DAE, steps, w, names) -> ExplicitODE:
-    t = dae.time
-    x = ca.vertcat(*[v.symbol for v in dae.states])
-    u = ca.vertcat(*[v.symbol for v in dae.inputs])
-    p = dae.parameter_vector()
-    n_x = len(dae.states)
-    w_list = ca.vertsplit(w)
+def _assemble(dae: DAE, steps, w) -> ExplicitODE:
     if any(isinstance(s, _Implicit) for s in steps):
-        w_list = _assemble_mx_values(dae, steps, w_list)
-        t, x, u, p = w_list[-4:]
-        w_list = w_list[:-4]
+        (t, x, u, p), w_values = _values_mx(dae, steps, ca.vertsplit(w))
     else:
+        t, x, u, p = dae.time, _vector(dae.states), _vector(dae.inputs), dae.parameter_vector()
         syms = [s for step in steps for s in step.symbols]
         defs = [d for step in steps for d in step.definitions]
-        _, w_list = ca.substitute_inplace(syms, defs, w_list, False)
+        _, w_values = ca.substitute_inplace(syms, defs, ca.vertsplit(w), False)
 
-    xdot = ca.vertcat(*w_list[:n_x])
-    z = ca.vertcat(*w_list[n_x:])
-    value_of = {v.name: e for v, e in zip(dae.algebraics, w_list[n_x:])}
-    value_of.update({v.name: s for v, s in zip(dae.states, ca.vertsplit(x))})
-    value_of.update({v.name: s for v, s in zip(dae.inputs, ca.vertsplit(u))})
-    y = ca.vertcat(*[value_of[n] for n in dae.outputs])
+    n_x = len(dae.states)
+    value_of = dict(zip((v.name for v in dae.algebraics), w_values[n_x:]))
+    value_of.update(zip((v.name for v in dae.states), ca.vertsplit(x)))
+    value_of.update(zip((v.name for v in dae.inputs), ca.vertsplit(u)))
     args, arg_names = [t, x, u, p], ["t", "x", "u", "p"]
-    f = ca.Function("f", args, [xdot], arg_names, ["xdot"])
-    g = ca.Function("g", args, [y], arg_names, ["y"])
-    alg = ca.Function("z", args, [z], arg_names, ["z"])
-    starts = ca.vertcat(*[v.start for v in dae.states])
-    p_sx = dae.parameter_vector()
-    if ca.depends_on(starts, ca.vertcat(*[v.symbol for v in dae.all_variables()], dae.time)):
+    f = ca.Function("f", args, [ca.vertcat(*w_values[:n_x])], arg_names, ["xdot"])
+    g = ca.Function("g", args, [ca.vertcat(*[value_of[n] for n in dae.outputs])], arg_names, ["y"])
+    z = ca.Function("z", args, [ca.vertcat(*w_values[n_x:])], arg_names, ["z"])
+
+    starts = _vector(dae.states, lambda v: v.start)
+    if ca.depends_on(starts, ca.vertcat(dae.time, *[v.symbol for v in dae.all_variables()])):
         raise CausalizationError(f"{dae.name}: start values may depend on parameters only")
-    x0 = ca.Function("x0", [p_sx], [starts], ["p"], ["x0"])
-    _check_finite_defaults(dae, f)
-    return ExplicitODE(dae, f, g, alg, x0, [s.block for s in steps])
+    x0 = ca.Function("x0", [dae.parameter_vector()], [starts], ["p"], ["x0"])
+    ode = ExplicitODE(dae, f, g, z, x0, [s.block for s in steps])
+    _check_finite_defaults(ode)
+    return ode
 
 
-def _key(sym: ca.SX) -> str:
-    return sym.name()
+def _vector(variables, attribute=lambda v: v.symbol):
+    return ca.vertcat(*[attribute(v) for v in variables]) if variables else ca.SX(0, 1)
 
 
-def _assemble_mx_values(dae: DAE, steps, w_list):
-    """Values of the unknowns as MX when a Newton rootfinder is needed."""
-    t = ca.MX.sym("t")
-    x = ca.MX.sym("x", len(dae.states))
-    u = ca.MX.sym("u", len(dae.inputs))
-    p = ca.MX.sym("p", len(dae.parameters))
-    value = {}
-    for sym, mx in zip([dae.time], [t]):
-        value[_key(sym)] = mx
-    for group, vec in ((dae.states, x), (dae.inputs, u)):
-        for k, v in enumerate(group):
-            value[v.name] = vec[k]
-    for k, par in enumerate(dae.parameters):
-        value[par.name] = p[k]
+def _values_mx(dae: DAE, steps, unknowns):
+    """MX arguments (t, x, u, p) and the unknowns' values when a Newton rootfinder is needed."""
+    args = (ca.MX.sym("t"), ca.MX.sym("x", len(dae.states)), ca.MX.sym("u", len(dae.inputs)),
+            ca.MX.sym("p", len(dae.parameters)))
+    value = {dae.time.name(): args[0]}
+    for group, vec in ((dae.states, args[1]), (dae.inputs, args[2]), (dae.parameters, args[3])):
+        value.update({v.symbol.name(): vec[k] for k, v in enumerate(group)})
 
     for n, step in enumerate(steps):
-        exprs = step.definitions if isinstance(step, _Assign) else [step.residual]
-        deps = [s for s in ca.symvar(ca.vertcat(*exprs)) if _key(s) in value]
-        dep_vec = ca.vertcat(*deps) if deps else ca.SX(0, 1)
-        dep_mx = ca.vertcat(*[value[_key(s)] for s in deps]) if deps else ca.MX(0, 1)
+        exprs = ca.vertcat(*step.definitions) if isinstance(step, _Assign) else step.residual
+        deps = [s for s in ca.symvar(exprs) if s.name() in value]
+        dep_sx = ca.vertcat(*deps) if deps else ca.SX(0, 1)
+        dep_mx = ca.vertcat(*[value[s.name()] for s in deps]) if deps else ca.MX(0, 1)
         if isinstance(step, _Assign):
-            fn = ca.Function(f"block{n}", [dep_vec], [ca.vertcat(*step.definitions)])
-            out = fn(dep_mx)
+            out = ca.Function(f"block{n}", [dep_sx], [exprs])(dep_mx)
         else:
-            z = ca.vertcat(*step.symbols)
-            residual = ca.Function(f"block{n}", [z, dep_vec], [step.residual])
+            residual = ca.Function(f"block{n}", [ca.vertcat(*step.symbols), dep_sx], [exprs])
             solver = ca.rootfinder(f"newton{n}", "newton", residual,
                                    {"abstol": 1e-12, "max_iter": 50, "error_on_fail": True})
             out = solver(ca.DM(step.guess), dep_mx)
-        for k, s in enumerate(step.symbols):
-            value[_key(s)] = out[k]
-    return [value[_key(s)] for s in w_list] + [t, x, u, p]
+        value.update({s.name(): out[k] for k, s in enumerate(step.symbols)})
+    return args, [value[s.name()] for s in unknowns]
 
 
-def _check_finite_defaults(dae: DAE, f: ca.Function) -> None:
+def _check_finite_defaults(ode: ExplicitODE) -> None:
     """Catch a division by zero or similar at the model's default point early."""
+    p = ode.parameters()
     try:
-        x0 = ca.Function("x0", [dae.parameter_vector()], [ca.vertcat(*[v.start for v in dae.states])])
-        p = dae.parameter_values()
-        value = np.asarray(f(0.0, x0(p), np.zeros(len(dae.inputs)), p), dtype=float)
+        value = ode.rhs(0.0, ode.x0(p), np.zeros(len(ode.input_names)), p)
     except RuntimeError:
         return  # a rootfinder may legitimately fail at an arbitrary point; the FMU reports it
-    if not np.all(np.isfinite(value)):
-        bad = [f"der({dae.states[k].name})" for k in np.flatnonzero(~np.isfinite(value.ravel()))]
+    bad = [f"der({ode.state_names[k]})" for k in np.flatnonzero(~np.isfinite(value))]
+    if bad:
         raise CausalizationError(
-            f"{dae.name}: the explicit ODE is not finite at the start values with default "
+            f"{ode.name}: the explicit ODE is not finite at the start values with default "
             f"parameters and zero inputs ({', '.join(bad[:5])}); a block may be singular there"
         )

@@ -349,12 +349,14 @@ class _Symbols:
         self.mx: list[ca.MX] = []
         self.sx: list[ca.SX] = []
 
-    def add(self, mx: ca.MX, declared_as: str | None = None) -> list[Variable]:
-        """Scalar variables for ``mx``, declared in the AST as ``declared_as`` (default: itself)."""
-        name = mx.name()
-        ast_symbol = self.flat_class.symbols.get(declared_as or name)
+    def add(self, mx: ca.MX, derivative_of: str | None = None) -> list[Variable]:
+        """Scalar variables for ``mx``; ``derivative_of`` names the state ``mx`` is der() of."""
+        name = derivative_of or mx.name()
+        ast_symbol = self.flat_class.symbols.get(name)
         dims = _declared_dims(ast_symbol) if ast_symbol is not None else 0
         names = _element_names(name, mx.shape, dims)
+        if derivative_of:
+            names = [f"der({n})" for n in names]
         if len(names) != mx.numel():
             raise ModelicaError(f"{self.flat_class.name}: cannot name the {mx.numel()} "
                                 f"elements of {name} ({len(names)} names)")
@@ -384,7 +386,7 @@ def _to_dae(model, flat_class, qualified: str, source: Path, where: str) -> DAE:
     param_vars = {id(p): syms.add(p.symbol) for p in params_mx}
     states = [v for s in model.states for v in syms.add(s.symbol)]
     derivatives = [v.symbol for d, s in zip(model.der_states, model.states)
-                   for v in syms.add(d.symbol, declared_as=s.symbol.name())]
+                   for v in syms.add(d.symbol, derivative_of=s.symbol.name())]
     algebraics = [v for a in model.alg_states for v in syms.add(a.symbol)]
     inputs = [v for i in model.inputs for v in syms.add(i.symbol)]
 
@@ -398,6 +400,7 @@ def _to_dae(model, flat_class, qualified: str, source: Path, where: str) -> DAE:
             raise ModelicaError(f"{where}: parameter {p.symbol.name()} has no value")
     p_values = sx_of([(p.value, p.symbol.shape) for p in params_mx])
     s_values = sx_of([(s.start, s.symbol.shape) for s in model.states])
+    a_values = sx_of([(a.start, a.symbol.shape) for a in model.alg_states])
     residual = ca.vertcat(*[ca.vec(e) for e in syms.to_sx(model.equations)])
 
     free, calculated = _split_parameters(params_mx, param_vars, p_values, structural, where)
@@ -410,9 +413,13 @@ def _to_dae(model, flat_class, qualified: str, source: Path, where: str) -> DAE:
         return ca.substitute(expr, ca.vertcat(*fixed_syms), ca.vertcat(*fixed_vals)) if bound else expr
 
     residual = eliminate(residual)
-    starts = [eliminate(v) for v in s_values]
-    states = [Variable(v.name, v.symbol, v.unit, v.description, start)
-              for v, start in zip(states, ca.vertsplit(ca.vertcat(*starts)) if starts else [])]
+    def with_starts(variables, values):
+        starts = ca.vertsplit(eliminate(ca.vertcat(*values))) if values else []
+        return [Variable(v.name, v.symbol, v.unit, v.description, s)
+                for v, s in zip(variables, starts)]
+
+    states = with_starts(states, s_values)
+    algebraics = with_starts(algebraics, a_values)
 
     top_outputs = [n for n in model.outputs if "." not in n]
     output_names = [v.name for v in itertools.chain(states, algebraics, inputs)
