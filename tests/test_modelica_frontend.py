@@ -145,3 +145,32 @@ def test_console_script_help():
     result = subprocess.run([sys.executable, "-m", "cosim.cli", "--help"],
                             capture_output=True, text=True, check=True)
     assert "inspect" in result.stdout and "rehab-cosim" in result.stdout
+
+
+def test_top_level_function_and_array_builtins(tmp_path):
+    from cosim.causalize import causalize
+
+    path = write(tmp_path, "F.mo", """\
+        function sq "square"
+          input Real a "a";
+          output Real b "b";
+        algorithm
+          b := a*a;
+        end sq;
+        model F
+          parameter Real k[3] = {1, 2, 3} "rates";
+          parameter Real k0 = 2 "scale";
+          parameter Real kk[3] = {k0, 0, k[3]/k0} "calculated from k0 and k";
+          Real x[3](each start=1) "states";
+          Real s "sum";
+        equation
+          der(x) = -k .* x;
+          s = sum(x) + sq(x[1]) + kk[1] + kk[3];
+        end F;
+        """)
+    ode = causalize(load(path, "F"))
+    p = ode.parameters()
+    assert ode.rhs(0, [1, 2, 3], [], p).tolist() == [-1, -4, -9]
+    assert float(ode.algebraics(0, [1, 2, 3], [], p)) == pytest.approx(6 + 1 + 2 + 1.5)
+    p = ode.parameters(k0=4.0)
+    assert float(ode.algebraics(0, [1, 2, 3], [], p)) == pytest.approx(6 + 1 + 4 + 0.75)
