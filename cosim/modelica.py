@@ -148,7 +148,11 @@ def _parse(files: list[Path]):
     tree = None
     for path in files:
         try:
-            parsed = parser.parse(path.read_text(encoding="utf-8"))
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ModelicaError(f"{path}: cannot read the file as UTF-8 text: {exc}") from None
+        try:
+            parsed = parser.parse(text)
         except parser.ModelicaSyntaxError as exc:
             line = (exc.text or "").rstrip()
             raise ModelicaError(
@@ -295,6 +299,8 @@ def _generate(flat, qualified: str, where: str):
     try:
         gen = Generator(flat, qualified, _merge_default_options({"check_balanced": False}))
         generator.GeneratorWalker().walk(gen, flat)
+    except KeyError as exc:
+        raise ModelicaError(f"{where}: undeclared name {exc.args[0]!r} in an equation") from None
     except Exception as exc:
         raise ModelicaError(f"{where}: pymoca cannot translate the class: "
                             f"{type(exc).__name__}: {str(exc).strip().splitlines()[0]}") from None
@@ -403,7 +409,7 @@ def _to_dae(model, flat_class, qualified: str, source: Path, where: str) -> DAE:
     a_values = sx_of([(a.start, a.symbol.shape) for a in model.alg_states])
     residual = ca.vertcat(*[ca.vec(e) for e in syms.to_sx(model.equations)])
 
-    free, calculated = _split_parameters(params_mx, param_vars, p_values, structural, where)
+    free, calculated = _split_parameters(params_mx, param_vars, p_values, where)
     bound = calculated + [p for p in free if p.name in structural]
     free = [p for p in free if p.name not in structural]
     fixed_syms = [p.symbol for p in bound]
@@ -413,6 +419,7 @@ def _to_dae(model, flat_class, qualified: str, source: Path, where: str) -> DAE:
         return ca.substitute(expr, ca.vertcat(*fixed_syms), ca.vertcat(*fixed_vals)) if bound else expr
 
     residual = eliminate(residual)
+
     def with_starts(variables, values):
         starts = ca.vertsplit(eliminate(ca.vertcat(*values))) if values else []
         return [Variable(v.name, v.symbol, v.unit, v.description, s)
@@ -430,7 +437,7 @@ def _to_dae(model, flat_class, qualified: str, source: Path, where: str) -> DAE:
     return dae
 
 
-def _split_parameters(params_mx, param_vars, p_values, structural, where):
+def _split_parameters(params_mx, param_vars, p_values, where):
     """Free parameters (numeric values) and calculated ones (expressions of free ones)."""
     # An array bound to an expression of other parameters is calculated as a whole,
     # constant elements included (Modelica binds the array, not its elements).

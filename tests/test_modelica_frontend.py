@@ -174,3 +174,16 @@ def test_top_level_function_and_array_builtins(tmp_path):
     assert float(ode.algebraics(0, [1, 2, 3], [], p)) == pytest.approx(6 + 1 + 2 + 1.5)
     p = ode.parameters(k0=4.0)
     assert float(ode.algebraics(0, [1, 2, 3], [], p)) == pytest.approx(6 + 1 + 4 + 0.75)
+
+
+def test_undeclared_name_is_named(tmp_path):
+    path = write(tmp_path, "B.mo", "model B\n  Real x(start=1);\nequation\n  der(x) = -y;\nend B;\n")
+    with pytest.raises(ModelicaError, match=r"B\.mo: class B: undeclared name 'y'") as info:
+        load(path, "B")
+    assert_clean(info)
+
+
+def test_unknown_component_type(tmp_path):
+    path = write(tmp_path, "C.mo", "model C\n  Foo f;\n  Real x(start=1);\nequation\n  der(x) = -x;\nend C;\n")
+    with pytest.raises(ModelicaError, match=r"class C: cannot flatten the class: Type Foo"):
+        load(path, "C")
