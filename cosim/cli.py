@@ -9,19 +9,22 @@ from itertools import groupby
 from pathlib import Path
 
 from .causalize import ExplicitODE, causalize
+from .export import DEFAULT_MODELS, DEFAULT_OUT, ExportError, build
 from .modelica import ModelicaError, library_path, load
 
 DESCRIPTION = """\
 rehab-cosim: Modelica/FMU co-simulation for rehabilitation-robot control research.
 
 The arm and patient models live in models/RehabLib (Modelica). rehab-cosim compiles them
-(pymoca front end -> CasADi -> explicit ODE) for analysis and, later, FMU export and
-co-simulation studies.
+(pymoca front end -> CasADi -> explicit ODE) for analysis, and exports them as FMI 2.0 and
+3.0 Co-Simulation FMUs (generated C + embedded integrator, compiled with gcc).
 """
 
 EPILOG = """\
 examples:
   rehab-cosim inspect Exoskeleton5DOF
+  rehab-cosim build                      # the default FMUs, FMI 2.0 and 3.0, into models/fmu
+  rehab-cosim build ExoPatient --fmi 3
   rehab-cosim inspect ExoPatient --json > exopatient.json
   rehab-cosim inspect MyArm --source path/to/MyArm.mo
 """
@@ -35,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return args.run(args)
-    except ModelicaError as exc:
+    except (ModelicaError, ExportError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
 
@@ -55,6 +58,22 @@ def _parser() -> argparse.ArgumentParser:
                          help="Modelica file or package directory (default: models/RehabLib)")
     inspect.add_argument("--json", action="store_true", help="print the summary as JSON")
     inspect.set_defaults(run=_inspect)
+
+    build_cmd = sub.add_parser(
+        "build", help="export models as FMI Co-Simulation FMUs",
+        description="Compile Modelica models into FMI Co-Simulation FMUs (generated C code, "
+                    "embedded Dormand-Prince 5(4) / RK4 integrator, C sources included). An FMU "
+                    "is rebuilt only when its Modelica sources or the exporter changed.")
+    build_cmd.add_argument("models", nargs="*", metavar="MODEL",
+                           help=f"class names (default: {' '.join(DEFAULT_MODELS)})")
+    build_cmd.add_argument("--fmi", type=int, choices=(2, 3), action="append",
+                           help="FMI version; repeat for both (default: 2 and 3)")
+    build_cmd.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                           help="output directory (default: models/fmu); FMUs go to OUT/fmi2, OUT/fmi3")
+    build_cmd.add_argument("--source", type=Path, default=None,
+                           help="Modelica file or package directory (default: models/RehabLib)")
+    build_cmd.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    build_cmd.set_defaults(run=_build)
     return parser
 
 
@@ -62,6 +81,15 @@ def _inspect(args) -> int:
     ode = causalize(load(args.source or library_path(), args.model))
     summary = model_summary(ode)
     print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
+    return 0
+
+
+def _build(args) -> int:
+    for model in args.models or DEFAULT_MODELS:
+        for version in sorted(set(args.fmi or (2, 3))):
+            result = build(model, version, args.out, args.source, args.force)
+            state = f"built in {result.seconds:.1f} s" if result.rebuilt else "up to date"
+            print(f"{result.path}  (FMI {version}.0, {state})")
     return 0
 
 

@@ -1,0 +1,309 @@
+"""Explicit ODE → FMI 2.0 / 3.0 Co-Simulation FMU.
+
+The model-specific C code is generated (CasADi code generation of f, g, the locals, the
+start values and the calculated parameters, plus ``model.c`` with the variable table and
+``model_config.h`` with the sizes); the FMI functions, the instance core and the integrators
+are hand-written and generic (``cosim/fmi_c``), like the Modelica Association's
+Reference-FMUs separate ``model.c`` from ``fmi2Functions.c``. gcc compiles the lot into the
+FMU's shared library; the C sources travel inside the archive so the FMU can be rebuilt on
+another platform.
+
+Example
+-------
+>>> from cosim.export import build
+>>> result = build("Exoskeleton5DOF", fmi_version=3)   # doctest: +SKIP
+>>> result.path                                        # doctest: +SKIP
+PosixPath('models/fmu/fmi3/Exoskeleton5DOF.fmu')
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import time
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+
+from .causalize import ExplicitODE, causalize
+from .model_description import FmuInterface, fmu_interface, model_description_xml
+from .modelica import library_path, load
+
+__all__ = ["ExportError", "BuildResult", "DEFAULT_MODELS", "DEFAULT_OUT", "build", "export_fmu"]
+
+DEFAULT_MODELS = ("Exoskeleton5DOF", "PatientLimb5", "ExoPatient")
+DEFAULT_OUT = Path(__file__).resolve().parent.parent / "models" / "fmu"
+C_DIR = Path(__file__).resolve().parent / "fmi_c"
+GENERIC_SOURCES = ("fmu_core.c", "fmu_core.h", "integrators.c")
+FMI_HEADERS = {
+    2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+    3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),
+}
+#: Python modules whose change changes the FMU (part of the content hash).
+EXPORTER_MODULES = ("modelica.py", "causalize.py", "export.py", "model_description.py", "units.py")
+
+
+class ExportError(RuntimeError):
+    """The FMU could not be built (no C compiler, or the generated code did not compile)."""
+
+
+@dataclass(frozen=True)
+class BuildResult:
+    model: str
+    fmi_version: int
+    path: Path
+    rebuilt: bool
+    seconds: float
+
+
+def build(model: str, fmi_version: int = 2, out_dir: str | Path = DEFAULT_OUT,
+          source: str | Path | None = None, force: bool = False) -> BuildResult:
+    """Build ``out_dir/fmi<version>/<model>.fmu`` unless an up-to-date one is there.
+
+    Up to date means: built from the same Modelica sources, the same exporter code and
+    the same CasADi, pymoca and gcc versions (a content hash, stored beside the FMU).
+    """
+    start = time.perf_counter()
+    source = Path(source) if source else library_path()
+    identifier = model.split(".")[-1]
+    path = Path(out_dir) / f"fmi{fmi_version}" / f"{identifier}.fmu"
+    digest = _content_hash(model, fmi_version, source)
+    stamp = path.with_name(path.name + ".hash")
+    if not force and path.exists() and stamp.exists() and stamp.read_text().strip() == digest:
+        return BuildResult(model, fmi_version, path, False, time.perf_counter() - start)
+    ode = causalize(load(source, model))
+    token = "{" + str(uuid.UUID(digest[:32])) + "}"
+    export_fmu(ode, path, fmi_version, identifier, token)
+    _atomic_write(stamp, (digest + "\n").encode())
+    return BuildResult(model, fmi_version, path, True, time.perf_counter() - start)
+
+
+def export_fmu(ode: ExplicitODE, path: str | Path, fmi_version: int = 2,
+               identifier: str | None = None, token: str | None = None) -> Path:
+    """Write ``ode`` as a Co-Simulation FMU to ``path`` (atomically) and return the path."""
+    if fmi_version not in (2, 3):
+        raise ValueError(f"FMI version must be 2 or 3, not {fmi_version}")
+    path = Path(path)
+    identifier = identifier or ode.name.split(".")[-1]
+    if not identifier.isidentifier():
+        raise ValueError(f"model identifier {identifier!r} is not a valid C identifier")
+    token = token or "{" + str(uuid.uuid4()) + "}"
+    interface = fmu_interface(ode)
+    with tempfile.TemporaryDirectory(prefix="rehab-cosim-fmu-") as tmp:
+        sources = Path(tmp) / "sources"
+        sources.mkdir()
+        _write_sources(ode, interface, sources, fmi_version, identifier, token)
+        binary = Path(tmp) / "binaries" / _platform_dir(fmi_version) / f"{identifier}.so"
+        binary.parent.mkdir(parents=True)
+        _compile(sources, binary, fmi_version)
+        names = sorted(p.name for p in sources.iterdir())
+        xml = model_description_xml(ode, interface, fmi_version, identifier, token, names)
+        (Path(tmp) / "modelDescription.xml").write_bytes(xml)
+        if fmi_version == 3:
+            (sources / "buildDescription.xml").write_bytes(_build_description(identifier, names))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        archive = Path(tmp) / "model.fmu"
+        with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as zf:
+            for file in sorted(Path(tmp).rglob("*")):
+                if file.is_file() and file != archive:
+                    zf.write(file, file.relative_to(tmp).as_posix())
+        shutil.move(str(archive), str(path.with_suffix(".fmu.tmp")))
+        os.replace(path.with_suffix(".fmu.tmp"), path)
+    return path
+
+
+# --------------------------------------------------------------------------- generated C
+
+
+def _casadi_functions(ode: ExplicitODE, interface: FmuInterface) -> list[ca.Function]:
+    """The model's functions, named as model.c calls them."""
+    t, x, u, p = (ca.SX.sym(n, ode.f.size1_in(k)) for k, n in enumerate(("t", "x", "u", "p")))
+    y = ode.g(t, x, u, p)
+    z = ode.algebraics(t, x, u, p)
+    calculated = ode.dae.calculated
+    c_expr = ca.vertcat(*[q.expression for q in calculated]) if calculated else ca.SX(0, 1)
+    c = ca.Function("cg_c", [ode.dae.parameter_vector()], [c_expr])
+    return [
+        ca.Function("cg_f", [t, x, u, p], [ode.f(t, x, u, p)]),
+        ca.Function("cg_y", [t, x, u, p], [y[interface.output_rows] if interface.output_rows else ca.SX(0, 1)]),
+        ca.Function("cg_z", [t, x, u, p], [z[interface.local_rows] if interface.local_rows else ca.SX(0, 1)]),
+        ca.Function("cg_x0", [p], [ode.x0(p)]),
+        ca.Function("cg_c", [p], [c(p)]),
+    ]
+
+
+def _write_sources(ode, interface, sources: Path, fmi_version, identifier, token) -> None:
+    functions = _casadi_functions(ode, interface)
+    cg = ca.CodeGenerator("model_casadi.c", {"with_header": True, "casadi_int": "long long int",
+                                             "casadi_real": "double"})
+    for fn in functions:
+        cg.add(fn)
+    cg.generate(str(sources) + os.sep)
+    sizes = {
+        "NX": len(ode.state_names), "NU": len(ode.input_names), "NP": len(ode.parameter_names),
+        "NY": len(interface.output_rows), "NZ": len(interface.local_rows),
+        "NC": len(ode.dae.calculated), "NVARS": len(interface.variables),
+        "SZ_ARG": max(fn.sz_arg() for fn in functions), "SZ_RES": max(fn.sz_res() for fn in functions),
+        "SZ_W": max(fn.sz_w() for fn in functions), "SZ_IW": max(fn.sz_iw() for fn in functions),
+    }
+    (sources / "model_config.h").write_text(_model_config(ode, identifier, token, sizes))
+    (sources / "model.c").write_text(_model_c(ode, interface))
+    for name in GENERIC_SOURCES + (f"fmi{fmi_version}Functions.c",):
+        shutil.copy(C_DIR / name, sources / name)
+    for name in FMI_HEADERS[fmi_version]:
+        shutil.copy(C_DIR / "include" / name, sources / name)
+
+
+def _c_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _model_config(ode: ExplicitODE, identifier: str, token: str, sizes: dict) -> str:
+    lines = [f"/* Generated by rehab-cosim for {ode.name}. Do not edit. */",
+             "#ifndef MODEL_CONFIG_H", "#define MODEL_CONFIG_H",
+             f"#define MODEL_IDENTIFIER {_c_string(identifier)}",
+             f"#define MODEL_INSTANTIATION_TOKEN {_c_string(token)}",
+             "#define MODEL_DEFAULT_TOLERANCE 1e-6"]
+    lines += [f"#define MODEL_{key} {value}" for key, value in sizes.items()]
+    lines += ["#endif", ""]
+    return "\n".join(lines)
+
+
+_KIND = {"time": "VAR_TIME", "state": "VAR_STATE", "derivative": "VAR_DERIVATIVE",
+         "input": "VAR_INPUT", "output": "VAR_OUTPUT", "parameter": "VAR_PARAMETER",
+         "calculated": "VAR_CALCULATED", "local": "VAR_LOCAL", "solver": "VAR_SOLVER",
+         "substeps": "VAR_SUBSTEPS"}
+
+
+def _doubles(values) -> str:
+    return ", ".join(repr(float(v)) for v in values) or "0.0"
+
+
+def _model_c(ode: ExplicitODE, interface: FmuInterface) -> str:
+    rows = ",\n".join(
+        f"    {{{_KIND[v.kind]}, {v.index}, {int(v.variability == 'tunable')}, {_c_string(v.name)}}}"
+        for v in interface.variables)
+    return f"""/* Generated by rehab-cosim for {ode.name}. Do not edit.
+ * The variable table (index = value reference), defaults, and calls of the CasADi code. */
+#include "fmu_core.h"
+#include "model_casadi.h"
+
+const VarInfo model_variables[MODEL_NVARS] = {{
+{rows}
+}};
+
+const double model_parameter_defaults[MODEL_NP + 1] = {{{_doubles(ode.parameters())}}};
+const double model_input_starts[MODEL_NU + 1] = {{{_doubles([0.0] * len(ode.input_names))}}};
+
+int model_derivatives(double t, const double* x, const double* u, const double* p, double* xdot,
+                      double* w, long long* iw) {{
+    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p}};
+    double* res[MODEL_SZ_RES] = {{xdot}};
+    return cg_f(arg, res, iw, w, 0);
+}}
+
+int model_outputs(double t, const double* x, const double* u, const double* p, double* y,
+                  double* w, long long* iw) {{
+    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p}};
+    double* res[MODEL_SZ_RES] = {{y}};
+    return cg_y(arg, res, iw, w, 0);
+}}
+
+int model_locals(double t, const double* x, const double* u, const double* p, double* z,
+                 double* w, long long* iw) {{
+    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p}};
+    double* res[MODEL_SZ_RES] = {{z}};
+    return cg_z(arg, res, iw, w, 0);
+}}
+
+int model_start_states(const double* p, double* x0, double* w, long long* iw) {{
+    const double* arg[MODEL_SZ_ARG] = {{p}};
+    double* res[MODEL_SZ_RES] = {{x0}};
+    return cg_x0(arg, res, iw, w, 0);
+}}
+
+int model_calculated_parameters(const double* p, double* c, double* w, long long* iw) {{
+    const double* arg[MODEL_SZ_ARG] = {{p}};
+    double* res[MODEL_SZ_RES] = {{c}};
+    return cg_c(arg, res, iw, w, 0);
+}}
+"""
+
+
+def _build_description(identifier: str, names: list[str]) -> bytes:
+    files = "\n".join(f'      <SourceFile name="{n}"/>' for n in names if n.endswith(".c"))
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<fmiBuildDescription fmiVersion="3.0">
+  <BuildConfiguration modelIdentifier="{identifier}">
+    <SourceFileSet language="C99">
+{files}
+    </SourceFileSet>
+    <Library name="m"/>
+  </BuildConfiguration>
+</fmiBuildDescription>
+""".encode()
+
+
+# ------------------------------------------------------------------------- compile, hash
+
+
+def _platform_dir(fmi_version: int) -> str:
+    machine = platform.machine().lower()
+    system = platform.system().lower()
+    if system != "linux":
+        raise ExportError(f"building FMUs on {platform.system()} is not supported yet (Linux only)")
+    if fmi_version == 2:
+        return {"x86_64": "linux64", "amd64": "linux64", "i686": "linux32"}.get(machine, f"{machine}-linux")
+    return {"amd64": "x86_64"}.get(machine, machine) + "-linux"
+
+
+def _compiler() -> str:
+    cc = os.environ.get("CC", "gcc")
+    if not shutil.which(cc):
+        raise ExportError(f"C compiler {cc!r} not found: install gcc (apt-get install gcc) "
+                          "or set CC")
+    return cc
+
+
+def _compile(sources: Path, binary: Path, fmi_version: int) -> None:
+    c_files = sorted(str(p) for p in sources.glob("*.c"))
+    cmd = [_compiler(), "-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden",
+           "-Wall", "-Wno-unused-parameter", "-Wno-unused-variable", "-Wno-unused-function",
+           f"-I{sources}", *c_files, "-o", str(binary), "-lm"]
+    result = subprocess.run(cmd, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise ExportError(f"gcc failed building {binary.name} (FMI {fmi_version}):\n{result.stderr[-4000:]}")
+
+
+def _content_hash(model: str, fmi_version: int, source: Path) -> str:
+    h = hashlib.sha256()
+    h.update(f"{model}\0{fmi_version}\0{ca.__version__}\0{_tool_versions()}\0".encode())
+    files = sorted(source.rglob("*.mo")) if source.is_dir() else [source]
+    here = Path(__file__).resolve().parent
+    files += [here / m for m in EXPORTER_MODULES] + sorted(p for p in C_DIR.rglob("*") if p.is_file())
+    for file in files:
+        h.update(file.name.encode() + b"\0" + file.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def _tool_versions() -> str:
+    import pymoca
+
+    try:
+        gcc = subprocess.run([_compiler(), "--version"], capture_output=True, text=True).stdout
+    except ExportError:
+        gcc = "no compiler"
+    return f"pymoca {pymoca.__version__}; {gcc.splitlines()[0] if gcc else ''}"
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)

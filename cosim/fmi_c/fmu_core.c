@@ -1,0 +1,355 @@
+/* rehab-cosim FMU core: instance life cycle, variable access, FMU state, communication steps. */
+#include "fmu_core.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+enum { CACHE_XDOT = 1, CACHE_Y = 2, CACHE_Z = 4, CACHE_C = 8 };
+
+#define SERIAL_MAGIC 0x52434f53u /* "RCOS" */
+
+typedef struct {
+    unsigned int magic;
+    unsigned int size;
+    char token[64];
+} SerialHeader;
+
+/* ------------------------------------------------------------------ life cycle, logging */
+
+static void set_defaults(Core* core) {
+    CoreState* s = &core->s;
+    memset(s, 0, sizeof(*s));
+    memcpy(s->p, model_parameter_defaults, sizeof(s->p));
+    memcpy(s->u, model_input_starts, sizeof(s->u));
+    s->solver = SOLVER_DOPRI5;
+    s->substeps = 1;
+    s->tolerance = MODEL_DEFAULT_TOLERANCE;
+    s->mode = MODE_INSTANTIATED;
+    core->cache_valid = 0;
+    if (model_start_states(s->p, s->x, core->w, core->iw) != 0) {
+        memset(s->x, 0, sizeof(s->x));
+    }
+}
+
+Core* core_new(const char* name, CoreLogger logger, void* logger_env, int logging_on) {
+    Core* core = (Core*)calloc(1, sizeof(Core));
+    if (!core) return NULL;
+    core->name = (char*)malloc(strlen(name ? name : "") + 1);
+    if (!core->name) {
+        free(core);
+        return NULL;
+    }
+    strcpy(core->name, name ? name : "");
+    core->logger = logger;
+    core->logger_env = logger_env;
+    core->logging_on = logging_on;
+    set_defaults(core);
+    return core;
+}
+
+void core_free(Core* core) {
+    if (!core) return;
+    free(core->name);
+    free(core);
+}
+
+void core_reset(Core* core) { set_defaults(core); }
+
+void core_log(Core* core, CoreStatus status, const char* category, const char* fmt, ...) {
+    char message[512];
+    va_list args;
+    if (!core || !core->logger) return;
+    if (status == CORE_OK && !core->logging_on) return;
+    va_start(args, fmt);
+    vsnprintf(message, sizeof(message), fmt, args);
+    va_end(args);
+    for (char* c = message; *c; ++c) {
+        if (*c == '%') *c = '?'; /* FMI 2 loggers treat the message as a format string */
+    }
+    core->logger(core->logger_env, status, category, message);
+}
+
+static const char* category_of(CoreStatus status) {
+    switch (status) {
+        case CORE_OK: return "logInfo";
+        case CORE_WARNING: return "logStatusWarning";
+        case CORE_DISCARD: return "logStatusDiscard";
+        default: return "logStatusError";
+    }
+}
+
+#define FAIL(core, status, ...) \
+    (core_log((core), (status), category_of(status), __VA_ARGS__), (status))
+
+static const char* mode_name(Mode mode) {
+    switch (mode) {
+        case MODE_INSTANTIATED: return "instantiated";
+        case MODE_INITIALIZATION: return "initialization mode";
+        case MODE_STEP: return "step mode";
+        case MODE_TERMINATED: return "terminated";
+        default: return "error state (call reset or set a saved FMU state)";
+    }
+}
+
+CoreStatus core_check_mode(Core* core, int modes, const char* function) {
+    if (!core) return CORE_ERROR;
+    if (core->s.mode & modes) return CORE_OK;
+    return FAIL(core, CORE_ERROR, "%s: not allowed in %s", function, mode_name(core->s.mode));
+}
+
+/* ----------------------------------------------------------------------- initialisation */
+
+CoreStatus core_setup(Core* core, int tolerance_defined, double tolerance, double start_time) {
+    if (!isfinite(start_time)) return FAIL(core, CORE_ERROR, "start time is not finite");
+    if (tolerance_defined) {
+        if (!(tolerance > 0.0 && tolerance < 1.0))
+            return FAIL(core, CORE_ERROR, "tolerance %g is not in (0, 1)", tolerance);
+        core->s.tolerance = tolerance;
+    }
+    core->s.time = start_time;
+    core->s.last_successful_time = start_time;
+    core->cache_valid = 0;
+    return CORE_OK;
+}
+
+CoreStatus core_enter_initialization(Core* core) {
+    core->s.mode = MODE_INITIALIZATION;
+    return CORE_OK;
+}
+
+CoreStatus core_exit_initialization(Core* core) {
+    CoreState* s = &core->s;
+    double x0[MODEL_NX + 1];
+    if (model_start_states(s->p, x0, core->w, core->iw) != 0)
+        return FAIL(core, CORE_ERROR, "start values could not be evaluated");
+    for (int i = 0; i < MODEL_NX; ++i) {
+        if (!s->x_set[i]) s->x[i] = x0[i];
+        if (!isfinite(s->x[i]))
+            return FAIL(core, CORE_ERROR, "start value of state %d is not finite", i);
+    }
+    s->h = 0.0;
+    s->last_successful_time = s->time;
+    s->mode = MODE_STEP;
+    core->cache_valid = 0;
+    return CORE_OK;
+}
+
+CoreStatus core_terminate(Core* core) {
+    core->s.mode = MODE_TERMINATED;
+    return CORE_OK;
+}
+
+/* ------------------------------------------------------------------------ variable access */
+
+static const VarInfo* lookup(Core* core, unsigned int vr, const char* function) {
+    if (vr >= MODEL_NVARS) {
+        core_log(core, CORE_ERROR, "logStatusError", "%s: unknown value reference %u", function, vr);
+        return NULL;
+    }
+    return &model_variables[vr];
+}
+
+static int is_integer(VarKind kind) { return kind == VAR_SOLVER || kind == VAR_SUBSTEPS; }
+
+static CoreStatus refresh(Core* core, int what) {
+    CoreState* s = &core->s;
+    int rc = 0;
+    if (core->cache_valid & what) return CORE_OK;
+    if (what == CACHE_XDOT) rc = model_derivatives(s->time, s->x, s->u, s->p, core->xdot, core->w, core->iw);
+    if (what == CACHE_Y) rc = model_outputs(s->time, s->x, s->u, s->p, core->y, core->w, core->iw);
+    if (what == CACHE_Z) rc = model_locals(s->time, s->x, s->u, s->p, core->z, core->w, core->iw);
+    if (what == CACHE_C) rc = model_calculated_parameters(s->p, core->c, core->w, core->iw);
+    if (rc != 0)
+        return FAIL(core, CORE_ERROR, "model equations could not be evaluated at t = %.17g", s->time);
+    core->cache_valid |= what;
+    return CORE_OK;
+}
+
+CoreStatus core_get_real(Core* core, const unsigned int vr[], size_t n, double value[]) {
+    for (size_t k = 0; k < n; ++k) {
+        const VarInfo* v = lookup(core, vr[k], "get real");
+        CoreStatus status = CORE_OK;
+        if (!v) return CORE_ERROR;
+        switch (v->kind) {
+            case VAR_TIME: value[k] = core->s.time; break;
+            case VAR_STATE: value[k] = core->s.x[v->index]; break;
+            case VAR_INPUT: value[k] = core->s.u[v->index]; break;
+            case VAR_PARAMETER: value[k] = core->s.p[v->index]; break;
+            case VAR_DERIVATIVE:
+                status = refresh(core, CACHE_XDOT);
+                value[k] = core->xdot[v->index];
+                break;
+            case VAR_OUTPUT:
+                status = refresh(core, CACHE_Y);
+                value[k] = core->y[v->index];
+                break;
+            case VAR_LOCAL:
+                status = refresh(core, CACHE_Z);
+                value[k] = core->z[v->index];
+                break;
+            case VAR_CALCULATED:
+                status = refresh(core, CACHE_C);
+                value[k] = core->c[v->index];
+                break;
+            default:
+                return FAIL(core, CORE_ERROR, "get real: %s (value reference %u) is not a Real",
+                            v->name, vr[k]);
+        }
+        if (status != CORE_OK) return status;
+    }
+    return CORE_OK;
+}
+
+static CoreStatus check_settable(Core* core, const VarInfo* v, unsigned int vr) {
+    int before_step = core->s.mode & (MODE_INSTANTIATED | MODE_INITIALIZATION);
+    int allowed;
+    switch (v->kind) {
+        case VAR_INPUT: allowed = core->s.mode & (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP); break;
+        case VAR_PARAMETER: allowed = before_step || (v->tunable && core->s.mode == MODE_STEP); break;
+        case VAR_STATE: allowed = before_step; break;
+        case VAR_SOLVER:
+        case VAR_SUBSTEPS: allowed = before_step || core->s.mode == MODE_STEP; break;
+        default:
+            return FAIL(core, CORE_ERROR, "set: %s (value reference %u) is computed by the model "
+                        "and cannot be set", v->name, vr);
+    }
+    if (!allowed)
+        return FAIL(core, CORE_ERROR, "set: %s (value reference %u) cannot be set in %s",
+                    v->name, vr, mode_name(core->s.mode));
+    return CORE_OK;
+}
+
+CoreStatus core_set_real(Core* core, const unsigned int vr[], size_t n, const double value[]) {
+    /* Check everything first, so that a refused call changes nothing. */
+    for (size_t k = 0; k < n; ++k) {
+        const VarInfo* v = lookup(core, vr[k], "set real");
+        if (!v) return CORE_ERROR;
+        if (is_integer(v->kind))
+            return FAIL(core, CORE_ERROR, "set real: %s (value reference %u) is an Integer", v->name, vr[k]);
+        if (check_settable(core, v, vr[k]) != CORE_OK) return CORE_ERROR;
+        if (!isfinite(value[k]))
+            return FAIL(core, CORE_ERROR, "set real: value of %s (value reference %u) is not finite "
+                        "at t = %.17g", v->name, vr[k], core->s.time);
+    }
+    for (size_t k = 0; k < n; ++k) {
+        const VarInfo* v = &model_variables[vr[k]];
+        if (v->kind == VAR_INPUT) core->s.u[v->index] = value[k];
+        if (v->kind == VAR_PARAMETER) core->s.p[v->index] = value[k];
+        if (v->kind == VAR_STATE) {
+            core->s.x[v->index] = value[k];
+            core->s.x_set[v->index] = 1;
+        }
+    }
+    core->cache_valid = 0;
+    return CORE_OK;
+}
+
+CoreStatus core_get_integer(Core* core, const unsigned int vr[], size_t n, int value[]) {
+    for (size_t k = 0; k < n; ++k) {
+        const VarInfo* v = lookup(core, vr[k], "get integer");
+        if (!v) return CORE_ERROR;
+        if (v->kind == VAR_SOLVER) value[k] = core->s.solver;
+        else if (v->kind == VAR_SUBSTEPS) value[k] = core->s.substeps;
+        else return FAIL(core, CORE_ERROR, "get integer: %s (value reference %u) is a Real", v->name, vr[k]);
+    }
+    return CORE_OK;
+}
+
+CoreStatus core_set_integer(Core* core, const unsigned int vr[], size_t n, const int value[]) {
+    for (size_t k = 0; k < n; ++k) {
+        const VarInfo* v = lookup(core, vr[k], "set integer");
+        if (!v) return CORE_ERROR;
+        if (!is_integer(v->kind))
+            return FAIL(core, CORE_ERROR, "set integer: %s (value reference %u) is a Real", v->name, vr[k]);
+        if (check_settable(core, v, vr[k]) != CORE_OK) return CORE_ERROR;
+        if (v->kind == VAR_SOLVER && value[k] != SOLVER_DOPRI5 && value[k] != SOLVER_RK4)
+            return FAIL(core, CORE_ERROR, "set integer: solver must be 1 (Dormand-Prince 5(4)) or "
+                        "2 (RK4), not %d", value[k]);
+        if (v->kind == VAR_SUBSTEPS && value[k] < 1)
+            return FAIL(core, CORE_ERROR, "set integer: rk4_substeps must be >= 1, not %d", value[k]);
+    }
+    for (size_t k = 0; k < n; ++k) {
+        if (model_variables[vr[k]].kind == VAR_SOLVER) core->s.solver = value[k];
+        else core->s.substeps = value[k];
+    }
+    return CORE_OK;
+}
+
+CoreStatus core_no_variables(Core* core, size_t n, const char* type) {
+    if (n == 0) return CORE_OK;
+    return FAIL(core, CORE_ERROR, "the model has no %s variables", type);
+}
+
+/* ---------------------------------------------------------------------- communication step */
+
+CoreStatus core_do_step(Core* core, double t, double h) {
+    CoreState* s = &core->s;
+    double t_end = t + h;
+    CoreStatus status;
+    if (!(h > 0.0) || !isfinite(h))
+        return FAIL(core, CORE_ERROR, "do step: communication step size %g at t = %.17g must be "
+                    "positive and finite", h, t);
+    if (!isfinite(t) || fabs(t - s->time) > 1e-9 * fmax(1.0, fabs(s->time)))
+        return FAIL(core, CORE_ERROR, "do step: communication point %.17g does not match the "
+                    "FMU time %.17g", t, s->time);
+    s->time = t;
+    status = integrate(core, t_end);
+    core->cache_valid = 0;
+    if (status == CORE_OK) s->time = t_end;
+    if (status == CORE_ERROR) s->mode = MODE_ERROR;
+    if (status != CORE_ERROR) s->last_successful_time = s->time;
+    return status;
+}
+
+/* ------------------------------------------------------------------------------ FMU state */
+
+CoreStatus core_get_state(Core* core, void** state) {
+    if (!*state) *state = malloc(sizeof(CoreState));
+    if (!*state) return FAIL(core, CORE_ERROR, "get FMU state: out of memory");
+    memcpy(*state, &core->s, sizeof(CoreState));
+    return CORE_OK;
+}
+
+CoreStatus core_set_state(Core* core, const void* state) {
+    if (!state) return FAIL(core, CORE_ERROR, "set FMU state: no state given");
+    memcpy(&core->s, state, sizeof(CoreState));
+    core->cache_valid = 0;
+    return CORE_OK;
+}
+
+void core_free_state(void* state) { free(state); }
+
+size_t core_serialized_size(void) { return sizeof(SerialHeader) + sizeof(CoreState); }
+
+CoreStatus core_serialize(Core* core, const void* state, unsigned char bytes[], size_t size) {
+    SerialHeader header;
+    if (!state) return FAIL(core, CORE_ERROR, "serialize FMU state: no state given");
+    if (size < core_serialized_size())
+        return FAIL(core, CORE_ERROR, "serialize FMU state: buffer of %u bytes is too small",
+                    (unsigned)size);
+    memset(&header, 0, sizeof(header));
+    header.magic = SERIAL_MAGIC;
+    header.size = (unsigned int)sizeof(CoreState);
+    strncpy(header.token, MODEL_INSTANTIATION_TOKEN, sizeof(header.token) - 1);
+    memcpy(bytes, &header, sizeof(header));
+    memcpy(bytes + sizeof(header), state, sizeof(CoreState));
+    return CORE_OK;
+}
+
+CoreStatus core_deserialize(Core* core, const unsigned char bytes[], size_t size, void** state) {
+    SerialHeader header;
+    if (size != core_serialized_size())
+        return FAIL(core, CORE_ERROR, "deserialize FMU state: %u bytes, expected %u",
+                    (unsigned)size, (unsigned)core_serialized_size());
+    memcpy(&header, bytes, sizeof(header));
+    if (header.magic != SERIAL_MAGIC || header.size != sizeof(CoreState) ||
+        strncmp(header.token, MODEL_INSTANTIATION_TOKEN, sizeof(header.token) - 1) != 0)
+        return FAIL(core, CORE_ERROR, "deserialize FMU state: the bytes are not a state of this FMU");
+    if (!*state) *state = malloc(sizeof(CoreState));
+    if (!*state) return FAIL(core, CORE_ERROR, "deserialize FMU state: out of memory");
+    memcpy(*state, bytes + sizeof(header), sizeof(CoreState));
+    return CORE_OK;
+}

@@ -1,0 +1,119 @@
+/* rehab-cosim FMU core: what every exported model shares, independent of the FMI version.
+ *
+ * The model-specific part is generated (model_config.h: sizes and names; model.c: the
+ * variable table, default values and wrappers around the CasADi-generated functions).
+ * fmi2Functions.c and fmi3Functions.c translate the FMI calls into the calls below.
+ */
+#ifndef FMU_CORE_H
+#define FMU_CORE_H
+
+#include <stddef.h>
+#include "model_config.h"
+
+/* Numeric values equal to fmi2Status and fmi3Status. */
+typedef enum { CORE_OK = 0, CORE_WARNING = 1, CORE_DISCARD = 2, CORE_ERROR = 3, CORE_FATAL = 4 } CoreStatus;
+
+typedef enum {
+    VAR_TIME, VAR_STATE, VAR_DERIVATIVE, VAR_INPUT, VAR_OUTPUT, VAR_PARAMETER,
+    VAR_CALCULATED, VAR_LOCAL, VAR_SOLVER, VAR_SUBSTEPS
+} VarKind;
+
+typedef struct {
+    VarKind kind;
+    int index;   /* into x, u, y, p, c or z */
+    int tunable; /* parameters: may change in step mode */
+    const char* name;
+} VarInfo;
+
+/* ---- generated in model.c ---- */
+extern const VarInfo model_variables[MODEL_NVARS];
+extern const double model_parameter_defaults[MODEL_NP + 1];
+extern const double model_input_starts[MODEL_NU + 1];
+/* Each returns 0 on success; w and iw are work arrays of MODEL_SZ_W and MODEL_SZ_IW. */
+int model_derivatives(double t, const double* x, const double* u, const double* p, double* xdot,
+                      double* w, long long* iw);
+int model_outputs(double t, const double* x, const double* u, const double* p, double* y,
+                  double* w, long long* iw);
+int model_locals(double t, const double* x, const double* u, const double* p, double* z,
+                 double* w, long long* iw);
+int model_start_states(const double* p, double* x0, double* w, long long* iw);
+int model_calculated_parameters(const double* p, double* c, double* w, long long* iw);
+
+/* ---- the instance ---- */
+typedef enum {
+    MODE_INSTANTIATED = 1, MODE_INITIALIZATION = 2, MODE_STEP = 4, MODE_TERMINATED = 8,
+    MODE_ERROR = 16
+} Mode;
+
+enum { SOLVER_DOPRI5 = 1, SOLVER_RK4 = 2 };
+
+/* Everything that get/set FMU state saves: plain data, so it is copied with memcpy. */
+typedef struct {
+    double time;
+    double x[MODEL_NX + 1];
+    double u[MODEL_NU + 1];
+    double p[MODEL_NP + 1];
+    int x_set[MODEL_NX + 1]; /* state given explicitly before initialisation */
+    int solver;
+    int substeps;
+    double tolerance;
+    double h;                /* Dormand-Prince step size carried between communication steps */
+    double last_successful_time;
+    Mode mode;
+} CoreState;
+
+typedef void (*CoreLogger)(void* env, CoreStatus status, const char* category, const char* message);
+
+typedef struct {
+    CoreState s;
+    char* name;
+    int logging_on;
+    CoreLogger logger;
+    void* logger_env;
+    int cache_valid; /* bit mask of CACHE_* */
+    double xdot[MODEL_NX + 1];
+    double y[MODEL_NY + 1];
+    double z[MODEL_NZ + 1];
+    double c[MODEL_NC + 1];
+    double k[7][MODEL_NX + 1]; /* integrator stages */
+    double xs[MODEL_NX + 1];
+    double xn[MODEL_NX + 1];
+    double w[MODEL_SZ_W + 1];
+    long long iw[MODEL_SZ_IW + 1];
+} Core;
+
+Core* core_new(const char* name, CoreLogger logger, void* logger_env, int logging_on);
+void core_free(Core* core);
+void core_reset(Core* core);
+void core_log(Core* core, CoreStatus status, const char* category, const char* fmt, ...);
+
+/* Returns CORE_OK when the instance is in one of the modes (a bit mask), else logs. */
+CoreStatus core_check_mode(Core* core, int modes, const char* function);
+
+CoreStatus core_setup(Core* core, int tolerance_defined, double tolerance, double start_time);
+CoreStatus core_enter_initialization(Core* core);
+CoreStatus core_exit_initialization(Core* core);
+CoreStatus core_terminate(Core* core);
+
+CoreStatus core_get_real(Core* core, const unsigned int vr[], size_t n, double value[]);
+CoreStatus core_set_real(Core* core, const unsigned int vr[], size_t n, const double value[]);
+CoreStatus core_get_integer(Core* core, const unsigned int vr[], size_t n, int value[]);
+CoreStatus core_set_integer(Core* core, const unsigned int vr[], size_t n, const int value[]);
+/* A type the model has no variables of: only n == 0 is valid. */
+CoreStatus core_no_variables(Core* core, size_t n, const char* type);
+
+CoreStatus core_do_step(Core* core, double t, double h);
+
+CoreStatus core_get_state(Core* core, void** state);
+CoreStatus core_set_state(Core* core, const void* state);
+void core_free_state(void* state);
+size_t core_serialized_size(void);
+CoreStatus core_serialize(Core* core, const void* state, unsigned char bytes[], size_t size);
+CoreStatus core_deserialize(Core* core, const unsigned char bytes[], size_t size, void** state);
+
+/* ---- integrators (integrators.c) ---- */
+/* Advance s->x from s->time to t_end. On CORE_DISCARD the state holds the last accepted
+ * point (s->time < t_end); on CORE_ERROR the state is unchanged. */
+CoreStatus integrate(Core* core, double t_end);
+
+#endif
