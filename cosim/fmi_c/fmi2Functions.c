@@ -44,7 +44,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     Instance* inst;
     (void)fmuResourceLocation;
     (void)visible;
-    if (!functions || !functions->logger) return NULL;
+    if (!functions) return NULL;
     inst = (Instance*)calloc(1, sizeof(Instance));
     if (!inst) return NULL;
     inst->callbacks = *functions;

@@ -113,7 +113,8 @@ CoreStatus core_deserialize(Core* core, const unsigned char bytes[], size_t size
 
 /* ---- integrators (integrators.c) ---- */
 /* Advance s->x from s->time to t_end. On CORE_DISCARD the state holds the last accepted
- * point (s->time < t_end); on CORE_ERROR the state is unchanged. */
+ * point (s->time < t_end); on CORE_ERROR it is not meaningful (the instance enters its
+ * error state). */
 CoreStatus integrate(Core* core, double t_end);
 
 #endif
