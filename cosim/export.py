@@ -36,7 +36,8 @@ from .causalize import ExplicitODE, causalize
 from .model_description import FmuInterface, fmu_interface, model_description_xml
 from .modelica import library_path, load
 
-__all__ = ["ExportError", "BuildResult", "DEFAULT_MODELS", "DEFAULT_OUT", "build", "export_fmu"]
+__all__ = ["ExportError", "BuildResult", "DEFAULT_MODELS", "DEFAULT_OUT", "build", "export_fmu",
+           "default_port_map"]
 
 DEFAULT_MODELS = ("Exoskeleton5DOF", "PatientLimb5", "ExoPatient")
 DEFAULT_OUT = Path(__file__).resolve().parent.parent / "models" / "fmu"
@@ -76,11 +77,13 @@ def build(model: str, fmi_version: int = 2, out_dir: str | Path = DEFAULT_OUT,
     path = Path(out_dir) / f"fmi{fmi_version}" / f"{identifier}.fmu"
     digest = _content_hash(model, fmi_version, source)
     stamp = path.with_name(path.name + ".hash")
-    if not force and path.exists() and stamp.exists() and stamp.read_text().strip() == digest:
+    fresh = path.exists() and path.with_suffix(".toml").exists() and stamp.exists()
+    if not force and fresh and stamp.read_text().strip() == digest:
         return BuildResult(model, fmi_version, path, False, time.perf_counter() - start)
     ode = causalize(load(source, model))
     token = "{" + str(uuid.UUID(digest[:32])) + "}"
     export_fmu(ode, path, fmi_version, identifier, token)
+    _atomic_write(path.with_suffix(".toml"), default_port_map(ode).encode())
     _atomic_write(stamp, (digest + "\n").encode())
     return BuildResult(model, fmi_version, path, True, time.perf_counter() - start)
 
@@ -117,6 +120,24 @@ def export_fmu(ode: ExplicitODE, path: str | Path, fmi_version: int = 2,
         shutil.move(str(archive), str(path.with_suffix(".fmu.tmp")))
         os.replace(path.with_suffix(".fmu.tmp"), path)
     return path
+
+
+def default_port_map(ode: ExplicitODE) -> str:
+    """A port map (TOML) with one port per top-level input and output array of the model."""
+    def ports(names):
+        groups: dict[str, list[str]] = {}
+        for n in names:
+            groups.setdefault(n.split("[")[0], []).append(n)
+        lines = []
+        for base, members in groups.items():
+            expected = [f"{base}[{i + 1}]" for i in range(len(members))]
+            value = f'"{base}[1:{len(members)}]"' if members == expected else \
+                "[" + ", ".join(f'"{m}"' for m in members) + "]"
+            lines.append(f'{base} = {value}')
+        return "\n".join(lines)
+
+    return (f"# Port map of {ode.name} (written by rehab-cosim build)\n"
+            f"[inputs]\n{ports(ode.input_names)}\n\n[outputs]\n{ports(ode.output_names)}\n")
 
 
 # --------------------------------------------------------------------------- generated C

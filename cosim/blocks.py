@@ -1,0 +1,105 @@
+"""The block protocol: Python controller blocks the co-simulation master samples.
+
+A block declares named input and output ports with their sizes, a sample time (a multiple
+of the master's base step), whether its outputs depend on its inputs at the same instant
+(direct feedthrough), keeps its own state, and exposes :meth:`Block.reset` for a new trial.
+The master calls :meth:`Block.update` once per sample with the current input values and
+holds the returned outputs until the next sample. Blocks never touch FMUs, so they can be
+tested alone.
+
+Example
+-------
+>>> import numpy as np
+>>> class Gain(Block):
+...     def __init__(self, k, n):
+...         super().__init__(inputs={"e": n}, outputs={"u": n}, sample_time=0.001)
+...         self.k = k
+...     def update(self, t, inputs):
+...         return {"u": self.k * inputs["e"]}
+>>> Gain(2.0, 3).update(0.0, {"e": np.ones(3)})["u"]
+array([2., 2., 2.])
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+
+__all__ = ["Block", "PDController", "Constant", "Signal"]
+
+
+class Block:
+    """Base class of controller blocks. Subclasses implement :meth:`update` (and :meth:`reset`)."""
+
+    def __init__(self, inputs: Mapping[str, int], outputs: Mapping[str, int],
+                 sample_time: float, feedthrough: bool = True):
+        if not sample_time > 0:
+            raise ValueError(f"{type(self).__name__}: sample time must be positive, not {sample_time}")
+        for kind, ports in (("input", inputs), ("output", outputs)):
+            for name, size in ports.items():
+                if not (isinstance(size, int) and size > 0):
+                    raise ValueError(f"{type(self).__name__}: {kind} port {name!r} needs a positive "
+                                     f"integer size, not {size!r}")
+        self.inputs = dict(inputs)
+        self.outputs = dict(outputs)
+        self.sample_time = float(sample_time)
+        self.feedthrough = feedthrough
+        """True if the outputs at a sample depend on the inputs at that same sample."""
+
+    def reset(self) -> None:
+        """Prepare for a new trial (clear per-trial state; learning blocks keep what they learnt)."""
+
+    def update(self, t: float, inputs: Mapping[str, np.ndarray]) -> Mapping[str, np.ndarray]:
+        """Outputs at sample time ``t`` from the inputs at ``t`` (if feedthrough) and the state."""
+        raise NotImplementedError
+
+    def initial_outputs(self) -> dict[str, np.ndarray]:
+        """Outputs before the first sample (zeros by default)."""
+        return {name: np.zeros(size) for name, size in self.outputs.items()}
+
+
+class PDController(Block):
+    """``u = Kp (r - y) + Kd (r_dot - y_dot)``: joint-space PD with optional feed-forward ``u_ff``."""
+
+    def __init__(self, kp, kd, sample_time: float, n: int | None = None):
+        kp, kd = np.atleast_1d(np.asarray(kp, float)), np.atleast_1d(np.asarray(kd, float))
+        n = n or max(kp.size, kd.size)
+        super().__init__(inputs={"r": n, "r_dot": n, "y": n, "y_dot": n},
+                         outputs={"u": n}, sample_time=sample_time)
+        self.kp = np.broadcast_to(kp, (n,)).copy()
+        self.kd = np.broadcast_to(kd, (n,)).copy()
+
+    def update(self, t, inputs):
+        return {"u": self.kp * (inputs["r"] - inputs["y"]) + self.kd * (inputs["r_dot"] - inputs["y_dot"])}
+
+
+class Constant(Block):
+    """A constant output."""
+
+    def __init__(self, value, sample_time: float):
+        value = np.atleast_1d(np.asarray(value, float))
+        super().__init__(inputs={}, outputs={"y": value.size}, sample_time=sample_time,
+                         feedthrough=False)
+        self.value = value
+
+    def update(self, t, inputs):
+        return {"y": self.value}
+
+    def initial_outputs(self):
+        return {"y": self.value.copy()}
+
+
+class Signal(Block):
+    """A time signal ``y = f(t)`` (for references and test inputs); ``f`` returns an array."""
+
+    def __init__(self, function, size: int, sample_time: float, name: str = "y"):
+        super().__init__(inputs={}, outputs={name: size}, sample_time=sample_time, feedthrough=False)
+        self.function = function
+        self.name = name
+
+    def update(self, t, inputs):
+        return {self.name: np.asarray(self.function(t), float)}
+
+    def initial_outputs(self):
+        return {self.name: np.asarray(self.function(0.0), float)}

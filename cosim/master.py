@@ -1,0 +1,341 @@
+"""The co-simulation master: plant FMUs and Python controller blocks, trial after trial.
+
+Build a :class:`Wiring` (components and port-to-port connections; sizes are checked as you
+connect), then a :class:`Master` with a base communication step. The master checks the
+wiring once: every input connected, sample times multiples of the step, and an evaluation
+order from direct feedthrough — an algebraic loop is an error naming the loop.
+
+Each communication step from ``t`` to ``t + h``:
+
+1. outputs at ``t``, in order: plants without feedthrough and blocks without feedthrough
+   first (their outputs depend on their state only), then the feedthrough components in
+   topological order (a feedthrough plant gets its inputs before its outputs are read; a
+   block due for a sample updates, the others hold their outputs);
+2. every plant gets its inputs and steps to ``t + h`` (Gauss–Seidel coupling, inputs held
+   constant over the step).
+
+A trial resets every plant (restoring the FMU state saved after initialisation, no
+re-extraction) and every block, runs, and returns a :class:`~cosim.results.TrialResult`
+with the recorded signals.
+
+Example
+-------
+>>> wiring = Wiring()                                        # doctest: +SKIP
+>>> arm = wiring.add("arm", Plant("models/fmu/fmi2/Exoskeleton5DOF.fmu", ports))
+>>> pd = wiring.add("pd", PDController(kp=50, kd=5, sample_time=0.001, n=5))
+>>> wiring.connect("arm.q", "pd.y"); wiring.connect("pd.u", "arm.u")  # ...
+>>> master = Master(wiring, step=0.001, record=["arm.q", "pd.u"])
+>>> result = master.run_trial(20.0)
+"""
+
+from __future__ import annotations
+
+import time as clock
+from dataclasses import dataclass
+from typing import Callable, Iterable, Union
+
+import numpy as np
+
+from .blocks import Block
+from .plant import Plant, PlantError
+from .results import Results, TrialResult
+
+__all__ = ["WiringError", "CosimulationError", "Wiring", "Master"]
+
+Component = Union[Plant, Block]
+
+
+class WiringError(ValueError):
+    """The wiring is inconsistent: unknown port, size mismatch, unconnected input, loop."""
+
+
+class CosimulationError(RuntimeError):
+    """A trial stopped: names the component, the variable and the simulation time.
+
+    ``results`` holds the trials that finished before it.
+    """
+
+    def __init__(self, message: str, component: str, variable: str = "", time: float | None = None):
+        super().__init__(message)
+        self.component, self.variable, self.time = component, variable, time
+        self.results = Results()
+
+
+@dataclass(frozen=True)
+class _End:
+    component: str
+    port: str
+
+    def __str__(self) -> str:
+        return f"{self.component}.{self.port}"
+
+
+class Wiring:
+    """Components (plants and blocks) and connections from output ports to input ports."""
+
+    def __init__(self):
+        self.components: dict[str, Component] = {}
+        self.sources: dict[_End, _End] = {}  # input end -> output end
+
+    def add(self, name: str, component: Component) -> Component:
+        if not name.isidentifier():
+            raise WiringError(f"component name {name!r} must be an identifier")
+        if name in self.components:
+            raise WiringError(f"a component named {name!r} exists already")
+        if not isinstance(component, (Plant, Block)):
+            raise WiringError(f"{name!r} is a {type(component).__name__}, not a Plant or Block")
+        self.components[name] = component
+        return component
+
+    def _end(self, spec: str, kind: str) -> _End:
+        name, _, port = spec.partition(".")
+        if name not in self.components:
+            raise WiringError(f"{spec}: no component {name!r} (have: {', '.join(self.components)})")
+        ports = getattr(self.components[name], kind)
+        if port not in ports:
+            raise WiringError(f"{spec}: {name!r} has no {kind[:-1]} port {port!r} "
+                              f"({kind}: {', '.join(ports) or 'none'})")
+        return _End(name, port)
+
+    def size(self, end: _End, kind: str) -> int:
+        return getattr(self.components[end.component], kind)[end.port]
+
+    def connect(self, source: str, destination: str) -> None:
+        """Connect output port ``source`` ("comp.port") to input port ``destination``."""
+        src, dst = self._end(source, "outputs"), self._end(destination, "inputs")
+        if dst in self.sources:
+            raise WiringError(f"{dst} is connected already (from {self.sources[dst]})")
+        if self.size(src, "outputs") != self.size(dst, "inputs"):
+            raise WiringError(f"{src} has size {self.size(src, 'outputs')} but {dst} has size "
+                              f"{self.size(dst, 'inputs')}")
+        self.sources[dst] = src
+
+    def unconnected_inputs(self) -> list[str]:
+        return [f"{name}.{port}" for name, c in self.components.items() for port in c.inputs
+                if _End(name, port) not in self.sources]
+
+    def feedthrough(self, name: str) -> bool:
+        return bool(self.components[name].feedthrough)
+
+    def evaluation_order(self) -> list[str]:
+        """Components in output-evaluation order; an algebraic loop raises WiringError."""
+        first = [n for n in self.components if not self.feedthrough(n)]
+        rest = [n for n in self.components if self.feedthrough(n)]
+        needs = {n: {self.sources[e].component for e in self.sources
+                     if e.component == n and self.feedthrough(self.sources[e].component)}
+                 for n in rest}
+        order, done = [], set()
+        while len(order) < len(rest):
+            ready = [n for n in rest if n not in done and needs[n] <= done]
+            if not ready:
+                raise WiringError("algebraic loop between direct-feedthrough components: "
+                                  + " -> ".join(_cycle(needs, [n for n in rest if n not in done])))
+            order += ready
+            done |= set(ready)
+        return first + order
+
+
+def _cycle(needs: dict[str, set[str]], remaining: list[str]) -> list[str]:
+    """One cycle in the dependency graph restricted to ``remaining``, for the error message."""
+    path, node = [], remaining[0]
+    while node not in path:
+        path.append(node)
+        node = next(iter(needs[node] & set(remaining)))
+    return path[path.index(node):] + [node]
+
+
+class Master:
+    """Runs a wiring with a fixed base communication step, one trial at a time."""
+
+    def __init__(self, wiring: Wiring, step: float, record: Iterable[str] = (),
+                 start_time: float = 0.0, progress: bool | None = None):
+        if not step > 0:
+            raise WiringError(f"the base step must be positive, not {step}")
+        self.wiring, self.step, self.start_time = wiring, float(step), float(start_time)
+        self.progress = progress
+        missing = wiring.unconnected_inputs()
+        if missing:
+            raise WiringError(f"unconnected input port(s): {', '.join(missing)}")
+        self.order = wiring.evaluation_order()
+        self.plants = {n: c for n, c in wiring.components.items() if isinstance(c, Plant)}
+        self.blocks = {n: c for n, c in wiring.components.items() if isinstance(c, Block)}
+        self._ratio = {}
+        for name, block in self.blocks.items():
+            ratio = block.sample_time / self.step
+            if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+                raise WiringError(f"block {name!r}: sample time {block.sample_time} is not a "
+                                  f"multiple of the base step {self.step}")
+            self._ratio[name] = int(round(ratio))
+        self.record = [self._recorded(spec) for spec in record]
+        self.results = Results(metadata={"step": self.step, "order": self.order})
+        self._opened = False
+
+    def _recorded(self, spec: str) -> tuple[str, _End]:
+        name, _, port = spec.partition(".")
+        component = self.wiring.components.get(name)
+        if component is not None and port in component.outputs:
+            return spec, _End(name, port)
+        if component is not None and port in component.inputs:
+            return spec, self.wiring.sources[_End(name, port)]
+        raise WiringError(f"cannot record {spec!r}: not an output or input port of a component")
+
+    # -------------------------------------------------------------------------- trials
+    def open(self) -> None:
+        for plant in self.plants.values():
+            plant.open()
+        self._buffers = {}
+        for name, c in self.wiring.components.items():
+            for port, size in c.outputs.items():
+                self._buffers[_End(name, port)] = (c.output_ports[port] if isinstance(c, Plant)
+                                                   else np.zeros(size))
+        self._opened = True
+
+    def close(self) -> None:
+        for plant in self.plants.values():
+            plant.close()
+        self._opened = False
+
+    def run_trial(self, duration: float, progress: Callable[[float], None] | None = None) -> TrialResult:
+        """Reset every plant and block, run for ``duration``, return the recorded result.
+
+        ``progress(t)`` is called about 50 times per trial with the simulated time."""
+        n = int(round(duration / self.step))
+        if n < 1 or abs(n * self.step - duration) > 1e-9 * max(1.0, duration):
+            raise WiringError(f"duration {duration} is not a positive multiple of the step {self.step}")
+        if not self._opened:
+            self.open()
+        wall = clock.perf_counter()
+        for name, plant in self.plants.items():
+            plant.reset()
+        for name, block in self.blocks.items():
+            block.reset()
+            for port, value in block.initial_outputs().items():
+                self._buffers[_End(name, port)][:] = value
+        records = {spec: np.empty((n + 1, len(self._buffers[end]))) for spec, end in self.record}
+        times = self.start_time + self.step * np.arange(n + 1)
+        evaluate, step_plants = self._compile_step()
+        pairs = [(records[spec], self._buffers[end]) for spec, end in self.record]
+        every = max(1, n // 50)
+        for k in range(n + 1):
+            t = times[k]
+            evaluate(t, k)
+            for rec, buf in pairs:
+                rec[k] = buf
+            if k < n:
+                step_plants(t)
+                if progress is not None and k % every == 0:
+                    progress(t - self.start_time)
+        meta = {"trial": len(self.results), "duration": float(duration), "step": self.step,
+                "steps": n, "wall_time_s": clock.perf_counter() - wall}
+        result = TrialResult(times, records, meta)
+        self.results.trials.append(result)
+        return result
+
+    def run(self, trials: int, duration: float,
+            after_trial: Callable[[int, TrialResult], None] | None = None) -> Results:
+        """Run ``trials`` trials; Ctrl-C stops after keeping the finished ones (``interrupted``)."""
+        from tqdm import tqdm
+
+        bar = tqdm(total=trials, unit="trial", disable=self._progress_disabled(trials, duration),
+                   desc="trials")
+        try:
+            def tick(t):
+                bar.set_postfix_str(f"t = {t:.2f} / {duration:g} s", refresh=False)
+
+            for k in range(trials):
+                try:
+                    result = self.run_trial(duration, None if bar.disable else tick)
+                except CosimulationError as exc:
+                    exc.results = self.results
+                    raise
+                if after_trial is not None:
+                    after_trial(k, result)
+                bar.update(1)
+        except KeyboardInterrupt:
+            self.results.metadata["interrupted"] = True
+        finally:
+            bar.close()
+        return self.results
+
+    def _progress_disabled(self, trials: int, duration: float) -> bool:
+        if self.progress is not None:
+            return not self.progress
+        return None if trials * duration / self.step > 1e5 else True
+
+    # ----------------------------------------------------------------- the hot loop
+    def _compile_step(self):
+        """Closures for one step, with every lookup done once."""
+        w = self.wiring
+        actions = []
+        for name in self.order:
+            component = w.components[name]
+            inputs = {port: self._buffers[w.sources[_End(name, port)]] for port in component.inputs}
+            if isinstance(component, Plant):
+                actions.append(self._plant_outputs(name, component, inputs))
+            else:
+                actions.append(self._block_update(name, component, inputs))
+        feeds = []
+        for name, plant in self.plants.items():
+            pairs = [(plant.input_ports[port], self._buffers[w.sources[_End(name, port)]])
+                     for port in plant.inputs]
+            feeds.append((name, plant, pairs))
+        h = self.step
+
+        def evaluate(t, k):
+            for action in actions:
+                action(t, k)
+
+        def step_plants(t):
+            for name, plant, pairs in feeds:
+                for dst, src in pairs:
+                    dst[:] = src
+                try:
+                    plant.write_inputs(t)
+                    plant.do_step(t, h)
+                except PlantError as exc:
+                    raise CosimulationError(str(exc), name, exc.variable, t) from None
+
+        return evaluate, step_plants
+
+    def _plant_outputs(self, name, plant: Plant, inputs):
+        pairs = [(plant.input_ports[p], src) for p, src in inputs.items()]
+
+        def action(t, k):
+            try:
+                if plant.feedthrough:
+                    for dst, src in pairs:
+                        dst[:] = src
+                    plant.write_inputs(t)
+                plant.read_outputs(t)
+            except PlantError as exc:
+                raise CosimulationError(str(exc), name, exc.variable, t) from None
+
+        return action
+
+    def _block_update(self, name, block: Block, inputs):
+        ratio = self._ratio[name]
+        outputs = {port: self._buffers[_End(name, port)] for port in block.outputs}
+
+        def action(t, k):
+            if k % ratio:
+                return
+            try:
+                values = block.update(t, inputs)
+            except Exception as exc:
+                raise CosimulationError(f"block {name!r} raised {type(exc).__name__} at t = {t:.9g}: "
+                                        f"{exc}", name, "", t) from exc
+            for port, buf in outputs.items():
+                try:
+                    buf[:] = values[port]
+                except KeyError:
+                    raise CosimulationError(f"block {name!r} returned no value for output {port!r} "
+                                            f"at t = {t:.9g}", name, port, t) from None
+                except ValueError as exc:
+                    raise CosimulationError(f"block {name!r}: output {port!r} at t = {t:.9g}: {exc}",
+                                            name, port, t) from None
+                if not np.isfinite(buf).all():
+                    i = int(np.flatnonzero(~np.isfinite(buf))[0])
+                    raise CosimulationError(f"block {name!r}: output {port}[{i + 1}] is {buf[i]} "
+                                            f"at t = {t:.9g}", name, f"{port}[{i + 1}]", t)
+
+        return action

@@ -1,0 +1,321 @@
+"""Plant adapter: an FMU plus a port map, so the master never hard-codes FMU variable names.
+
+A :class:`PortMap` names which FMU variables form each port (``u`` = ``u[1]..u[5]``) and
+optional parameter and start-value overrides. It is written in Python or as a TOML file
+next to the FMU (``MyArm.fmu`` + ``MyArm.toml``)::
+
+    [inputs]
+    u = "u[1:5]"                 # shorthand for u[1], ..., u[5]
+    [outputs]
+    q = "q[1:5]"
+    qd = ["qd[1]", "qd[2]", "qd[3]", "qd[4]", "qd[5]"]
+    [parameters]
+    "b_joint[1]" = 0.5
+    [start]
+    "q[1]" = 0.3
+
+FMI 2.0 and 3.0 Co-Simulation FMUs work; the archive is extracted once per plant, and a
+trial reset restores the FMU state saved after initialisation (or calls reset and
+initialises again when the FMU cannot save its state).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import difflib
+import re
+import shutil
+import tomllib
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+
+__all__ = ["PlantError", "PortMap", "Plant", "expand_names"]
+
+_RANGE = re.compile(r"^(?P<base>.+)\[(?P<lo>\d+):(?P<hi>\d+)\]$")
+_STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+
+
+class PlantError(RuntimeError):
+    """A plant FMU could not be set up or failed during a step; names plant, variable and time."""
+
+    def __init__(self, message: str, plant: str = "", variable: str = "", time: float | None = None):
+        super().__init__(message)
+        self.plant, self.variable, self.time = plant, variable, time
+
+
+def expand_names(spec: str | list[str]) -> list[str]:
+    """``"q[1:5]"`` -> ``["q[1]", ..., "q[5]"]``; a list is returned as it is."""
+    if isinstance(spec, (list, tuple)):
+        return [str(s) for s in spec]
+    match = _RANGE.match(spec)
+    if not match:
+        return [spec]
+    lo, hi = int(match["lo"]), int(match["hi"])
+    return [f"{match['base']}[{i}]" for i in range(lo, hi + 1)]
+
+
+@dataclass
+class PortMap:
+    """Which FMU variables form each input and output port, plus value overrides."""
+
+    inputs: dict[str, list[str]] = field(default_factory=dict)
+    outputs: dict[str, list[str]] = field(default_factory=dict)
+    parameters: dict[str, float] = field(default_factory=dict)
+    start: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.inputs = {k: expand_names(v) for k, v in self.inputs.items()}
+        self.outputs = {k: expand_names(v) for k, v in self.outputs.items()}
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "PortMap":
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise PlantError(f"{path}: cannot read the port map: {exc}") from None
+        unknown = set(data) - {"inputs", "outputs", "parameters", "start"}
+        if unknown:
+            raise PlantError(f"{path}: unknown port map section(s) {sorted(unknown)}; expected "
+                             "inputs, outputs, parameters, start")
+        return cls(**{k: dict(v) for k, v in data.items()})
+
+
+class Plant:
+    """An FMU driven through its port map. Create, then :meth:`open` (the master does both)."""
+
+    def __init__(self, fmu: str | Path, ports: PortMap | str | Path | None = None,
+                 name: str | None = None, tolerance: float | None = None):
+        self.path = Path(fmu)
+        if not self.path.exists():
+            raise PlantError(f"FMU {self.path} not found")
+        self.name = name or self.path.stem
+        self.tolerance = tolerance
+        if ports is None:
+            toml = self.path.with_suffix(".toml")
+            if not toml.exists():
+                raise PlantError(f"plant {self.name!r}: no port map given and no {toml.name} "
+                                 "next to the FMU")
+            ports = toml
+        self.ports = ports if isinstance(ports, PortMap) else PortMap.from_toml(ports)
+        try:
+            self.md = read_model_description(str(self.path))
+        except Exception as exc:
+            raise PlantError(f"plant {self.name!r}: {self.path} is not a readable FMU: {exc}") from None
+        if self.md.coSimulation is None:
+            raise PlantError(f"plant {self.name!r}: {self.path.name} has no Co-Simulation "
+                             "interface (Model Exchange FMUs are not supported yet)")
+        self.version = int(self.md.fmiVersion[0])
+        self._vars = {v.name: v for v in self.md.modelVariables}
+        self.inputs = {p: len(n) for p, n in self.ports.inputs.items()}
+        self.outputs = {p: len(n) for p, n in self.ports.outputs.items()}
+        self._in_vr = self._value_refs([n for ns in self.ports.inputs.values() for n in ns], "input")
+        self._out_names = [n for ns in self.ports.outputs.values() for n in ns]
+        self._out_vr = self._value_refs(self._out_names, "output")
+        for name in [*self.ports.parameters, *self.ports.start]:
+            self._variable(name)
+        self.feedthrough = self._has_feedthrough()
+        self.log: deque[str] = deque(maxlen=50)
+        self._fmu = None
+        self._unzip_dir = None
+        self._initial_state = None
+
+    # --------------------------------------------------------------- port resolution
+    def _variable(self, name: str):
+        if name not in self._vars:
+            close = difflib.get_close_matches(name, list(self._vars), n=5, cutoff=0.6)
+            hint = f"; close matches: {', '.join(close)}" if close else ""
+            raise PlantError(f"plant {self.name!r}: {self.path.name} has no variable {name!r}{hint}",
+                             self.name, name)
+        return self._vars[name]
+
+    def _value_refs(self, names: list[str], kind: str) -> list[int]:
+        refs = []
+        for name in names:
+            v = self._variable(name)
+            if v.type not in ("Real", "Float64"):
+                raise PlantError(f"plant {self.name!r}: {kind} {name!r} is {v.type}; ports carry "
+                                 "Real (Float64) variables", self.name, name)
+            if kind == "input" and v.causality not in ("input", "parameter"):
+                raise PlantError(f"plant {self.name!r}: {name!r} has causality {v.causality!r} "
+                                 "and cannot be an input", self.name, name)
+            refs.append(v.valueReference)
+        return refs
+
+    def _has_feedthrough(self) -> bool:
+        """Do the mapped outputs depend on the inputs at the same instant (ModelStructure)?"""
+        inputs = {v for v in self.md.modelVariables if v.causality == "input"}
+        mapped = {self._vars[n] for n in self._out_names}
+        for unknown in self.md.outputs:
+            if unknown.variable not in mapped:
+                continue
+            if unknown.dependencies is None:
+                return bool(inputs)  # "depends on all knowns"
+            if any(d in inputs for d in unknown.dependencies):
+                return True
+        # Mapped variables that are not FMU outputs (locals): assume the worst.
+        return any(self._vars[n].causality != "output" for n in self._out_names) and bool(inputs)
+
+    # --------------------------------------------------------------------- life cycle
+    def open(self) -> None:
+        """Extract, instantiate and initialise the FMU; save its initial state for resets."""
+        from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+        from fmpy.fmi3 import FMU3Slave
+
+        if self._fmu is not None:
+            return
+        self._unzip_dir = extract(str(self.path))
+        cls = FMU2Slave if self.version == 2 else FMU3Slave
+        self._fmu = cls(guid=self.md.guid, unzipDirectory=self._unzip_dir,
+                        modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+
+        def remember(message: bytes) -> None:
+            self.log.append(message.decode(errors="replace"))
+
+        if self.version == 2:
+            callbacks = fmi2CallbackFunctions()
+            callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: remember(msg))
+            callbacks.allocateMemory = defaultCallbacks.allocateMemory
+            callbacks.freeMemory = defaultCallbacks.freeMemory
+            self._callbacks = callbacks
+            self._call("instantiate", lambda: self._fmu.instantiate(callbacks=callbacks), 0.0)
+        else:
+            self._call("instantiate", lambda: self._fmu.instantiate(
+                logMessage=lambda env, status, cat, msg: remember(msg)), 0.0)
+        self._prepare_calls()
+        self._initialize()
+        can_save = (self.md.coSimulation.canGetAndSetFMUstate if self.version == 2
+                    else self.md.coSimulation.canGetAndSetFMUState)
+        if can_save:
+            self._initial_state = self._call("get FMU state", self._get_state, 0.0)
+
+    def _initialize(self) -> None:
+        fmu = self._fmu
+        if self.version == 2:
+            self._call("setup experiment", lambda: fmu.setupExperiment(tolerance=self.tolerance), 0.0)
+            self._call("enter initialization", fmu.enterInitializationMode, 0.0)
+        else:
+            self._call("enter initialization",
+                       lambda: fmu.enterInitializationMode(tolerance=self.tolerance), 0.0)
+        values = {**self.ports.start, **self.ports.parameters}
+        if values:
+            self._set_values(values)
+        self._call("exit initialization", fmu.exitInitializationMode, 0.0)
+
+    def _set_values(self, values: dict[str, float]) -> None:
+        for name, value in values.items():
+            v = self._vars[name]
+            if v.type in ("Real", "Float64"):
+                setter = self._fmu.setReal if self.version == 2 else self._fmu.setFloat64
+                value = float(value)
+            elif v.type == "Boolean":
+                setter, value = self._fmu.setBoolean, bool(value)
+            else:
+                setter = self._fmu.setInteger if self.version == 2 else self._fmu.setInt32
+                value = int(value)
+            self._call(f"set {name}", lambda: setter([v.valueReference], [value]), 0.0, name)
+
+    def _get_state(self):
+        return self._fmu.getFMUstate() if self.version == 2 else self._fmu.getFMUState()
+
+    def _prepare_calls(self) -> None:
+        """ctypes buffers and the raw FMI functions for the per-step hot path."""
+        fmu = self._fmu
+        n_in, n_out = len(self._in_vr), len(self._out_vr)
+        self._in_vr_c = (ctypes.c_uint32 * max(n_in, 1))(*self._in_vr)
+        self._out_vr_c = (ctypes.c_uint32 * max(n_out, 1))(*self._out_vr)
+        self._in_c = (ctypes.c_double * max(n_in, 1))()
+        self._out_c = (ctypes.c_double * max(n_out, 1))()
+        self.input_values = np.ctypeslib.as_array(self._in_c)[:n_in]
+        self.output_values = np.ctypeslib.as_array(self._out_c)[:n_out]
+        if self.version == 2:
+            self._raw_get = lambda: fmu.fmi2GetReal(fmu.component, self._out_vr_c, n_out, self._out_c)
+            self._raw_set = lambda: fmu.fmi2SetReal(fmu.component, self._in_vr_c, n_in, self._in_c)
+            self._raw_step = lambda t, h: fmu.fmi2DoStep(fmu.component, t, h, 1)
+        else:
+            from fmpy.fmi3 import fmi3Boolean, fmi3Float64
+
+            flags = [fmi3Boolean() for _ in range(3)]
+            last = fmi3Float64()
+            refs = [ctypes.byref(f) for f in flags] + [ctypes.byref(last)]
+            self._raw_get = lambda: fmu.fmi3GetFloat64(fmu.component, self._out_vr_c, n_out, self._out_c, n_out)
+            self._raw_set = lambda: fmu.fmi3SetFloat64(fmu.component, self._in_vr_c, n_in, self._in_c, n_in)
+            self._raw_step = lambda t, h: fmu.fmi3DoStep(fmu.component, t, h, fmi3Boolean(True), *refs)
+        # Slices of the flat buffers, one per port (views, no copies).
+        self.input_ports, self.output_ports = {}, {}
+        k = 0
+        for port, size in self.inputs.items():
+            self.input_ports[port] = self.input_values[k:k + size]
+            k += size
+        k = 0
+        for port, size in self.outputs.items():
+            self.output_ports[port] = self.output_values[k:k + size]
+            k += size
+
+    def reset(self) -> None:
+        """Back to the state right after initialisation, for a new trial."""
+        if self._fmu is None:
+            self.open()
+            return
+        if self._initial_state is not None:
+            restore = self._fmu.setFMUstate if self.version == 2 else self._fmu.setFMUState
+            self._call("set FMU state", lambda: restore(self._initial_state), 0.0)
+        else:
+            self._call("reset", self._fmu.reset, 0.0)
+            self._initialize()
+
+    def close(self) -> None:
+        if self._fmu is not None:
+            try:
+                if self._initial_state is not None:
+                    free = self._fmu.freeFMUstate if self.version == 2 else self._fmu.freeFMUState
+                    free(self._initial_state)
+                self._fmu.freeInstance()
+            except Exception:
+                pass
+            self._fmu = None
+            self._initial_state = None
+        if self._unzip_dir:
+            shutil.rmtree(self._unzip_dir, ignore_errors=True)
+            self._unzip_dir = None
+
+    def __del__(self):
+        self.close()
+
+    # ----------------------------------------------------------------------- stepping
+    def read_outputs(self, t: float) -> None:
+        """Fill :attr:`output_values` (and the port views) with the outputs at ``t``."""
+        if self._out_vr:
+            self._call("get outputs", self._raw_get, t)
+            if not np.isfinite(self.output_values).all():
+                bad = self._out_names[int(np.flatnonzero(~np.isfinite(self.output_values))[0])]
+                value = self.output_values[self._out_names.index(bad)]
+                raise PlantError(f"plant {self.name!r}: output {bad} is {value} at t = {t:.9g}",
+                                 self.name, bad, t)
+
+    def write_inputs(self, t: float) -> None:
+        """Send :attr:`input_values` (filled through the port views) to the FMU."""
+        if self._in_vr:
+            self._call("set inputs", self._raw_set, t)
+
+    def do_step(self, t: float, h: float) -> None:
+        self._call("do step", lambda: self._raw_step(t, h), t)
+
+    def _call(self, what: str, fn, t: float, variable: str = ""):
+        try:
+            return fn()
+        except FMICallException as exc:
+            status = _STATUS[exc.status] if 0 <= exc.status < len(_STATUS) else str(exc.status)
+            message = self.log[-1] if self.log else "no message logged"
+            raise PlantError(f"plant {self.name!r}: {what} ({exc.function}) returned {status} at "
+                             f"t = {t:.9g}: {message}", self.name, variable, t) from None
+        except PlantError:
+            raise
+        except Exception as exc:
+            raise PlantError(f"plant {self.name!r}: {what} failed at t = {t:.9g}: {exc}",
+                             self.name, variable, t) from None
