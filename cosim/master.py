@@ -129,7 +129,9 @@ class Wiring:
             ready = [n for n in rest if n not in done and needs[n] <= done]
             if not ready:
                 raise WiringError("algebraic loop between direct-feedthrough components: "
-                                  + " -> ".join(_cycle(needs, [n for n in rest if n not in done])))
+                                  + " -> ".join(_cycle(needs, [n for n in rest if n not in done]))
+                                  + " (a plant whose outputs do not depend on its inputs at the "
+                                  "same instant can say so with feedthrough = false in its port map)")
             order += ready
             done |= set(ready)
         return first + order

@@ -14,6 +14,9 @@ next to the FMU (``MyArm.fmu`` + ``MyArm.toml``)::
     [start]
     "q[1]" = 0.3
 
+and, optionally at the top, ``feedthrough = false`` to declare that the mapped outputs do
+not depend on the inputs at the same instant when the FMU's ModelStructure does not say.
+
 FMI 2.0 and 3.0 Co-Simulation FMUs work; the archive is extracted once per plant, and a
 trial reset restores the FMU state saved after initialisation (or calls reset and
 initialises again when the FMU cannot save its state).
@@ -67,6 +70,8 @@ class PortMap:
     outputs: dict[str, list[str]] = field(default_factory=dict)
     parameters: dict[str, float] = field(default_factory=dict)
     start: dict[str, float] = field(default_factory=dict)
+    feedthrough: bool | None = None
+    """Do outputs depend on inputs at the same instant? None: read the FMU's ModelStructure."""
 
     def __post_init__(self):
         self.inputs = {k: expand_names(v) for k, v in self.inputs.items()}
@@ -79,11 +84,14 @@ class PortMap:
             data = tomllib.loads(path.read_text())
         except (OSError, tomllib.TOMLDecodeError) as exc:
             raise PlantError(f"{path}: cannot read the port map: {exc}") from None
-        unknown = set(data) - {"inputs", "outputs", "parameters", "start"}
+        unknown = set(data) - {"inputs", "outputs", "parameters", "start", "feedthrough"}
         if unknown:
             raise PlantError(f"{path}: unknown port map section(s) {sorted(unknown)}; expected "
-                             "inputs, outputs, parameters, start")
-        return cls(**{k: dict(v) for k, v in data.items()})
+                             "inputs, outputs, parameters, start, feedthrough")
+        feedthrough = data.pop("feedthrough", None)
+        if feedthrough is not None and not isinstance(feedthrough, bool):
+            raise PlantError(f"{path}: feedthrough must be true or false")
+        return cls(**{k: dict(v) for k, v in data.items()}, feedthrough=feedthrough)
 
 
 class Plant:
@@ -119,7 +127,8 @@ class Plant:
         self._out_vr = self._value_refs(self._out_names, "output")
         for name in [*self.ports.parameters, *self.ports.start]:
             self._variable(name)
-        self.feedthrough = self._has_feedthrough()
+        self.feedthrough = (self.ports.feedthrough if self.ports.feedthrough is not None
+                            else self._has_feedthrough())
         self.log: deque[str] = deque(maxlen=50)
         self._fmu = None
         self._unzip_dir = None
@@ -189,9 +198,7 @@ class Plant:
                 logMessage=lambda env, status, cat, msg: remember(msg)), 0.0)
         self._prepare_calls()
         self._initialize()
-        can_save = (self.md.coSimulation.canGetAndSetFMUstate if self.version == 2
-                    else self.md.coSimulation.canGetAndSetFMUState)
-        if can_save:
+        if self.md.coSimulation.canGetAndSetFMUstate:  # fmpy's name for both FMI versions
             self._initial_state = self._call("get FMU state", self._get_state, 0.0)
 
     def _initialize(self) -> None:
@@ -270,7 +277,7 @@ class Plant:
             self._initialize()
 
     def close(self) -> None:
-        if self._fmu is not None:
+        if getattr(self, "_fmu", None) is not None:
             try:
                 if self._initial_state is not None:
                     free = self._fmu.freeFMUstate if self.version == 2 else self._fmu.freeFMUState
@@ -280,7 +287,7 @@ class Plant:
                 pass
             self._fmu = None
             self._initial_state = None
-        if self._unzip_dir:
+        if getattr(self, "_unzip_dir", None):
             shutil.rmtree(self._unzip_dir, ignore_errors=True)
             self._unzip_dir = None
 

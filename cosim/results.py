@@ -68,7 +68,7 @@ class Results:
                 with zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as zf:
                     for name, values in arrays.items():
                         buffer = io.BytesIO()
-                        np.lib.format.write_array(buffer, np.ascontiguousarray(values))
+                        np.lib.format.write_array(buffer, np.ascontiguousarray(values), allow_pickle=False)
                         zf.writestr(name + ".npy", buffer.getvalue())
                     zf.writestr("metadata.json", json.dumps(meta, indent=1, default=_json_default))
             os.replace(tmp, path)
@@ -83,7 +83,8 @@ class Results:
             meta = json.loads(zf.read("metadata.json"))
             trials = []
             for k, (trial_meta, names) in enumerate(zip(meta["trials"], meta["signals"])):
-                read = lambda n: np.lib.format.read_array(io.BytesIO(zf.read(f"trial{k}/{n}.npy")))
+                read = lambda n: np.lib.format.read_array(io.BytesIO(zf.read(f"trial{k}/{n}.npy")),
+                                                        allow_pickle=False)
                 trials.append(TrialResult(read("time"), {n: read(n) for n in names}, trial_meta))
         return cls(trials, meta["run"])
 

@@ -1,0 +1,327 @@
+"""cosim.master with cosim.plant and cosim.blocks: coupling, wiring checks, trials, faults."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.blocks import Block, Constant, PDController, Signal
+from cosim.master import CosimulationError, Master, Wiring, WiringError
+from cosim.plant import Plant, PlantError, PortMap
+from cosim.results import Results
+
+N = 5
+KP, KD = [50, 50, 20, 2, 2], [5, 5, 2, 0.2, 0.2]
+PATIENT = {"k_passive[1]": 3.0, "k_passive[3]": 2.0, "c_passive[2]": 0.2}
+
+
+def reference(t):
+    """SPEC study A's desired trajectory."""
+    j = np.arange(1, N + 1)
+    return 1 / (2 * j) + 0.25 * sum(j / (j * k + 1) * np.sin(k * t + np.pi * j / (2 * k)) for k in (1, 2, 3))
+
+
+def reference_rate(t):
+    j = np.arange(1, N + 1)
+    return 0.25 * sum(j / (j * k + 1) * k * np.cos(k * t + np.pi * j / (2 * k)) for k in (1, 2, 3))
+
+
+def tracking_wiring(plant: Plant, h: float, name: str = "plant") -> Wiring:
+    """The study wiring: reference -> PD -> plant, angles and rates fed back."""
+    w = Wiring()
+    w.add(name, plant)
+    w.add("pd", PDController(KP, KD, sample_time=h))
+    w.add("ref", Signal(reference, N, h))
+    w.add("ref_rate", Signal(reference_rate, N, h))
+    for src, dst in (("ref.y", "pd.r"), ("ref_rate.y", "pd.r_dot"), (f"{name}.q", "pd.y"),
+                     (f"{name}.qd", "pd.y_dot"), ("pd.u", f"{name}.u")):
+        w.connect(src, dst)
+    return w
+
+
+def fmu(fmus, model, version=2):
+    return fmus[(model, version)].path
+
+
+# --------------------------------------------------------------- split vs monolithic
+
+def split_trial(fmus, h, duration, version):
+    arm = Plant(fmu(fmus, "Exoskeleton5DOF", version), tolerance=1e-10)
+    ports = PortMap.from_toml(fmu(fmus, "PatientLimb5", version).with_suffix(".toml"))
+    ports.parameters.update(PATIENT)
+    patient = Plant(fmu(fmus, "PatientLimb5", version), ports)
+    w = tracking_wiring(arm, h, "arm")
+    w.add("patient", patient)
+    for src, dst in (("arm.q", "patient.q"), ("arm.qd", "patient.qd"), ("patient.tau", "arm.tau_ext")):
+        w.connect(src, dst)
+    master = Master(w, h, record=["arm.q"])
+    assert master.order.index("arm") < master.order.index("patient")  # arm: no feedthrough
+    result = master.run_trial(duration)
+    master.close()
+    return result["arm.q"]
+
+
+def monolithic_trial(fmus, h, duration, version):
+    path = fmu(fmus, "ExoPatient", version)
+    ports = PortMap.from_toml(path.with_suffix(".toml"))
+    ports.parameters.update({f"patient.{k}": v for k, v in PATIENT.items()})
+    master = Master(tracking_wiring(Plant(path, ports, tolerance=1e-10), h), h, record=["plant.q"])
+    result = master.run_trial(duration)
+    master.close()
+    return result["plant.q"]
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_split_matches_monolithic_at_first_order(fmus, version):
+    duration = 12.0  # past the spasm onset at T0 = 10 s
+    errors = []
+    for h in (1e-3, 5e-4, 2.5e-4):
+        q_split = split_trial(fmus, h, duration, version)
+        q_mono = monolithic_trial(fmus, h, duration, version)
+        errors.append(np.max(np.abs(q_split - q_mono)))
+    assert errors[0] < 1e-4
+    ratios = [errors[0] / errors[1], errors[1] / errors[2]]
+    assert all(1.8 < r < 2.2 for r in ratios), (errors, ratios)
+
+
+# ----------------------------------------------------------------- a foreign plant
+
+@pytest.fixture(scope="module")
+def python_plant(tmp_path_factory):
+    """A plant FMU written in Python and exported by pythonfmu, with its own port map."""
+    out = tmp_path_factory.mktemp("pythonfmu")
+    script = Path(__file__).parent / "plants" / "DecoupledArm.py"
+    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(out)],
+                   check=True, capture_output=True)
+    path = out / "DecoupledArm.fmu"
+    path.with_suffix(".toml").write_text(
+        'feedthrough = false\n[inputs]\nu = ["torque_1", "torque_2", "torque_3", "torque_4", "torque_5"]\n'
+        '[outputs]\nq = ["angle_1", "angle_2", "angle_3", "angle_4", "angle_5"]\n'
+        'qd = ["rate_1", "rate_2", "rate_3", "rate_4", "rate_5"]\n')
+    return path
+
+
+def test_foreign_plant_runs_under_the_same_wiring(python_plant):
+    h, duration = 1e-3, 5.0
+    master = Master(tracking_wiring(Plant(python_plant), h), h, record=["plant.q", "pd.u"])
+    first = master.run_trial(duration)
+    second = master.run_trial(duration)  # the reset path of an FMU made by another tool
+    master.close()
+    # The same closed loop, computed independently: PD at each step, exact damped inertia.
+    J, c = 0.05, 0.5
+    q, w = np.zeros(N), np.zeros(N)
+    decay = np.exp(-c * h / J)
+    for k in range(int(duration / h)):
+        t = k * h
+        u = np.array(KP) * (reference(t) - q) + np.array(KD) * (reference_rate(t) - w)
+        np.testing.assert_allclose(first["pd.u"][k], u, rtol=1e-9, atol=1e-9)
+        w_inf = u / c
+        q = q + w_inf * h + (w - w_inf) * J / c * (1 - decay)
+        w = w_inf + (w - w_inf) * decay
+    np.testing.assert_allclose(first["plant.q"][-1], q, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(first["plant.q"], second["plant.q"])
+
+
+def test_port_map_errors_list_close_matches(python_plant, tmp_path):
+    with pytest.raises(PlantError, match=r"has no variable 'angle_6'; close matches: angle_5, .*angle_1"):
+        Plant(python_plant, PortMap(inputs={"u": ["torque_1"]}, outputs={"q": ["angle_6"]}))
+    with pytest.raises(PlantError, match=r"no port map given and no Other.toml"):
+        copy = tmp_path / "Other.fmu"
+        copy.write_bytes(python_plant.read_bytes())
+        Plant(copy)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[inputs]\nu = 'torque_1'\n[outptus]\n")
+    with pytest.raises(PlantError, match=r"unknown port map section\(s\) \['outptus'\]"):
+        PortMap.from_toml(bad)
+
+
+# -------------------------------------------------------------------- wiring checks
+
+def test_wiring_checks(fmus):
+    h = 1e-3
+    w = Wiring()
+    w.add("arm", Plant(fmu(fmus, "Exoskeleton5DOF")))
+    w.add("pd", PDController(KP, KD, h))
+    with pytest.raises(WiringError, match=r"arm.x: 'arm' has no output port 'x' \(outputs: q, qd\)"):
+        w.connect("arm.x", "pd.y")
+    w.add("three", Constant([0, 0, 0], h))
+    with pytest.raises(WiringError, match=r"three.y has size 3 but pd.r has size 5"):
+        w.connect("three.y", "pd.r")
+    w.connect("arm.q", "pd.y")
+    with pytest.raises(WiringError, match=r"pd.y is connected already \(from arm.q\)"):
+        w.connect("arm.qd", "pd.y")
+    with pytest.raises(WiringError, match=r"unconnected input port\(s\): arm.u, arm.tau_ext, pd.r"):
+        Master(w, h)
+
+
+class Gain(Block):
+    def __init__(self, h, k=1.0):
+        super().__init__({"x": N}, {"y": N}, h)
+        self.k = k
+
+    def update(self, t, inputs):
+        return {"y": self.k * inputs["x"]}
+
+
+def test_algebraic_loop_is_named():
+    w = Wiring()
+    for name in ("a", "b", "c"):
+        w.add(name, Gain(1e-3))
+    w.connect("a.y", "b.x")
+    w.connect("b.y", "c.x")
+    w.connect("c.y", "a.x")
+    with pytest.raises(WiringError, match=r"algebraic loop between direct-feedthrough components: "
+                                          r"(a -> c -> b -> a|b -> a -> c -> b|c -> b -> a -> c)"):
+        Master(w, 1e-3)
+
+
+def test_sample_time_must_be_a_multiple_of_the_step():
+    w = Wiring()
+    w.add("s", Constant(np.zeros(N), 1.5e-3))
+    with pytest.raises(WiringError, match=r"block 's': sample time 0.0015 is not a multiple"):
+        Master(w, 1e-3)
+
+
+class Counter(Block):
+    """Counts its samples and outputs the count (multirate test)."""
+
+    def __init__(self, h):
+        super().__init__({}, {"y": 1}, h, feedthrough=False)
+        self.count = 0
+
+    def reset(self):
+        self.count = 0
+
+    def update(self, t, inputs):
+        self.count += 1
+        return {"y": np.array([self.count])}
+
+
+def test_multirate_blocks_hold_their_outputs():
+    w = Wiring()
+    w.add("fast", Counter(1e-3))
+    w.add("slow", Counter(5e-3))
+    master = Master(w, 1e-3, record=["fast.y", "slow.y"])
+    result = master.run_trial(0.02)
+    assert result["fast.y"][:, 0].tolist() == list(range(1, 22))
+    assert result["slow.y"][:, 0].tolist() == [1] * 5 + [2] * 5 + [3] * 5 + [4] * 5 + [5]
+    assert master.run_trial(0.02)["slow.y"][-1, 0] == 5  # reset between trials
+
+
+# ---------------------------------------------------------------------------- faults
+
+class Faulty(Block):
+    """Passes its input on; in trial ``trial`` at time ``at`` it fails in the chosen way."""
+
+    def __init__(self, h, trial, at, mode):
+        super().__init__({"x": N}, {"y": N}, h)
+        self.trial, self.at, self.mode, self.trials = trial, at, mode, -1
+
+    def reset(self):
+        self.trials += 1
+
+    def update(self, t, inputs):
+        if self.trials == self.trial and t >= self.at:
+            if self.mode == "raise":
+                raise ZeroDivisionError("gain schedule hit zero")
+            if self.mode == "nan":
+                return {"y": np.array([0, 0, np.nan, 0, 0])}
+            if self.mode == "interrupt":
+                raise KeyboardInterrupt
+            if self.mode == "huge":
+                return {"y": np.full(N, 1e300)}
+        return {"y": np.array(inputs["x"])}
+
+
+def faulty_master(fmus, mode, trial=2, at=0.05):
+    h = 1e-3
+    w = tracking_wiring(Plant(fmu(fmus, "ExoPatient")), h)
+    w.add("fault", Faulty(h, trial, at, mode))
+    w.sources.pop(next(e for e in w.sources if str(e) == "plant.u"))
+    w.connect("pd.u", "fault.x")
+    w.connect("fault.y", "plant.u")
+    return Master(w, h, record=["plant.q"])
+
+
+@pytest.mark.parametrize("mode, message", [
+    ("raise", r"block 'fault' raised ZeroDivisionError at t = 0.05: gain schedule hit zero"),
+    ("nan", r"block 'fault': output y\[3\] is nan at t = 0.05"),
+    ("huge", r"plant 'ExoPatient': do step \(fmi2DoStep\) returned (error|discard) at t = 0.05"),
+])
+def test_faults_name_component_variable_time_and_keep_earlier_trials(fmus, mode, message):
+    master = faulty_master(fmus, mode)
+    with pytest.raises(CosimulationError, match=message) as info:
+        master.run(trials=4, duration=0.2)
+    assert info.value.time == pytest.approx(0.05)
+    assert len(info.value.results) == 2 and len(master.results) == 2  # trials 0 and 1 survive
+    assert info.value.results[1]["plant.q"].shape == (201, N)
+    master.close()
+
+
+def test_non_finite_plant_output_is_named(python_plant):
+    h = 1e-3
+    ports = PortMap.from_toml(python_plant.with_suffix(".toml"))
+    ports.parameters["nan_after"] = 0.1
+    master = Master(tracking_wiring(Plant(python_plant, ports), h), h)
+    with pytest.raises(CosimulationError, match=r"plant 'DecoupledArm': output angle_3 is nan at t = 0.10"):
+        master.run_trial(0.5)
+    master.close()
+
+
+def test_ctrl_c_keeps_finished_trials(fmus):
+    master = faulty_master(fmus, "interrupt", trial=1)
+    results = master.run(trials=5, duration=0.1)
+    assert len(results) == 1 and results.metadata["interrupted"]
+    master.close()
+
+
+# ----------------------------------------------------------------- results, memory
+
+def test_results_save_and_load_atomically(fmus, tmp_path):
+    h = 1e-3
+    master = Master(tracking_wiring(Plant(fmu(fmus, "ExoPatient", 3)), h), h,
+                    record=["plant.q", "pd.u", "plant.u"])
+    results = master.run(trials=2, duration=0.1)
+    master.close()
+    path = results.save(tmp_path / "run.npz")
+    loaded = Results.load(path)
+    assert len(loaded) == 2 and loaded.metadata["step"] == h
+    np.testing.assert_array_equal(loaded[1]["plant.q"], results[1]["plant.q"])
+    np.testing.assert_array_equal(loaded[0]["plant.u"], loaded[0]["pd.u"])  # an input records its source
+    assert loaded[0].metadata["steps"] == 100
+    assert np.load(path)["trial0/time"].shape == (101,)  # plain numpy can read it
+    before = path.read_bytes()
+    results.trials[0].signals["bad"] = np.array([object()], dtype=object)
+    with pytest.raises(ValueError):
+        results.save(path)
+    assert path.read_bytes() == before  # the old file is intact, no temporary left behind
+    assert [p.name for p in tmp_path.iterdir()] == ["run.npz"]
+
+
+def resident_kb():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") // 1024
+
+
+def test_thousand_trials_do_not_grow_memory(fmus):
+    h = 1e-3
+    master = Master(_arm_wiring(fmus, h), h, record=["arm.q"])
+    for _ in range(50):
+        master.run_trial(0.01)
+    master.results.trials.clear()
+    before = resident_kb()
+    for _ in range(1000):
+        master.run_trial(0.01)
+        master.results.trials.clear()  # a study keeps what it needs; the master keeps nothing else
+    assert resident_kb() - before < 10 * 1024
+    master.close()
+
+
+def _arm_wiring(fmus, h):
+    w = tracking_wiring(Plant(fmu(fmus, "Exoskeleton5DOF")), h, "arm")
+    w.add("zero", Constant(np.zeros(N), h))
+    w.connect("zero.y", "arm.tau_ext")
+    return w
