@@ -26,7 +26,7 @@ from typing import Mapping
 
 import numpy as np
 
-__all__ = ["Block", "PDController", "Constant", "Signal"]
+__all__ = ["Block", "PDController", "Constant", "Signal", "Table"]
 
 
 class Block:
@@ -103,3 +103,20 @@ class Signal(Block):
 
     def initial_outputs(self):
         return {self.name: np.asarray(self.function(0.0), float)}
+
+
+class Table(Block):
+    """Values from a table, held between rows: at ``t`` the row with the largest time <= ``t``."""
+
+    def __init__(self, times, values, sample_time: float, name: str = "y"):
+        times = np.asarray(times, float)
+        values = np.asarray(values, float).reshape(len(times), -1)
+        if times.ndim != 1 or len(times) == 0 or np.any(np.diff(times) < 0):
+            raise ValueError("table times must be a non-empty, non-decreasing 1-D array")
+        super().__init__(inputs={}, outputs={name: values.shape[1]}, sample_time=sample_time,
+                         feedthrough=False)
+        self.times, self.values, self.name = times, values, name
+
+    def update(self, t, inputs):
+        row = max(int(np.searchsorted(self.times, t + 1e-12 * max(1.0, abs(t)), side="right")) - 1, 0)
+        return {self.name: self.values[row]}

@@ -26,7 +26,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_bipartite_matching
 
-from .modelica import DAE, ModelicaError, Variable
+from .modelica import DAE, ModelicaError
 
 __all__ = ["CausalizationError", "Block", "ExplicitODE", "causalize"]
 

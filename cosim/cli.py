@@ -10,7 +10,10 @@ from pathlib import Path
 
 from .causalize import ExplicitODE, causalize
 from .export import DEFAULT_MODELS, DEFAULT_OUT, ExportError, build
+from .fmu_tools import SimulationSettings, fmu_summary, format_fmu_summary, simulate, write_csv
+from .master import CosimulationError, WiringError
 from .modelica import ModelicaError, library_path, load
+from .plant import PlantError
 
 DESCRIPTION = """\
 rehab-cosim: Modelica/FMU co-simulation for rehabilitation-robot control research.
@@ -27,6 +30,9 @@ examples:
   rehab-cosim build ExoPatient --fmi 3
   rehab-cosim inspect ExoPatient --json > exopatient.json
   rehab-cosim inspect MyArm --source path/to/MyArm.mo
+  rehab-cosim inspect models/fmu/fmi3/ExoPatient.fmu      # any FMU file
+  rehab-cosim simulate models/fmu/fmi2/ExoPatient.fmu --stop-time 20 --step 0.001 \
+      --input torques.csv --output result.csv --set patient.spasm.sigma[1]=50
 """
 
 
@@ -38,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return args.run(args)
-    except (ModelicaError, ExportError) as exc:
+    except (ModelicaError, ExportError, PlantError, WiringError, CosimulationError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
 
@@ -49,11 +55,12 @@ def _parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     inspect = sub.add_parser(
-        "inspect", help="show a model's inputs, outputs, parameters, states and structure",
-        description="Compile a Modelica model to an explicit ODE and summarise it: inputs, "
+        "inspect", help="show a model's or an FMU's interface, parameters and structure",
+        description="For a Modelica class: compile it to an explicit ODE and summarise inputs, "
                     "outputs, states (start values), parameters (value, unit) and the block "
-                    "structure the causalizer found.")
-    inspect.add_argument("model", help="class name, e.g. Exoskeleton5DOF or RehabLib.ExoPatient")
+                    "structure the causalizer found. For an .fmu file: FMI version, "
+                    "capabilities, default experiment and variables (causality, units).")
+    inspect.add_argument("model", help="class name (Exoskeleton5DOF, RehabLib.ExoPatient) or an .fmu file")
     inspect.add_argument("--source", type=Path, default=None,
                          help="Modelica file or package directory (default: models/RehabLib)")
     inspect.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -74,13 +81,52 @@ def _parser() -> argparse.ArgumentParser:
                            help="Modelica file or package directory (default: models/RehabLib)")
     build_cmd.add_argument("--force", action="store_true", help="rebuild even if up to date")
     build_cmd.set_defaults(run=_build)
+
+    sim = sub.add_parser(
+        "simulate", help="run any Co-Simulation FMU alone through the master",
+        description="Run one FMU with no controller. Inputs come from a CSV file (FMI "
+                    "cross-check layout: a 'time' column, then one column per input variable; "
+                    "values are held between rows); all Real outputs go to the output CSV.")
+    sim.add_argument("fmu", type=Path, help="the .fmu file")
+    sim.add_argument("--start-time", type=float, default=None, help="default: the FMU's default experiment, else 0")
+    sim.add_argument("--stop-time", type=float, default=None, help="default: the FMU's default experiment, else start + 1")
+    sim.add_argument("--step", type=float, default=None, help="communication step (default: the FMU's, else 1/500 of the run)")
+    sim.add_argument("--tolerance", type=float, default=None, help="relative tolerance passed to the FMU")
+    sim.add_argument("--input", type=Path, default=None, help="input CSV")
+    sim.add_argument("--output", type=Path, default=None, help="output CSV (default: <fmu name>_out.csv)")
+    sim.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                     help="set a parameter or start value before initialisation (repeatable)")
+    sim.set_defaults(run=_simulate)
     return parser
 
 
 def _inspect(args) -> int:
+    if args.model.endswith(".fmu"):
+        summary = fmu_summary(args.model)
+        print(json.dumps(summary, indent=2, default=str) if args.json else format_fmu_summary(summary))
+        return 0
     ode = causalize(load(args.source or library_path(), args.model))
     summary = model_summary(ode)
     print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
+    return 0
+
+
+def _simulate(args) -> int:
+    values = {}
+    for item in args.set:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise PlantError(f"--set {item!r}: expected NAME=VALUE")
+        try:
+            values[name.strip()] = float(value)
+        except ValueError:
+            raise PlantError(f"--set {item!r}: {value!r} is not a number") from None
+    settings = SimulationSettings(args.start_time, args.stop_time, args.step, args.tolerance,
+                                  values, args.input)
+    names, time, data = simulate(args.fmu, settings)
+    out = args.output or Path(f"{args.fmu.stem}_out.csv")
+    write_csv(out, names, time, data)
+    print(f"{out}: {len(time)} rows, {len(names)} outputs, t = {time[0]:g} .. {time[-1]:g}")
     return 0
 
 

@@ -184,6 +184,7 @@ class Master:
     # -------------------------------------------------------------------------- trials
     def open(self) -> None:
         for plant in self.plants.values():
+            plant.start_time = self.start_time
             plant.open()
         self._buffers = {}
         for name, c in self.wiring.components.items():

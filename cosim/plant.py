@@ -100,6 +100,7 @@ class Plant:
     def __init__(self, fmu: str | Path, ports: PortMap | str | Path | None = None,
                  name: str | None = None, tolerance: float | None = None):
         self.path = Path(fmu)
+        self.start_time = 0.0  # set by the master before open()
         if not self.path.exists():
             raise PlantError(f"FMU {self.path} not found")
         self.name = name or self.path.stem
@@ -204,11 +205,12 @@ class Plant:
     def _initialize(self) -> None:
         fmu = self._fmu
         if self.version == 2:
-            self._call("setup experiment", lambda: fmu.setupExperiment(tolerance=self.tolerance), 0.0)
+            self._call("setup experiment", lambda: fmu.setupExperiment(
+                tolerance=self.tolerance, startTime=self.start_time), self.start_time)
             self._call("enter initialization", fmu.enterInitializationMode, 0.0)
         else:
-            self._call("enter initialization",
-                       lambda: fmu.enterInitializationMode(tolerance=self.tolerance), 0.0)
+            self._call("enter initialization", lambda: fmu.enterInitializationMode(
+                tolerance=self.tolerance, startTime=self.start_time), self.start_time)
         values = {**self.ports.start, **self.ports.parameters}
         if values:
             self._set_values(values)

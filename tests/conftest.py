@@ -1,3 +1,7 @@
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 
 from cosim.causalize import causalize
@@ -20,3 +24,18 @@ def fmus(tmp_path_factory):
     """The default FMUs, FMI 2.0 and 3.0, built once per session: {(model, version): BuildResult}."""
     out = tmp_path_factory.mktemp("fmu")
     return {(m, v): build(m, v, out) for m in DEFAULT_MODELS for v in (2, 3)}
+
+
+@pytest.fixture(scope="session")
+def python_plant(tmp_path_factory):
+    """A plant FMU written in Python and exported by pythonfmu, with its own port map."""
+    out = tmp_path_factory.mktemp("pythonfmu")
+    script = Path(__file__).parent / "plants" / "DecoupledArm.py"
+    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(out)],
+                   check=True, capture_output=True)
+    path = out / "DecoupledArm.fmu"
+    path.with_suffix(".toml").write_text(
+        'feedthrough = false\n[inputs]\nu = ["torque_1", "torque_2", "torque_3", "torque_4", "torque_5"]\n'
+        '[outputs]\nq = ["angle_1", "angle_2", "angle_3", "angle_4", "angle_5"]\n'
+        'qd = ["rate_1", "rate_2", "rate_3", "rate_4", "rate_5"]\n')
+    return path

@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 from cosim.causalize import causalize
 from cosim.export import DEFAULT_MODELS, build
 from cosim.modelica import library_path, load
-from fmu_driver import Driver, FMICallException
+from fmu_driver import Driver
 
 N = 5
 VERSIONS = (2, 3)
@@ -50,11 +50,11 @@ COMM_STEP = 0.1
 DURATION = 20.0
 
 
-def reference(ode, params, x0, input_names):
+def reference(ode, params, x0):
     """solve_ivp at rtol 1e-10 of the explicit ODE with the input held over each step."""
     p = ode.parameters(**params)
     n_u = len(ode.input_names)
-    xs, ys = [np.asarray(x0, float)], []
+    xs = [np.asarray(x0, float)]
     x = xs[0]
     times = np.arange(0.0, DURATION + 1e-9, COMM_STEP)
     for t0 in times[:-1]:
@@ -73,7 +73,7 @@ def references():
     out = {}
     for model, params in (("Exoskeleton5DOF", FRICTION), ("ExoPatient", PLANT_FRICTION)):
         ode = causalize(load(library_path(), model))
-        out[model] = reference(ode, params, Q0 + [0] * N, ode.input_names)
+        out[model] = reference(ode, params, Q0 + [0] * N)
     return out
 
 

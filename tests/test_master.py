@@ -1,9 +1,6 @@
 """cosim.master with cosim.plant and cosim.blocks: coupling, wiring checks, trials, faults."""
 
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -88,21 +85,6 @@ def test_split_matches_monolithic_at_first_order(fmus, version):
 
 
 # ----------------------------------------------------------------- a foreign plant
-
-@pytest.fixture(scope="module")
-def python_plant(tmp_path_factory):
-    """A plant FMU written in Python and exported by pythonfmu, with its own port map."""
-    out = tmp_path_factory.mktemp("pythonfmu")
-    script = Path(__file__).parent / "plants" / "DecoupledArm.py"
-    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(out)],
-                   check=True, capture_output=True)
-    path = out / "DecoupledArm.fmu"
-    path.with_suffix(".toml").write_text(
-        'feedthrough = false\n[inputs]\nu = ["torque_1", "torque_2", "torque_3", "torque_4", "torque_5"]\n'
-        '[outputs]\nq = ["angle_1", "angle_2", "angle_3", "angle_4", "angle_5"]\n'
-        'qd = ["rate_1", "rate_2", "rate_3", "rate_4", "rate_5"]\n')
-    return path
-
 
 def test_foreign_plant_runs_under_the_same_wiring(python_plant):
     h, duration = 1e-3, 5.0
