@@ -1,4 +1,9 @@
-"""Controller blocks (ILC/NILC, velocity estimation, RLS, fuzzy supervisors, safety).
+"""Controller blocks for the studies: saturation function, (N)ILC, velocity estimation,
+safety supervision. Each is a :class:`cosim.blocks.Block`, testable without any FMU."""
 
-The blocks arrive with the co-simulation master and the studies; this package holds them.
-"""
+from .ilc import ILC, NILC, PIDILC
+from .safety import SafetySupervisor
+from .saturation import Saturation
+from .velocity import VelocityEstimator
+
+__all__ = ["ILC", "NILC", "PIDILC", "SafetySupervisor", "Saturation", "VelocityEstimator"]

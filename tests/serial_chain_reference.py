@@ -24,6 +24,7 @@ class Chain:
     inertia: np.ndarray  # (n, 3, 3), about the centre of mass, frame i
     b: np.ndarray
     g: np.ndarray  # gravitational acceleration in the base frame
+    j_drive: np.ndarray  # reflected drive inertia, added to the mass matrix diagonal
 
     @classmethod
     def from_dae(cls, dae, overrides: dict[str, float] | None = None) -> "Chain":
@@ -43,7 +44,7 @@ class Chain:
             inertia[i] = [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]
         g = np.array([value(f"g[{k + 1}]") for k in range(3)])
         return cls(vec("dh_a"), vec("dh_d"), vec("dh_alpha"), vec("dh_theta0"), vec("m"),
-                   rc, inertia, vec("b"), g)
+                   rc, inertia, vec("b"), g, vec("J_drive"))
 
     @property
     def n(self) -> int:
@@ -122,10 +123,11 @@ class Chain:
 
     def forward_dynamics(self, q, qd, u, tau_ext) -> np.ndarray:
         h = self.bias_torques(q, qd)
-        return np.linalg.solve(self.mass_matrix(q), u + tau_ext - self.b * qd - h)
+        inertia = self.mass_matrix(q) + np.diag(self.j_drive)
+        return np.linalg.solve(inertia, u + tau_ext - self.b * qd - h)
 
     def energy(self, q, qd) -> tuple[float, float]:
         """Kinetic and potential energy (potential zero at the base origin)."""
-        kinetic = 0.5 * qd @ self.mass_matrix(q) @ qd
+        kinetic = 0.5 * qd @ (self.mass_matrix(q) + np.diag(self.j_drive)) @ qd
         potential = -float(np.sum(self.m * (self.com_positions(q) @ self.g)))
         return kinetic, potential

@@ -41,13 +41,24 @@ def test_rhs_matches_independent_derivation(exo, exo_dae, chain):
     assert worst <= 1e-9
 
 
+def test_drive_inertia_adds_to_the_mass_matrix(exo, exo_dae, chain):
+    j = np.array([0.05, 0.04, 0.03, 0.02, 0.01])
+    p = exo.parameters(**{f"J_drive[{i + 1}]": j[i] for i in range(N)})
+    q, qd = np.full(N, 0.3), np.array([0.5, -1.0, 1.0, 2.0, -0.5])
+    u = np.array([1.0, -2.0, 0.5, 0.1, 0.2])
+    expected_chain = Chain(**{**chain.__dict__, "j_drive": j})
+    xdot = exo.rhs(0.0, np.r_[q, qd], np.r_[u, np.zeros(N)], p)
+    np.testing.assert_allclose(xdot[N:], expected_chain.forward_dynamics(q, qd, u, np.zeros(N)),
+                               rtol=1e-9, atol=1e-12)
+
+
 def test_friction_parameter_enters_dynamics(exo, exo_dae, chain):
     b = np.array([0.5, 0.4, 0.3, 0.2, 0.1])
     p = exo.parameters(**{f"b_joint[{i + 1}]": b[i] for i in range(N)})
-    chain.b = b
+    with_friction = Chain(**{**chain.__dict__, "b": b})
     q, qd = np.full(N, 0.2), np.array([1.0, -2.0, 0.5, 1.5, -1.0])
     xdot = exo.rhs(0.0, np.r_[q, qd], np.zeros(2 * N), p)
-    expected = chain.forward_dynamics(q, qd, np.zeros(N), np.zeros(N))
+    expected = with_friction.forward_dynamics(q, qd, np.zeros(N), np.zeros(N))
     np.testing.assert_allclose(xdot[N:], expected, rtol=1e-9, atol=1e-12)
 
 
@@ -133,7 +144,7 @@ def test_generic_chain_with_full_inertia_tensors():
     for trial in range(20):
         values = {}
         for name, lo, hi in (("dh_a", -0.5, 0.5), ("dh_d", -0.5, 0.5), ("dh_alpha", -3, 3),
-                             ("dh_theta0", -3, 3), ("m", 0.5, 5), ("b", 0, 1)):
+                             ("dh_theta0", -3, 3), ("m", 0.5, 5), ("b", 0, 1), ("J_drive", 0, 0.2)):
             values.update({f"{name}[{i + 1}]": rng.uniform(lo, hi) for i in range(n)})
         for i in range(n):
             A = rng.normal(size=(3, 3))

@@ -137,7 +137,7 @@ def test_cli_inspect_prints_interface_and_structure(capsys):
     out = capsys.readouterr().out
     for text in ("Inputs (10 scalars)", "u[5]", "tau_ext[5]", "Outputs (10 scalars)",
                  "States (10 scalars)", "m_link[5]", "{2.37123, 0.9926, 3.477, 0.618, 0.237}",
-                 "kg", "linear block      95 unknowns, torn on 5"):
+                 "kg", "linear block      100 unknowns, torn on 5"):
         assert text in out
 
 

@@ -14,6 +14,7 @@ model SerialChain "Serial chain of n revolute joints (standard DH), recursive Ne
   parameter Real Ixz[n](each unit="kg.m2") = fill(0.0, n) "Inertia about the centre of mass, xz (frame i)";
   parameter Real Iyz[n](each unit="kg.m2") = fill(0.0, n) "Inertia about the centre of mass, yz (frame i)";
   parameter Real b[n](each unit="N.m.s/rad") = fill(0.0, n) "Joint viscous friction";
+  parameter Real J_drive[n](each unit="kg.m2") = fill(0.0, n) "Reflected rotor inertia of each joint drive (armature)";
   parameter Real g[3](each unit="m/s2") = {0.0, 0.0, -9.81} "Gravitational acceleration in the base frame";
   parameter Real q_min[n](each unit="rad") = fill(-3.14, n) "Lower joint limit (limit switch)";
   parameter Real q_max[n](each unit="rad") = fill(3.14, n) "Upper joint limit (limit switch)";
@@ -125,7 +126,7 @@ equation
       - w[i + 1, 2]*(Ixx[i]*w[i + 1, 1] + Ixy[i]*w[i + 1, 2] + Ixz[i]*w[i + 1, 3]);
     // Joint torque: moment about z_{i-1} = (0, sin(alpha), cos(alpha)) in frame i
     tau[i] = sin(dh_alpha[i])*nm[i, 2] + cos(dh_alpha[i])*nm[i, 3];
-    tau[i] + b[i]*qd[i] = u[i] + tau_ext[i];
+    tau[i] + J_drive[i]*der(qd[i]) + b[i]*qd[i] = u[i] + tau_ext[i];
   end for;
   annotation(Documentation(info="<html>
 <p>Generic rigid serial chain of <code>n</code> revolute joints described by a standard
@@ -137,7 +138,9 @@ attached to frame <i>i</i>. Dynamics by the recursive Newton-Euler algorithm wri
 <i>i</i> expressed in frame <i>i</i>. The equations are linear in the joint accelerations
 <code>der(qd)</code>; rehab-cosim's causalizer tears that block on <code>der(qd)</code>, whose
 Jacobian is the mass matrix M(q).</p>
-<p>Equation of motion: <code>M(q) q'' + C(q,q') q' + G(q) + b q' = u + tau_ext</code>.</p>
+<p>Equation of motion: <code>(M(q) + diag(J_drive)) q'' + C(q,q') q' + G(q) + b q' = u + tau_ext</code>;
+<code>J_drive</code> is the rotor inertia of each joint's motor reflected through its gear
+(zero by default: the bare rigid-body chain).</p>
 <p>The joint limits <code>q_min</code>, <code>q_max</code> are the ranges of the limit switches;
 the model does not enforce them (the safety supervisor does).</p>
 </html>"));

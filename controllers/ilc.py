@@ -1,0 +1,94 @@
+"""Iterative learning controllers of study A: the nonlinear NILC of eq. 10 and its linear
+PID-type counterpart (the paper's unnamed "ILC" comparison).
+
+Eq. 10, trial k -> k+1, with x1 = q_d - q, x2 = q_d' - q' (q' estimated from the angle):
+
+    u_{k+1}(t) = u_k(t) + K_p f(x1) + K_i x1 + K_i int_0^t f(x1) dt + K_d x2
+
+``form="current"`` (default, the closed loop of eq. 11): the error terms are those of the
+running trial, added to the stored feed-forward u_k(t); the input actually applied is stored
+as the next trial's feed-forward. ``form="previous"``: the running trial applies the stored
+feed-forward only, and the error terms of this trial are added to it for the next trial.
+The linear controller replaces f by the identity.
+
+The integral is a causal left Riemann sum at the sample time. The learnt feed-forward is
+indexed by sample number; a trial longer than the stored one holds the last value.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosim.blocks import Block
+
+from .saturation import Saturation
+
+__all__ = ["ILC", "NILC", "PIDILC"]
+
+
+class ILC(Block):
+    """Eq.-10-type learning law with an optional saturation ``f`` (None: linear)."""
+
+    def __init__(self, kp, ki, kd, sample_time: float, duration: float,
+                 saturation: Saturation | None = None, form: str = "current"):
+        kp, ki, kd = (np.atleast_1d(np.asarray(g, dtype=float)) for g in (kp, ki, kd))
+        n = kp.size
+        if not (ki.size == kd.size == n):
+            raise ValueError("kp, ki and kd need the same number of joints")
+        if form not in ("current", "previous"):
+            raise ValueError(f"form must be 'current' or 'previous', not {form!r}")
+        super().__init__(inputs={"q_d": n, "qd_d": n, "q": n, "qd": n}, outputs={"u": n},
+                         sample_time=sample_time)
+        self.kp, self.ki, self.kd = kp, ki, kd
+        self.saturation = saturation
+        self.form = form
+        self.samples = int(round(duration / sample_time)) + 1
+        self.feedforward = np.zeros((self.samples, n))
+        """u_k: the feed-forward of the running trial, per sample."""
+        self._this_trial = np.zeros((self.samples, n))
+        self._integral = np.zeros(n)
+        self.trials = 0
+
+    def f(self, x: np.ndarray) -> np.ndarray:
+        return x if self.saturation is None else self.saturation.f(x)
+
+    def reset(self) -> None:
+        """Learn from the trial just run (if any), then start a new one."""
+        if self.trials > 0:
+            if self.form == "current":
+                self.feedforward = self._this_trial.copy()
+            else:
+                self.feedforward = self.feedforward + self._this_trial
+        self._this_trial[:] = 0.0
+        self._integral[:] = 0.0
+        self.trials += 1
+
+    def update(self, t, inputs):
+        k = min(int(round(t / self.sample_time)), self.samples - 1)
+        x1 = inputs["q_d"] - inputs["q"]
+        x2 = inputs["qd_d"] - inputs["qd"]
+        fx = self.f(x1)
+        terms = self.kp * fx + self.ki * x1 + self.ki * self._integral + self.kd * x2
+        self._integral += fx * self.sample_time
+        if self.form == "current":
+            u = self.feedforward[k] + terms
+            self._this_trial[k] = u
+        else:
+            u = self.feedforward[k].copy()
+            self._this_trial[k] = terms
+        return {"u": u}
+
+
+class NILC(ILC):
+    """The nonlinear ILC of eq. 10."""
+
+    def __init__(self, kp, ki, kd, sample_time: float, duration: float,
+                 saturation: Saturation = Saturation(), form: str = "current"):
+        super().__init__(kp, ki, kd, sample_time, duration, saturation, form)
+
+
+class PIDILC(ILC):
+    """The linear counterpart of eq. 10 (f replaced by the identity), the comparison "ILC"."""
+
+    def __init__(self, kp, ki, kd, sample_time: float, duration: float, form: str = "current"):
+        super().__init__(kp, ki, kd, sample_time, duration, None, form)

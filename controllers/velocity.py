@@ -1,0 +1,49 @@
+"""Joint velocity from the measured angle only: a filtered differentiator.
+
+    H(s) = s / (s / wc + 1),   wc = 2 pi cutoff_hz
+
+discretised with the bilinear (Tustin) transform at the sample time. It differentiates
+below the cut-off and rolls off measurement noise above it; its lag is about 1/wc.
+The default cut-off, 30 Hz, is well above the 0.16-0.48 Hz of study A's trajectory and well
+below the 500 Hz Nyquist frequency of 1 ms sampling. On reset the filter starts at rest at
+the first measured angle, so a trial does not start with a derivative kick.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import cont2discrete
+
+from cosim.blocks import Block
+
+__all__ = ["VelocityEstimator"]
+
+
+class VelocityEstimator(Block):
+    """Input ``q`` (n), output ``qd`` (n): the filtered derivative of ``q``."""
+
+    def __init__(self, n: int, sample_time: float, cutoff_hz: float = 30.0):
+        super().__init__(inputs={"q": n}, outputs={"qd": n}, sample_time=sample_time)
+        if not 0 < cutoff_hz < 0.5 / sample_time:
+            raise ValueError(f"cut-off {cutoff_hz} Hz must lie below the Nyquist frequency "
+                             f"{0.5 / sample_time:g} Hz")
+        self.cutoff_hz = cutoff_hz
+        wc = 2 * np.pi * cutoff_hz
+        num, den, _ = cont2discrete(([1.0, 0.0], [1.0 / wc, 1.0]), sample_time, method="bilinear")
+        self.b = np.ravel(num) / den[0]
+        self.a = np.ravel(den) / den[0]
+        self._q_prev = None
+        self._v_prev = np.zeros(n)
+
+    def reset(self) -> None:
+        self._q_prev = None
+        self._v_prev[:] = 0.0
+
+    def update(self, t, inputs):
+        q = np.asarray(inputs["q"], dtype=float)
+        if self._q_prev is None:
+            self._q_prev = q.copy()
+        v = self.b[0] * q + self.b[1] * self._q_prev - self.a[1] * self._v_prev
+        self._q_prev = q.copy()
+        self._v_prev = v
+        return {"qd": v}

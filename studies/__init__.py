@@ -1,0 +1,1 @@
+"""Runnable studies; each writes figures and a machine-readable summary.json."""

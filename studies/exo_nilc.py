@@ -1,0 +1,197 @@
+"""Study A: nonlinear ILC versus PID-type ILC on the 5-DOF exoskeleton under patient spasm.
+
+The paper's setup (SPEC study A, seeds/000): desired trajectory
+q_dj(t) = 1/(2j) + 1/4 sum_k j/(jk+1) sin(k w t + pi j/(2k)), gains K_p = diag(10,20,10,10,10),
+K_i = diag(5,2.4,3,4,3), K_d = diag(3,4,3,5,4), alpha = 0.7, beta = 1, delta = 0.01, spasm on
+joint 1 from T0 = 10 s with b_1 = 1 - exp(-(t - T0)/10), 20 iterations, trials of 20 s at 1 ms.
+
+It runs as a user would: the arm and the patient are separate FMUs (our exporter's), coupled
+by the master; the controller sees the measured angle only (velocity from a filtered
+differentiator) and drives the arm through a safety supervisor (torque limits, limit switches).
+
+    rehab-cosim study exo-nilc [--iterations N] [--start paper|aligned|both] [--duration S]
+                               [--spasm slow|sudden|none] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from controllers import NILC, PIDILC, SafetySupervisor, Saturation, VelocityEstimator
+from cosim.blocks import Table
+from cosim.export import DEFAULT_OUT, build
+from cosim.master import Master, Wiring
+from cosim.plant import Plant, PortMap
+
+__all__ = ["StudyConfig", "desired_trajectory", "run_controller", "run_study"]
+
+N = 5
+SPASM_SIGMA = {"slow": 0.1, "sudden": 50.0}
+SELECTED_ITERATIONS = (1, 2, 5, 10, 20)
+
+
+@dataclass
+class StudyConfig:
+    iterations: int = 20
+    duration: float = 20.0
+    step: float = 1e-3
+    start: str = "aligned"
+    spasm: str = "slow"
+    kp: list = field(default_factory=lambda: [10, 20, 10, 10, 10])
+    ki: list = field(default_factory=lambda: [5, 2.4, 3, 4, 3])
+    kd: list = field(default_factory=lambda: [3, 4, 3, 5, 4])
+    alpha: float = 0.7
+    beta: float = 1.0
+    delta: float = 0.01
+    T0: float = 10.0
+    omega: float = 1.0
+    cutoff_hz: float = 30.0
+    u_max: float = 100.0
+    form: str = "current"
+    fmi_version: int = 2
+    fmu_dir: str = str(DEFAULT_OUT)
+
+
+def desired_trajectory(t, omega: float = 1.0):
+    """q_d(t) and its rate, arrays of shape (len(t), 5)."""
+    t = np.atleast_1d(np.asarray(t, float))[:, None]
+    j = np.arange(1, N + 1)[None, :]
+    q = 1 / (2 * j) + 0 * t
+    qd = 0 * q
+    for k in (1, 2, 3):
+        phase = k * omega * t + np.pi * j / (2 * k)
+        q = q + 0.25 * j / (j * k + 1) * np.sin(phase)
+        qd = qd + 0.25 * j / (j * k + 1) * k * omega * np.cos(phase)
+    return q, qd
+
+
+def _plants(config: StudyConfig):
+    paths = {m: build(m, config.fmi_version, config.fmu_dir).path for m in ("Exoskeleton5DOF", "PatientLimb5")}
+    arm_ports = PortMap.from_toml(paths["Exoskeleton5DOF"].with_suffix(".toml"))
+    q0, qd0 = desired_trajectory(0.0, config.omega)
+    if config.start == "paper":
+        q0, qd0 = np.zeros(N), np.full(N, 2 * np.pi)
+    elif config.start != "aligned":
+        raise ValueError(f"start must be 'paper' or 'aligned', not {config.start!r}")
+    arm_ports.start.update({f"q[{i + 1}]": float(np.ravel(q0)[i]) for i in range(N)})
+    arm_ports.start.update({f"qd[{i + 1}]": float(np.ravel(qd0)[i]) for i in range(N)})
+    patient_ports = PortMap.from_toml(paths["PatientLimb5"].with_suffix(".toml"))
+    patient_ports.parameters["spasm.T0"] = config.T0
+    if config.spasm == "none":
+        patient_ports.parameters["spasm.amplitude[1]"] = 0.0
+    elif config.spasm in SPASM_SIGMA:
+        patient_ports.parameters["spasm.sigma[1]"] = SPASM_SIGMA[config.spasm]
+    else:
+        raise ValueError(f"spasm must be slow, sudden or none, not {config.spasm!r}")
+    arm = Plant(paths["Exoskeleton5DOF"], arm_ports, name="arm", tolerance=1e-8)
+    return arm, Plant(paths["PatientLimb5"], patient_ports, name="patient"), paths
+
+
+def _wiring(config: StudyConfig, controller, arm: Plant, patient: Plant, q_min, q_max):
+    h = config.step
+    times = np.arange(0.0, config.duration + h / 2, h)
+    q_d, qd_d = desired_trajectory(times, config.omega)
+    w = Wiring()
+    w.add("arm", arm)
+    w.add("patient", patient)
+    w.add("ref", Table(times, q_d, h))
+    w.add("ref_rate", Table(times, qd_d, h))
+    w.add("velocity", VelocityEstimator(N, h, config.cutoff_hz))
+    w.add("ilc", controller)
+    supervisor = w.add("safety", SafetySupervisor(q_min, q_max, config.u_max, h))
+    for src, dst in (("ref.y", "ilc.q_d"), ("ref_rate.y", "ilc.qd_d"), ("arm.q", "ilc.q"),
+                     ("arm.q", "velocity.q"), ("velocity.qd", "ilc.qd"), ("ilc.u", "safety.u"),
+                     ("arm.q", "safety.q"), ("safety.u", "arm.u"), ("arm.q", "patient.q"),
+                     ("arm.qd", "patient.qd"), ("patient.tau", "arm.tau_ext")):
+        w.connect(src, dst)
+    return w, supervisor, q_d
+
+
+def _joint_limits(paths) -> tuple[np.ndarray, np.ndarray]:
+    from fmpy import read_model_description
+
+    start = {v.name: v.start for v in read_model_description(str(paths["Exoskeleton5DOF"])).modelVariables}
+    q_min = np.array([float(start[f"q_min[{i + 1}]"]) for i in range(N)])
+    q_max = np.array([float(start[f"q_max[{i + 1}]"]) for i in range(N)])
+    return q_min, q_max
+
+
+def run_controller(config: StudyConfig, kind: str, progress=None) -> dict:
+    """All iterations of one controller ('nilc' or 'ilc'): metrics and selected traces."""
+    sat = Saturation(config.alpha, config.beta, config.delta)
+    cls = {"nilc": NILC, "ilc": PIDILC}[kind]
+    args = (config.kp, config.ki, config.kd, config.step, config.duration)
+    controller = cls(*args, saturation=sat, form=config.form) if kind == "nilc" else cls(*args, form=config.form)
+    arm, patient, paths = _plants(config)
+    q_min, q_max = _joint_limits(paths)
+    wiring, supervisor, q_d = _wiring(config, controller, arm, patient, q_min, q_max)
+    master = Master(wiring, config.step, record=["arm.q", "safety.u"], progress=False)
+    out = {"rms_error": [], "max_error": [], "limit_events": [], "saturated_samples": [],
+           "traces": {}, "interrupted": False}
+    try:
+        for iteration in range(1, config.iterations + 1):
+            result = master.run_trial(config.duration)
+            master.results.trials.clear()
+            error = q_d - result["arm.q"]
+            out["rms_error"].append(np.sqrt(np.mean(error ** 2, axis=0)).tolist())
+            out["max_error"].append(np.max(np.abs(error), axis=0).tolist())
+            out["limit_events"] += [{"iteration": iteration, **e} for e in supervisor.events]
+            out["saturated_samples"].append(supervisor.saturated)
+            if iteration in SELECTED_ITERATIONS or iteration == config.iterations:
+                out["traces"][iteration] = {"error": error, "q": result["arm.q"], "u": result["safety.u"]}
+            if progress:
+                progress(kind, iteration)
+    except KeyboardInterrupt:
+        out["interrupted"] = True
+    finally:
+        master.close()
+    out["time"] = result.time if config.iterations else np.zeros(0)
+    out["q_d"] = q_d
+    rms = np.array(out["rms_error"])
+    out["monotonic"] = [bool(np.all(np.diff(rms[:, j]) <= 1e-12 * rms[0, j])) for j in range(N)] if len(rms) else []
+    return out
+
+
+def run_study(config: StudyConfig, out_dir: str | Path, progress=None) -> dict:
+    """Both controllers for one start; writes figures and returns the summary."""
+    wall = time.perf_counter()
+    runs = {}
+    for kind in ("nilc", "ilc"):
+        runs[kind] = run_controller(config, kind, progress)
+        if runs[kind]["interrupted"]:
+            break
+    summary = {
+        "start": config.start,
+        "spasm": config.spasm,
+        "config": asdict(config),
+        "controllers": {k: {key: r[key] for key in ("rms_error", "max_error", "monotonic",
+                                                    "saturated_samples")} for k, r in runs.items()},
+        "limit_events": {k: r["limit_events"] for k, r in runs.items()},
+        "interrupted": any(r["interrupted"] for r in runs.values()),
+    }
+    if all(k in runs and runs[k]["rms_error"] for k in ("nilc", "ilc")):
+        nilc, ilc = (np.array(runs[k]["rms_error"][-1]) for k in ("nilc", "ilc"))
+        summary["final_rms_ratio_nilc_over_ilc"] = (nilc / ilc).tolist()
+        summary["error_reduction_first_to_last"] = {
+            k: (np.array(runs[k]["rms_error"][-1]) / np.array(runs[k]["rms_error"][0])).tolist()
+            for k in ("nilc", "ilc")}
+    summary["wall_time_s"] = time.perf_counter() - wall
+    from .exo_nilc_figures import write_figures
+
+    summary["figures"] = write_figures(runs, Path(out_dir), config)
+    return summary
+
+
+def write_summary(summary: dict, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(summary, f, indent=1)
+    os.replace(tmp, path)
