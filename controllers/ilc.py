@@ -13,11 +13,16 @@ The linear controller replaces f by the identity.
 
 The integral is a causal left Riemann sum at the sample time. The learnt feed-forward is
 indexed by sample number; a trial longer than the stored one holds the last value.
+
+``q_filter_hz`` (not in the paper; None by default) applies the usual robustness filter of
+ILC between trials, u_{k+1} <- Q u_{k+1}, with Q a zero-phase (forward-backward)
+second-order Butterworth low-pass: learning stops above its cut-off.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.signal import butter, filtfilt
 
 from cosim.blocks import Block
 
@@ -30,7 +35,8 @@ class ILC(Block):
     """Eq.-10-type learning law with an optional saturation ``f`` (None: linear)."""
 
     def __init__(self, kp, ki, kd, sample_time: float, duration: float,
-                 saturation: Saturation | None = None, form: str = "current"):
+                 saturation: Saturation | None = None, form: str = "current",
+                 q_filter_hz: float | None = None):
         kp, ki, kd = (np.atleast_1d(np.asarray(g, dtype=float)) for g in (kp, ki, kd))
         n = kp.size
         if not (ki.size == kd.size == n):
@@ -42,6 +48,12 @@ class ILC(Block):
         self.kp, self.ki, self.kd = kp, ki, kd
         self.saturation = saturation
         self.form = form
+        self.q_filter = None
+        if q_filter_hz is not None:
+            if not 0 < q_filter_hz < 0.5 / sample_time:
+                raise ValueError(f"Q-filter cut-off {q_filter_hz} Hz must lie below {0.5 / sample_time:g} Hz")
+            self.q_filter = butter(2, q_filter_hz, fs=1.0 / sample_time)
+        self.q_filter_hz = q_filter_hz
         self.samples = int(round(duration / sample_time)) + 1
         self.feedforward = np.zeros((self.samples, n))
         """u_k: the feed-forward of the running trial, per sample."""
@@ -56,9 +68,12 @@ class ILC(Block):
         """Learn from the trial just run (if any), then start a new one."""
         if self.trials > 0:
             if self.form == "current":
-                self.feedforward = self._this_trial.copy()
+                learnt = self._this_trial.copy()
             else:
-                self.feedforward = self.feedforward + self._this_trial
+                learnt = self.feedforward + self._this_trial
+            if self.q_filter is not None:
+                learnt = filtfilt(*self.q_filter, learnt, axis=0)
+            self.feedforward = learnt
         self._this_trial[:] = 0.0
         self._integral[:] = 0.0
         self.trials += 1
@@ -83,12 +98,14 @@ class NILC(ILC):
     """The nonlinear ILC of eq. 10."""
 
     def __init__(self, kp, ki, kd, sample_time: float, duration: float,
-                 saturation: Saturation = Saturation(), form: str = "current"):
-        super().__init__(kp, ki, kd, sample_time, duration, saturation, form)
+                 saturation: Saturation = Saturation(), form: str = "current",
+                 q_filter_hz: float | None = None):
+        super().__init__(kp, ki, kd, sample_time, duration, saturation, form, q_filter_hz)
 
 
 class PIDILC(ILC):
     """The linear counterpart of eq. 10 (f replaced by the identity), the comparison "ILC"."""
 
-    def __init__(self, kp, ki, kd, sample_time: float, duration: float, form: str = "current"):
-        super().__init__(kp, ki, kd, sample_time, duration, None, form)
+    def __init__(self, kp, ki, kd, sample_time: float, duration: float, form: str = "current",
+                 q_filter_hz: float | None = None):
+        super().__init__(kp, ki, kd, sample_time, duration, None, form, q_filter_hz)

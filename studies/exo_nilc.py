@@ -54,6 +54,9 @@ class StudyConfig:
     omega: float = 1.0
     cutoff_hz: float = 30.0
     u_max: float = 100.0
+    drive_inertia: float = 0.05
+    q_filter_hz: float | None = None
+    velocity: str = "estimated"
     form: str = "current"
     fmi_version: int = 2
     fmu_dir: str = str(DEFAULT_OUT)
@@ -82,6 +85,7 @@ def _plants(config: StudyConfig):
         raise ValueError(f"start must be 'paper' or 'aligned', not {config.start!r}")
     arm_ports.start.update({f"q[{i + 1}]": float(np.ravel(q0)[i]) for i in range(N)})
     arm_ports.start.update({f"qd[{i + 1}]": float(np.ravel(qd0)[i]) for i in range(N)})
+    arm_ports.parameters.update({f"J_drive[{i + 1}]": config.drive_inertia for i in range(N)})
     patient_ports = PortMap.from_toml(paths["PatientLimb5"].with_suffix(".toml"))
     patient_ports.parameters["spasm.T0"] = config.T0
     if config.spasm == "none":
@@ -106,8 +110,9 @@ def _wiring(config: StudyConfig, controller, arm: Plant, patient: Plant, q_min, 
     w.add("velocity", VelocityEstimator(N, h, config.cutoff_hz))
     w.add("ilc", controller)
     supervisor = w.add("safety", SafetySupervisor(q_min, q_max, config.u_max, h))
+    velocity = "velocity.qd" if config.velocity == "estimated" else "arm.qd"  # "true": diagnosis only
     for src, dst in (("ref.y", "ilc.q_d"), ("ref_rate.y", "ilc.qd_d"), ("arm.q", "ilc.q"),
-                     ("arm.q", "velocity.q"), ("velocity.qd", "ilc.qd"), ("ilc.u", "safety.u"),
+                     ("arm.q", "velocity.q"), (velocity, "ilc.qd"), ("ilc.u", "safety.u"),
                      ("arm.q", "safety.q"), ("safety.u", "arm.u"), ("arm.q", "patient.q"),
                      ("arm.qd", "patient.qd"), ("patient.tau", "arm.tau_ext")):
         w.connect(src, dst)
@@ -126,9 +131,9 @@ def _joint_limits(paths) -> tuple[np.ndarray, np.ndarray]:
 def run_controller(config: StudyConfig, kind: str, progress=None) -> dict:
     """All iterations of one controller ('nilc' or 'ilc'): metrics and selected traces."""
     sat = Saturation(config.alpha, config.beta, config.delta)
-    cls = {"nilc": NILC, "ilc": PIDILC}[kind]
     args = (config.kp, config.ki, config.kd, config.step, config.duration)
-    controller = cls(*args, saturation=sat, form=config.form) if kind == "nilc" else cls(*args, form=config.form)
+    options = {"form": config.form, "q_filter_hz": config.q_filter_hz}
+    controller = NILC(*args, saturation=sat, **options) if kind == "nilc" else PIDILC(*args, **options)
     arm, patient, paths = _plants(config)
     q_min, q_max = _joint_limits(paths)
     wiring, supervisor, q_d = _wiring(config, controller, arm, patient, q_min, q_max)
