@@ -97,6 +97,37 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      help="set a parameter or start value before initialisation (repeatable)")
     sim.set_defaults(run=_simulate)
+
+    study = sub.add_parser("study", help="run a study (exo-nilc: study A, NILC vs PID-type ILC)",
+                           description="Run a study end to end through the FMUs and the master; "
+                                       "writes figures and summary.json.")
+    study.add_argument("name", choices=["exo-nilc"], help="the study")
+    study.add_argument("--iterations", type=int, default=20, help="ILC iterations (default 20)")
+    study.add_argument("--start", choices=["paper", "aligned", "both"], default="both",
+                       help="initial state: the paper's q0 = 0, q0' = 2 pi, or on the trajectory "
+                            "(Assumption 1); default both")
+    study.add_argument("--duration", type=float, default=20.0, help="trial length in s (default 20)")
+    study.add_argument("--spasm", choices=["slow", "sudden", "none"], default="slow",
+                       help="spasm onset: slow (sigma 0.1/s, the paper's), sudden (50/s), none")
+    study.add_argument("--drive-inertia", type=float, default=0.05,
+                       help="reflected drive inertia per joint, kg m2 (default 0.05; see docs/study_a.md)")
+    study.add_argument("--q-filter", type=float, default=None, metavar="HZ",
+                       help="zero-phase Q-filter cut-off of the learning (not in the paper; default off)")
+    study.add_argument("--out", type=Path, default=Path("out/exo-nilc"), help="output directory")
+    study.set_defaults(run=_study)
+
+    gains = sub.add_parser("check-gains", help="check Theorem 1's gain conditions (study A)",
+                           description="Evaluate the sufficient conditions (15), (17), (18) of study "
+                                       "A's Theorem 1 for given gains, with lambda(M) and C_M bounded "
+                                       "over the exoskeleton's joint workspace from its CasADi model.")
+    for name, default in (("kp", "10,20,10,10,10"), ("ki", "5,2.4,3,4,3"), ("kd", "3,4,3,5,4")):
+        gains.add_argument(f"--{name}", default=default, help=f"diagonal gains (default {default})")
+    gains.add_argument("--alpha", type=float, default=0.7)
+    gains.add_argument("--beta", type=float, default=1.0)
+    gains.add_argument("--delta", type=float, default=0.01)
+    gains.add_argument("--drive-inertia", type=float, default=0.05, help="kg m2 per joint (default 0.05)")
+    gains.add_argument("--out", type=Path, default=None, help="write the result as JSON here")
+    gains.set_defaults(run=_check_gains)
     return parser
 
 
@@ -136,6 +167,66 @@ def _build(args) -> int:
             result = build(model, version, args.out, args.source, args.force)
             state = f"built in {result.seconds:.1f} s" if result.rebuilt else "up to date"
             print(f"{result.path}  (FMI {version}.0, {state})")
+    return 0
+
+
+def _study(args) -> int:
+    from studies.exo_nilc import StudyConfig, main as run
+
+    config = StudyConfig(iterations=args.iterations, duration=args.duration, spasm=args.spasm,
+                         drive_inertia=args.drive_inertia, q_filter_hz=args.q_filter)
+    starts = ["aligned", "paper"] if args.start == "both" else [args.start]
+    summary = run(config, starts, args.out)
+    per_start = summary.get("starts", {summary.get("start"): summary})
+    for start, s in per_start.items():
+        print(f"\nstart = {start}: RMS error per joint (rad), iteration 1 -> {len(s['controllers']['nilc']['rms_error'])}")
+        for kind, c in s["controllers"].items():
+            first, last = c["rms_error"][0], c["rms_error"][-1]
+            print(f"  {kind:5s} " + "  ".join(f"{a:.2e}->{b:.2e}" for a, b in zip(first, last)))
+        if "final_rms_ratio_nilc_over_ilc" in s:
+            print("  final RMS NILC / ILC: " + "  ".join(f"{r:.2f}" for r in s["final_rms_ratio_nilc_over_ilc"]))
+        print(f"  limit-switch trips: " + ", ".join(f"{k} {len(v)}" for k, v in s["limit_events"].items()))
+    wall = summary.get("wall_time_s")
+    print(f"\nwrote {args.out / 'summary.json'} and figures in {args.out}; wall time {wall:.1f} s")
+    return 0
+
+
+def _check_gains(args) -> int:
+    import numpy as np
+
+    from controllers import Saturation
+    from studies.exo_nilc import desired_trajectory
+    from studies.theorem1 import MassMatrixModel, check_conditions, workspace_bounds
+
+    def vector(text):
+        try:
+            values = [float(v) for v in text.split(",")]
+        except ValueError:
+            raise ModelicaError(f"gains must be comma-separated numbers, not {text!r}") from None
+        if len(values) != 5:
+            raise ModelicaError(f"need 5 gains, got {len(values)} in {text!r}")
+        return values
+
+    kp, ki, kd = vector(args.kp), vector(args.ki), vector(args.kd)
+    ode = causalize(load(library_path(), "Exoskeleton5DOF"))
+    p = ode.parameters(**{f"J_drive[{i + 1}]": args.drive_inertia for i in range(5)})
+    limits = [[ode.dae.parameter(f"{b}[{i + 1}]").value for i in range(5)] for b in ("q_min", "q_max")]
+    bounds = workspace_bounds(MassMatrixModel(ode, p, 5), *limits)
+    _, qd = desired_trajectory(np.linspace(0, 2 * np.pi, 2001))
+    result = check_conditions(kp, ki, kd, Saturation(args.alpha, args.beta, args.delta), bounds,
+                              float(np.max(np.linalg.norm(qd, axis=1))))
+    result["gains"] = {"kp": kp, "ki": ki, "kd": kd}
+    b = result["bounds"]
+    print(f"lambda_m(M) = {b['lambda_m']:.4g}, lambda_M(M) = {b['lambda_M']:.4g} kg m2, "
+          f"C_M = {b['C_M']:.4g} kg m2, kappa_1 = {result['kappa1']:.4g}")
+    for name, c in result["conditions"].items():
+        verdict = "  ".join(f"{'ok ' if ok else 'VIOLATED'}({m:+.3g})" for ok, m in zip(c["satisfied"], c["margin"]))
+        print(f"({name}) {c['text']}\n      required {c['required']:.4g}: {verdict}")
+    print("all conditions satisfied" if result["all_satisfied"] else "some conditions are violated")
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(result, indent=1, default=float))
+        print(f"wrote {args.out}")
     return 0
 
 

@@ -200,3 +200,28 @@ def write_summary(summary: dict, path: Path) -> None:
     with os.fdopen(fd, "w") as f:
         json.dump(summary, f, indent=1)
     os.replace(tmp, path)
+
+
+def main(config: StudyConfig, starts: list[str], out_dir: str | Path) -> dict:
+    """Run the study for each start with a progress bar; write summary.json and figures."""
+    from dataclasses import replace
+
+    from tqdm import tqdm
+
+    out_dir = Path(out_dir)
+    total = len(starts) * 2 * config.iterations
+    summaries = {}
+    wall = time.perf_counter()
+    with tqdm(total=total, unit="trial", desc="study A", disable=None) as bar:
+        def progress(kind, iteration):
+            bar.set_postfix_str(f"{kind} iteration {iteration}", refresh=False)
+            bar.update(1)
+
+        for start in starts:
+            summaries[start] = run_study(replace(config, start=start), out_dir, progress)
+            if summaries[start]["interrupted"]:
+                break
+    summary = summaries[starts[0]] if len(summaries) == 1 else {
+        "starts": summaries, "wall_time_s": time.perf_counter() - wall}
+    write_summary(summary, out_dir / "summary.json")
+    return summary

@@ -20,6 +20,7 @@ def write_figures(runs: dict, out_dir: Path, config) -> list[str]:
     names = []
 
     def save(fig, name):
+        fig.tight_layout(rect=(0, 0, 1, 0.96))
         path = out_dir / name
         fig.savefig(path.with_suffix(".png.tmp"), dpi=110, format="png")
         path.with_suffix(".png.tmp").replace(path)

@@ -1,0 +1,134 @@
+"""Theorem 1 of study A: sufficient conditions for the NILC to converge, checked for given gains.
+
+    (15)  K_p > 2 K^-1 lambda_M(M) I                  K = kappa_1 of Lemma 1: x f(x) >= kappa_1 f(x)^2
+    (17)  K_i + K_d > delta^(alpha-1) lambda_M(M) I + beta^alpha C_M I
+    (18)  f(x1)' K_p x1 >= a ||f(x1)||^2               holds with a = kappa_1 min(K_p) > 0
+
+``lambda_m(M)``, ``lambda_M(M)`` bound the eigenvalues of the mass matrix over the joint
+workspace (Property 1), ``C_M`` bounds the Coriolis matrix, ||C(q, v)|| <= C_M ||v||
+(Property 2). They come from the same CasADi model the FMUs are built from: M(q) is the
+inverse of d q''/d u, C from the Christoffel symbols of M; each bound is the best of a
+sampling of the workspace refined by local optimisation, with its worst configuration.
+Condition (16) involves the potential energy along the trajectory and is not checked.
+The paper's (17) uses C_M as a torque-per-velocity gain, i.e. it presumes ||q'|| <= 1 rad/s;
+we evaluate it as written and also report C_M times the largest reference speed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import minimize
+
+from controllers import Saturation
+
+__all__ = ["MassMatrixModel", "workspace_bounds", "check_conditions"]
+
+
+class MassMatrixModel:
+    """M(q) and dM/dq of a compiled arm (an ExplicitODE whose inputs start with the torques)."""
+
+    def __init__(self, ode, parameters: np.ndarray, n: int):
+        self.n = n
+        x = ca.SX.sym("x", 2 * n)
+        u = ca.SX.sym("u", len(ode.input_names))
+        qdd = ode.f(0, x, u, parameters)[n:]
+        inv_m = ca.jacobian(qdd, u[:n])
+        q_only = ca.vertcat(x[:n], ca.DM.zeros(n))
+        inv_m = ca.substitute(inv_m, x, q_only)
+        self._inv_m = ca.Function("inv_m", [x[:n]], [inv_m])
+        self._d_inv_m = ca.Function("d_inv_m", [x[:n]], [ca.jacobian(ca.vec(inv_m), x[:n])])
+
+    def M(self, q) -> np.ndarray:
+        return np.linalg.inv(np.array(self._inv_m(q)))
+
+    def coriolis(self, q, v) -> np.ndarray:
+        """C(q, v) from the Christoffel symbols: C_ij = sum_k 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) v_k."""
+        n = self.n
+        M = self.M(q)
+        d_inv = np.array(self._d_inv_m(q))
+        dM = np.array([-M @ d_inv[:, k].reshape(n, n, order="F") @ M for k in range(n)])
+        # dM[k, i, j] = dM_ij / dq_k
+        return 0.5 * (np.einsum("kij,k->ij", dM, v) + np.einsum("jik,k->ij", dM, v)
+                      - np.einsum("ijk,k->ij", dM, v))
+
+
+@dataclass
+class Bound:
+    value: float
+    q: list[float]
+
+
+def _extremum(fun, lo, hi, samples: int, rng, extra_dims: int = 0) -> Bound:
+    """max of fun over the box [lo, hi] (plus unconstrained extra coordinates)."""
+    dim = len(lo) + extra_dims
+    points = np.column_stack([rng.uniform(lo, hi, (samples, len(lo))),
+                              rng.normal(size=(samples, extra_dims))]) if extra_dims else \
+        rng.uniform(lo, hi, (samples, len(lo)))
+    values = np.array([fun(p) for p in points])
+    best = points[np.argsort(values)[-5:]]
+    bounds = [(a, b) for a, b in zip(lo, hi)] + [(None, None)] * extra_dims
+    top = Bound(float(values.max()), points[int(values.argmax())][: len(lo)].tolist())
+    for start in best:
+        res = minimize(lambda p: -fun(p), start, method="L-BFGS-B", bounds=bounds,
+                       options={"maxiter": 200})
+        if -res.fun > top.value:
+            top = Bound(float(-res.fun), res.x[: len(lo)].tolist())
+    assert dim >= len(lo)
+    return top
+
+
+def workspace_bounds(model: MassMatrixModel, q_min, q_max, samples: int = 1500, seed: int = 0) -> dict:
+    """lambda_m, lambda_M of M(q) and C_M over the box q_min <= q <= q_max."""
+    rng = np.random.default_rng(seed)
+    n = model.n
+    lo, hi = np.asarray(q_min, float), np.asarray(q_max, float)
+
+    def eig(q):
+        return np.linalg.eigvalsh(model.M(q))
+
+    lam_max = _extremum(lambda q: eig(q)[-1], lo, hi, samples, rng)
+    lam_min = _extremum(lambda q: -eig(q)[0], lo, hi, samples, rng)
+
+    def coriolis_gain(p):
+        q, v = p[:n], p[n:]
+        norm = np.linalg.norm(v)
+        return np.linalg.norm(model.coriolis(q, v / norm), 2) if norm > 1e-12 else 0.0
+
+    c_m = _extremum(coriolis_gain, lo, hi, max(samples // 3, 100), rng, extra_dims=n)
+    return {"lambda_m": -lam_min.value, "lambda_m_at": lam_min.q,
+            "lambda_M": lam_max.value, "lambda_M_at": lam_max.q,
+            "C_M": c_m.value, "C_M_at": c_m.q}
+
+
+def check_conditions(kp, ki, kd, saturation: Saturation, bounds: dict, max_speed: float | None = None) -> dict:
+    """Each condition of Theorem 1 with its per-joint margin (positive: satisfied)."""
+    kp, ki, kd = (np.asarray(g, float) for g in (kp, ki, kd))
+    kappa1 = saturation.kappa1
+    lam_max, c_m = bounds["lambda_M"], bounds["C_M"]
+    need15 = 2 * lam_max / kappa1
+    need17 = saturation.slope_at_zero * lam_max + saturation.bound * c_m
+    a = kappa1 * kp.min()
+    out = {
+        "kappa1": kappa1,
+        "bounds": bounds,
+        "conditions": {
+            "15": {"text": "K_p > 2 lambda_M(M) / kappa_1", "required": need15,
+                   "margin": (kp - need15).tolist()},
+            "17": {"text": "K_i + K_d > delta^(alpha-1) lambda_M(M) + beta^alpha C_M",
+                   "required": need17, "margin": (ki + kd - need17).tolist()},
+            "18": {"text": "f(x1)' K_p x1 >= a ||f(x1)||^2 with a = kappa_1 min(K_p)",
+                   "required": 0.0, "margin": [a] * len(kp), "a": a},
+        },
+    }
+    if max_speed is not None:
+        need = saturation.slope_at_zero * lam_max + saturation.bound * c_m * max_speed
+        out["conditions"]["17_at_reference_speed"] = {
+            "text": "as (17) with C_M times the largest reference speed", "required": need,
+            "margin": (ki + kd - need).tolist(), "max_speed": max_speed}
+    for c in out["conditions"].values():
+        c["satisfied"] = [m > 0 for m in c["margin"]]
+    out["all_satisfied"] = all(all(c["satisfied"]) for c in out["conditions"].values())
+    return out
