@@ -1,0 +1,144 @@
+"""Controller blocks of study A, alone (no FMU): saturation, ILC, velocity estimate, safety."""
+
+import numpy as np
+import pytest
+
+from controllers import NILC, PIDILC, SafetySupervisor, Saturation, VelocityEstimator
+
+SAT = Saturation(alpha=0.7, beta=1.0, delta=0.01)
+
+
+def test_f_matches_eq9_piecewise():
+    a, d, b = 0.7, 0.01, 1.0
+    assert SAT.f(0.005) == pytest.approx(d ** (a - 1) * 0.005)
+    assert SAT.f(-0.3) == pytest.approx(-(0.3 ** a))
+    assert SAT.f(2.5) == pytest.approx(b ** a) and SAT.f(-7) == pytest.approx(-(b ** a))
+    x = np.linspace(-3, 3, 10001)
+    assert np.all(np.diff(SAT.f(x)) >= 0)  # Lemma 1: f is monotonically increasing
+    assert np.max(np.abs(SAT.f(x))) <= SAT.bound + 1e-15  # |f| <= beta^alpha
+
+
+@pytest.mark.parametrize("sat", [SAT, Saturation(0.4, 0.5, 0.05), Saturation(1.0, 2.0, 0.1)])
+def test_F_is_continuous_with_derivative_f(sat):
+    for x0 in (sat.delta, -sat.delta, sat.beta, -sat.beta):
+        left, right = sat.F(x0 - 1e-12), sat.F(x0 + 1e-12)
+        assert right - left == pytest.approx(0.0, abs=1e-10)  # continuous at the breakpoints
+    x = np.concatenate([np.linspace(-2 * sat.beta, 2 * sat.beta, 4001), [sat.delta * 0.5]])
+    h = 1e-6
+    numeric = (sat.F(x + h) - sat.F(x - h)) / (2 * h)
+    away = np.min(np.abs(np.abs(x)[:, None] - [sat.delta, sat.beta]), axis=1) > 2 * h
+    np.testing.assert_allclose(numeric[away], sat.f(x)[away], rtol=1e-6, atol=1e-8)
+    assert sat.F(0.0) == 0.0 and np.all(sat.F(x) >= 0)
+
+
+def test_papers_eq8_constants_are_not_continuous():
+    """The constant printed in eq. 8, (alpha-1) delta^alpha / (2 alpha), breaks continuity at delta."""
+    a, d = 0.7, 0.01
+    printed_middle = d ** (a + 1) / (a + 1) + (a - 1) * d ** a / (2 * a)
+    inner = d ** (a - 1) * d ** 2 / 2
+    assert abs(printed_middle - inner) > 1e-3
+    assert SAT.F(d + 1e-13) == pytest.approx(inner, rel=1e-9)
+
+
+def test_lemma1_kappa1():
+    x = np.concatenate([np.linspace(-5, 5, 20001), [1e-6, -1e-6]])
+    x = x[x != 0]
+    ratio = x * SAT.f(x) / SAT.f(x) ** 2
+    assert ratio.min() == pytest.approx(SAT.kappa1, rel=1e-9)  # attained inside |x| <= delta
+    assert SAT.kappa1 == pytest.approx(0.01 ** 0.3)
+
+
+def test_saturation_rejects_bad_parameters():
+    with pytest.raises(ValueError, match="beta > delta"):
+        Saturation(alpha=0.7, beta=0.005, delta=0.01)
+
+
+def test_velocity_estimator_differentiates_a_sinusoid():
+    h, w = 1e-3, 2 * np.pi * 0.5
+    est = VelocityEstimator(1, h, cutoff_hz=30)
+    est.reset()
+    t = np.arange(0, 4, h)
+    v = np.array([est.update(tk, {"q": np.array([np.sin(w * tk)])})["qd"][0] for tk in t])
+    late = t > 1.0
+    # First-order filter: gain 1/sqrt(1 + (w/wc)^2), lag atan(w/wc)/w.
+    wc = 2 * np.pi * 30
+    expected = w * np.cos(w * t - np.arctan(w / wc)) / np.sqrt(1 + (w / wc) ** 2)
+    np.testing.assert_allclose(v[late], expected[late], atol=2e-3 * w)
+    assert abs(v[0]) < 1e-12  # no derivative kick at the start
+
+
+def test_velocity_estimator_rolls_off_noise():
+    h = 1e-3
+    est = VelocityEstimator(1, h, cutoff_hz=30)
+    rng = np.random.default_rng(0)
+    noise = 1e-4 * rng.normal(size=5000)
+    v = np.array([est.update(k * h, {"q": np.array([n])})["qd"][0] for k, n in enumerate(noise)])
+    raw = np.diff(noise) / h
+    assert np.std(v) < 0.3 * np.std(raw)
+
+
+def test_supervisor_cuts_torque_at_a_limit_and_records_it():
+    sup = SafetySupervisor([-1, -1], [1, 1], u_max=5.0, sample_time=1e-3)
+    sup.reset()
+    out = sup.update(0.0, {"u": np.array([3.0, 9.0]), "q": np.array([0.0, 0.5])})["u"]
+    np.testing.assert_array_equal(out, [3.0, 5.0])  # torque limit
+    out = sup.update(0.001, {"u": np.array([3.0, 2.0]), "q": np.array([1.2, 0.5])})["u"]
+    np.testing.assert_array_equal(out, [0.0, 2.0])  # joint 1 beyond its upper limit: cut
+    sup.update(0.002, {"u": np.array([3.0, 2.0]), "q": np.array([1.3, 0.5])})
+    assert sup.events == [{"time": 0.001, "joint": 1, "angle": 1.2, "limit": "upper"}]  # once per trip
+    out = sup.update(0.003, {"u": np.array([3.0, 2.0]), "q": np.array([0.9, -1.5])})["u"]
+    np.testing.assert_array_equal(out, [3.0, 0.0])
+    assert sup.events[-1]["joint"] == 2 and sup.events[-1]["limit"] == "lower"
+    assert sup.saturated == 1
+    sup.reset()
+    assert sup.events == [] and sup.saturated == 0
+
+
+def test_ilc_current_form_stores_applied_input_and_learns():
+    h = 0.01
+    ctrl = PIDILC(kp=[0.5], ki=[0.0], kd=[0.0], sample_time=h, duration=1.0)
+    ctrl.reset()
+    u0 = ctrl.update(0.0, {"q_d": np.array([1.0]), "qd_d": np.zeros(1), "q": np.zeros(1), "qd": np.zeros(1)})["u"]
+    assert u0 == pytest.approx([0.5])  # feed-forward 0 plus K_p e
+    ctrl.reset()
+    u1 = ctrl.update(0.0, {"q_d": np.array([1.0]), "qd_d": np.zeros(1), "q": np.array([0.5]), "qd": np.zeros(1)})["u"]
+    assert u1 == pytest.approx([0.5 + 0.25])  # last trial's applied input plus K_p e
+
+
+def test_ilc_terms_of_eq10_by_hand():
+    """u = u_k + K_p e + K_i e + K_i sum(e) h + K_d e_dot, with a causal left Riemann integral."""
+    h = 0.1
+    ctrl = PIDILC(kp=[2.0], ki=[0.5], kd=[0.3], sample_time=h, duration=0.3)
+    ctrl.reset()
+    e, e_dot = [0.2, 0.1, -0.1, 0.05], [1.0, -1.0, 0.5, 0.0]
+    integral = 0.0
+    for k in range(4):
+        u = ctrl.update(k * h, {"q_d": np.array([e[k]]), "qd_d": np.array([e_dot[k]]),
+                                "q": np.zeros(1), "qd": np.zeros(1)})["u"][0]
+        assert u == pytest.approx(2.0 * e[k] + 0.5 * e[k] + 0.5 * integral + 0.3 * e_dot[k])
+        integral += e[k] * h
+
+
+def test_ilc_previous_form_and_nilc_saturation():
+    h = 0.01
+    ctrl = NILC([2.0], [0.0], [0.0], h, 1.0, saturation=SAT, form="previous")
+    ctrl.reset()
+    inputs = {"q_d": np.array([0.5]), "qd_d": np.zeros(1), "q": np.zeros(1), "qd": np.zeros(1)}
+    assert ctrl.update(0.0, inputs)["u"] == pytest.approx([0.0])  # open loop in the running trial
+    ctrl.reset()
+    assert ctrl.update(0.0, inputs)["u"] == pytest.approx(2.0 * SAT.f(0.5))  # learnt from the last one
+
+
+def test_q_filter_removes_high_frequency_learning():
+    h = 1e-3
+    ctrl = PIDILC([1.0], [0.0], [0.0], h, 1.0, q_filter_hz=5.0)
+    ctrl.reset()
+    t = np.arange(0, 1.0 + h / 2, h)
+    for k, tk in enumerate(t):
+        e = np.sin(2 * np.pi * 1 * tk) + np.sin(2 * np.pi * 100 * tk)
+        ctrl.update(tk, {"q_d": np.array([e]), "qd_d": np.zeros(1), "q": np.zeros(1), "qd": np.zeros(1)})
+    ctrl.reset()
+    learnt = ctrl.feedforward[:, 0]
+    spectrum = np.abs(np.fft.rfft(learnt))
+    freqs = np.fft.rfftfreq(len(learnt), h)
+    assert spectrum[np.argmin(np.abs(freqs - 100))] < 0.01 * spectrum[np.argmin(np.abs(freqs - 1))]
