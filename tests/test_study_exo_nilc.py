@@ -1,0 +1,101 @@
+"""Study A end to end through the FMUs and the master, and Theorem 1's gain check."""
+
+import json
+
+import numpy as np
+import pytest
+
+from cosim.cli import main
+from serial_chain_reference import Chain
+from studies.exo_nilc import StudyConfig, desired_trajectory, run_controller
+
+N = 5
+
+
+def test_desired_trajectory_is_the_papers():
+    t = 1.3
+    q, qd = desired_trajectory([t])
+    for j in range(1, N + 1):
+        expected = 1 / (2 * j) + 0.25 * sum(j / (j * k + 1) * np.sin(k * t + np.pi * j / (2 * k))
+                                            for k in (1, 2, 3))
+        assert q[0, j - 1] == pytest.approx(expected, rel=1e-14)
+    h = 1e-6
+    numeric = (desired_trajectory([t + h])[0] - desired_trajectory([t - h])[0]) / (2 * h)
+    np.testing.assert_allclose(qd, numeric, rtol=1e-7)
+
+
+def test_study_command_writes_figures_and_summary(fmus, tmp_path, capsys):
+    out = tmp_path / "study"
+    assert main(["study", "exo-nilc", "--iterations", "2", "--duration", "11", "--start", "aligned",
+                 "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["start"] == "aligned"
+    for kind in ("nilc", "ilc"):
+        c = summary["controllers"][kind]
+        assert np.array(c["rms_error"]).shape == (2, N) and np.array(c["max_error"]).shape == (2, N)
+        assert len(c["monotonic"]) == N
+    assert len(summary["final_rms_ratio_nilc_over_ilc"]) == N
+    assert isinstance(summary["limit_events"]["nilc"], list) and summary["wall_time_s"] > 0
+    for name in summary["figures"]:
+        assert (out / name).stat().st_size > 10_000
+    assert {"fig2_tracking_aligned.png", "fig3_error_ilc_aligned.png", "fig4_error_nilc_aligned.png",
+            "error_vs_iteration_aligned.png"} <= set(summary["figures"])
+    assert "wall time" in capsys.readouterr().out
+
+
+@pytest.fixture(scope="module")
+def q_filtered_runs(fmus):
+    config = StudyConfig(start="aligned", q_filter_hz=1.0)
+    return {kind: run_controller(config, kind) for kind in ("nilc", "ilc")}
+
+
+def test_learning_reduces_the_error_from_iteration_1_to_20(q_filtered_runs):
+    """The paper's gains, aligned start, with the Q-filter that docs/study_a.md explains."""
+    for kind, run in q_filtered_runs.items():
+        rms = np.array(run["rms_error"])
+        assert len(rms) == 20
+        total = np.linalg.norm(rms, axis=1)
+        assert total[-1] < total[0] / 10, kind
+        assert np.all(rms[-1, :3] < rms[0, :3] / 10), kind  # shoulder and elbow joints
+    nilc, ilc = (np.array(q_filtered_runs[k]["rms_error"][-1]) for k in ("nilc", "ilc"))
+    assert np.all(nilc < ilc)  # NILC ends below the linear ILC on every joint, as the paper says
+
+
+@pytest.mark.slow
+def test_papers_law_learns_at_first_then_diverges(fmus):
+    """Without a Q-filter the error falls for a few iterations, then grows (docs/study_a.md)."""
+    config = StudyConfig(start="aligned")
+    for kind in ("nilc", "ilc"):
+        total = np.linalg.norm(np.array(run_controller(config, kind)["rms_error"]), axis=1)
+        best = int(total.argmin())
+        assert total[best] < total[0] / 3 and 1 <= best <= 8, kind
+        assert total[-1] > 2 * total[best], kind
+
+
+def test_check_gains_reports_margins_and_a_violation(exo_dae, tmp_path, capsys):
+    out = tmp_path / "gains.json"
+    assert main(["check-gains", "--kp", "1,1,1,1,40", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    result = json.loads(out.read_text())
+    kappa1 = 0.01 ** 0.3
+    assert result["kappa1"] == pytest.approx(kappa1)
+    lam_max = result["bounds"]["lambda_M"]
+    c15 = result["conditions"]["15"]
+    # By hand: K_p > 2 lambda_M / kappa_1 fails for K_p = 1 and holds for K_p = 40.
+    assert c15["required"] == pytest.approx(2 * lam_max / kappa1)
+    assert c15["margin"] == pytest.approx([1 - 2 * lam_max / kappa1] * 4 + [40 - 2 * lam_max / kappa1])
+    assert c15["satisfied"] == [False, False, False, False, True]
+    assert "VIOLATED" in printed and not result["all_satisfied"]
+    c17 = result["conditions"]["17"]
+    assert c17["required"] == pytest.approx(0.01 ** -0.3 * lam_max + result["bounds"]["C_M"])
+    # The bound comes from the compiled model; check it against the independent derivation.
+    chain = Chain.from_dae(exo_dae, {f"J_drive[{i + 1}]": 0.05 for i in range(N)})
+    worst = np.array(result["bounds"]["lambda_M_at"])
+    M = chain.mass_matrix(worst) + np.diag(chain.j_drive)
+    assert np.linalg.eigvalsh(M)[-1] == pytest.approx(lam_max, rel=1e-9)
+    rng = np.random.default_rng(0)
+    lo = [exo_dae.parameter(f"q_min[{i + 1}]").value for i in range(N)]
+    hi = [exo_dae.parameter(f"q_max[{i + 1}]").value for i in range(N)]
+    sampled = max(np.linalg.eigvalsh(chain.mass_matrix(q) + np.diag(chain.j_drive))[-1]
+                  for q in rng.uniform(lo, hi, (300, N)))
+    assert sampled <= lam_max * (1 + 1e-9)
