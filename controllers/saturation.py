@@ -59,6 +59,11 @@ class Saturation:
                                  b ** a * ax + c1 - a * b ** (a + 1) / (a + 1)))
 
     @property
+    def kappa(self) -> float:
+        """Largest kappa with F(x) >= kappa f(x)^2 (Lemma 1, property 3): delta^(1-alpha) / 2."""
+        return self.delta ** (1 - self.alpha) / 2
+
+    @property
     def kappa1(self) -> float:
         """Largest kappa with x f(x) >= kappa f(x)^2 for all x (Lemma 1): delta^(1-alpha)."""
         return self.delta ** (1 - self.alpha)

@@ -40,6 +40,14 @@ def test_papers_eq8_constants_are_not_continuous():
     assert SAT.F(d + 1e-13) == pytest.approx(inner, rel=1e-9)
 
 
+def test_lemma1_properties_1_and_3():
+    x = np.linspace(-5, 5, 20001)
+    x = x[x != 0]
+    assert np.all(SAT.F(x) > 0) and SAT.F(0.0) == 0.0 and SAT.f(0.0) == 0.0  # property 1
+    ratio = SAT.F(x) / SAT.f(x) ** 2  # property 3: F >= kappa f^2 > 0
+    assert ratio.min() == pytest.approx(SAT.kappa, rel=1e-9) and SAT.kappa > 0
+
+
 def test_lemma1_kappa1():
     x = np.concatenate([np.linspace(-5, 5, 20001), [1e-6, -1e-6]])
     x = x[x != 0]
