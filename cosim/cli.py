@@ -185,7 +185,8 @@ def _study(args) -> int:
             print(f"  {kind:5s} " + "  ".join(f"{a:.2e}->{b:.2e}" for a, b in zip(first, last)))
         if "final_rms_ratio_nilc_over_ilc" in s:
             print("  final RMS NILC / ILC: " + "  ".join(f"{r:.2f}" for r in s["final_rms_ratio_nilc_over_ilc"]))
-        print(f"  limit-switch trips: " + ", ".join(f"{k} {len(v)}" for k, v in s["limit_events"].items()))
+        trips = {k: sum(e["controller"] == k for e in s["limit_events"]) for k in s["controllers"]}
+        print("  limit-switch trips: " + ", ".join(f"{k} {n}" for k, n in trips.items()))
     wall = summary.get("wall_time_s")
     print(f"\nwrote {args.out / 'summary.json'} and figures in {args.out}; wall time {wall:.1f} s")
     return 0

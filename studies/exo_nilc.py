@@ -56,7 +56,6 @@ class StudyConfig:
     u_max: float = 100.0
     drive_inertia: float = 0.05
     q_filter_hz: float | None = None
-    velocity: str = "estimated"
     form: str = "current"
     fmi_version: int = 2
     fmu_dir: str = str(DEFAULT_OUT)
@@ -110,9 +109,8 @@ def _wiring(config: StudyConfig, controller, arm: Plant, patient: Plant, q_min, 
     w.add("velocity", VelocityEstimator(N, h, config.cutoff_hz))
     w.add("ilc", controller)
     supervisor = w.add("safety", SafetySupervisor(q_min, q_max, config.u_max, h))
-    velocity = "velocity.qd" if config.velocity == "estimated" else "arm.qd"  # "true": diagnosis only
     for src, dst in (("ref.y", "ilc.q_d"), ("ref_rate.y", "ilc.qd_d"), ("arm.q", "ilc.q"),
-                     ("arm.q", "velocity.q"), (velocity, "ilc.qd"), ("ilc.u", "safety.u"),
+                     ("arm.q", "velocity.q"), ("velocity.qd", "ilc.qd"), ("ilc.u", "safety.u"),
                      ("arm.q", "safety.q"), ("safety.u", "arm.u"), ("arm.q", "patient.q"),
                      ("arm.qd", "patient.qd"), ("patient.tau", "arm.tau_ext")):
         w.connect(src, dst)
@@ -178,7 +176,7 @@ def run_study(config: StudyConfig, out_dir: str | Path, progress=None) -> dict:
         "config": asdict(config),
         "controllers": {k: {key: r[key] for key in ("rms_error", "max_error", "monotonic",
                                                     "saturated_samples")} for k, r in runs.items()},
-        "limit_events": {k: r["limit_events"] for k, r in runs.items()},
+        "limit_events": [{"controller": k, **e} for k, r in runs.items() for e in r["limit_events"]],
         "interrupted": any(r["interrupted"] for r in runs.values()),
     }
     if all(k in runs and runs[k]["rms_error"] for k in ("nilc", "ilc")):

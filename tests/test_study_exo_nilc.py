@@ -35,7 +35,7 @@ def test_study_command_writes_figures_and_summary(fmus, tmp_path, capsys):
         assert np.array(c["rms_error"]).shape == (2, N) and np.array(c["max_error"]).shape == (2, N)
         assert len(c["monotonic"]) == N
     assert len(summary["final_rms_ratio_nilc_over_ilc"]) == N
-    assert isinstance(summary["limit_events"]["nilc"], list) and summary["wall_time_s"] > 0
+    assert isinstance(summary["limit_events"], list) and summary["wall_time_s"] > 0
     for name in summary["figures"]:
         assert (out / name).stat().st_size > 10_000
     assert {"fig2_tracking_aligned.png", "fig3_error_ilc_aligned.png", "fig4_error_nilc_aligned.png",
