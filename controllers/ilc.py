@@ -14,6 +14,11 @@ The linear controller replaces f by the identity.
 The integral is a causal left Riemann sum at the sample time. The learnt feed-forward is
 indexed by sample number; a trial longer than the stored one holds the last value.
 
+``shift`` (previous-trial form only; 0 by default, as eq. 10) makes the law learn from the
+error ``shift`` samples later, u_{k+1}(t) = u_k(t) + terms_k(t + shift): the usual time shift
+of discrete ILC for a plant of relative degree ``shift`` (without it the first sample of a
+trial never learns; see cosim.analysis.ilc).
+
 ``q_filter_hz`` (not in the paper; None by default) applies the usual robustness filter of
 ILC between trials, u_{k+1} <- Q u_{k+1}, with Q a zero-phase (forward-backward)
 second-order Butterworth low-pass: learning stops above its cut-off.
@@ -36,13 +41,16 @@ class ILC(Block):
 
     def __init__(self, kp, ki, kd, sample_time: float, duration: float,
                  saturation: Saturation | None = None, form: str = "current",
-                 q_filter_hz: float | None = None):
+                 q_filter_hz: float | None = None, shift: int = 0):
         kp, ki, kd = (np.atleast_1d(np.asarray(g, dtype=float)) for g in (kp, ki, kd))
         n = kp.size
         if not (ki.size == kd.size == n):
             raise ValueError("kp, ki and kd need the same number of joints")
         if form not in ("current", "previous"):
             raise ValueError(f"form must be 'current' or 'previous', not {form!r}")
+        if shift and form != "previous":
+            raise ValueError("a time shift is defined for the previous-trial form only")
+        self.shift = int(shift)
         super().__init__(inputs={"q_d": n, "qd_d": n, "q": n, "qd": n}, outputs={"u": n},
                          sample_time=sample_time)
         self.kp, self.ki, self.kd = kp, ki, kd
@@ -70,7 +78,10 @@ class ILC(Block):
             if self.form == "current":
                 learnt = self._this_trial.copy()
             else:
-                learnt = self.feedforward + self._this_trial
+                terms = self._this_trial
+                if self.shift:
+                    terms = np.concatenate([terms[self.shift:], np.repeat(terms[-1:], self.shift, 0)])
+                learnt = self.feedforward + terms
             if self.q_filter is not None:
                 learnt = filtfilt(*self.q_filter, learnt, axis=0)
             self.feedforward = learnt
@@ -99,13 +110,13 @@ class NILC(ILC):
 
     def __init__(self, kp, ki, kd, sample_time: float, duration: float,
                  saturation: Saturation = Saturation(), form: str = "current",
-                 q_filter_hz: float | None = None):
-        super().__init__(kp, ki, kd, sample_time, duration, saturation, form, q_filter_hz)
+                 q_filter_hz: float | None = None, shift: int = 0):
+        super().__init__(kp, ki, kd, sample_time, duration, saturation, form, q_filter_hz, shift)
 
 
 class PIDILC(ILC):
     """The linear counterpart of eq. 10 (f replaced by the identity), the comparison "ILC"."""
 
     def __init__(self, kp, ki, kd, sample_time: float, duration: float, form: str = "current",
-                 q_filter_hz: float | None = None):
-        super().__init__(kp, ki, kd, sample_time, duration, None, form, q_filter_hz)
+                 q_filter_hz: float | None = None, shift: int = 0):
+        super().__init__(kp, ki, kd, sample_time, duration, None, form, q_filter_hz, shift)

@@ -1,0 +1,1 @@
+"""Linearised analysis of the compiled models and ILC convergence checks."""

@@ -1,0 +1,243 @@
+"""Convergence of iterative learning control ``u_{k+1} = Q (u_k + L e_k)``.
+
+P, L, Q are discrete-time python-control systems with the same sample time (SISO, or MIMO
+with square P). The error recursion over iterations is governed by the causal LTI operator
+
+    T = Q (I - L P_s),    P_s = z^shift P
+
+**Time-shift convention.** ``shift`` is part of L's definition: the law learns from
+e_k(t + shift). With ``shift = r``, the relative degree of P (Markov parameters
+h_0 = ... = h_{r-1} = 0), P_s = z^r P is proper and its first Markov parameter C A^(r-1) B
+is non-zero; ``shift=None`` picks r. ``shift=0`` analyses a law that learns from e_k(t) at
+the same instant (as a discretised continuous-time law such as eq. 10 of study A does).
+
+Checks, over a trial of ``horizon`` samples:
+
+- **lifted** (Markov parameters): T lifted over the trial is block lower-triangular Toeplitz,
+  so its eigenvalues are those of the first Markov block T_0: ``spectral_radius`` = rho(T_0)
+  < 1 is asymptotic convergence. ``lifted_sigma_max``, its largest singular value, < 1 is
+  monotonic convergence in the 2-norm; it is found by power iteration on T'T with T applied
+  by FFT convolution (a lower bound that converges to sigma_max; the matrix is never formed).
+- **frequency domain**: ``freq_sup`` = sup_w sigma_max(T(e^{jw})) < 1 is the classical
+  (long-trial) monotonic-convergence condition; the band where it fails and a Q-filter
+  cut-off that restores it are reported.
+
+``predict(e1, iterations)`` applies the recursion to a first-trial error (the lifted
+operator, exactly), giving the predicted error-norm curve; ``converged_error`` is the
+fixed point for a given reference when Q != I.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+from scipy.signal import butter, fftconvolve
+
+__all__ = ["ILCAnalysis", "analyze", "markov", "relative_degree", "shifted", "q_filter"]
+
+
+def _as_ss(sys) -> control.StateSpace:
+    return sys if isinstance(sys, control.StateSpace) else control.ss(sys)
+
+
+def markov(sys, n: int) -> np.ndarray:
+    """The first ``n`` Markov parameters h_0 = D, h_k = C A^(k-1) B, shape (n, outputs, inputs)."""
+    sys = _as_ss(sys)
+    A, B, C, D = (np.atleast_2d(np.asarray(m, float)) for m in (sys.A, sys.B, sys.C, sys.D))
+    out = np.empty((n, D.shape[0], D.shape[1]))
+    out[0] = D
+    if A.size == 0:
+        out[1:] = 0.0
+        return out
+    X = B.copy()
+    for k in range(1, n):
+        out[k] = C @ X
+        X = A @ X
+    return out
+
+
+def relative_degree(sys, limit: int = 50, tol: float = 1e-14) -> int:
+    """The index of the first non-zero Markov parameter."""
+    h = markov(sys, limit)
+    scale = max(np.abs(h).max(), 1e-300)
+    for k in range(limit):
+        if np.abs(h[k]).max() > tol * scale:
+            return k
+    raise ValueError("the system's first Markov parameters are all zero")
+
+
+def shifted(sys, r: int) -> control.StateSpace:
+    """z^r P as a proper system (requires h_0 .. h_{r-1} = 0)."""
+    sys = _as_ss(sys)
+    if r == 0:
+        return sys
+    A, B, C = sys.A, sys.B, sys.C
+    h = markov(sys, r)
+    if np.abs(h).max() > 1e-12 * max(np.abs(markov(sys, r + 1)).max(), 1e-300):
+        raise ValueError(f"cannot shift by {r}: the system's relative degree is lower")
+    Ar = np.linalg.matrix_power(A, r)
+    return control.ss(A, B, C @ Ar, C @ np.linalg.matrix_power(A, r - 1) @ B, sys.dt)
+
+
+def q_filter(cutoff_hz: float, dt: float, order: int = 2) -> control.TransferFunction:
+    """A causal Butterworth low-pass Q (run forward-backward by the ILC block: zero phase)."""
+    b, a = butter(order, cutoff_hz, fs=1.0 / dt)
+    return control.tf(b, a, dt)
+
+
+@dataclass
+class ILCAnalysis:
+    spectral_radius: float
+    lifted_sigma_max: float
+    freq_sup: float
+    asymptotic: bool
+    monotonic: bool
+    horizon: int
+    shift: int
+    dt: float
+    frequencies_hz: np.ndarray = field(repr=False)
+    gain: np.ndarray = field(repr=False)
+    """sigma_max(T(e^{jw})) on ``frequencies_hz``."""
+    response: np.ndarray = field(repr=False)
+    """T(e^{jw}) (SISO: complex values; MIMO: the largest singular value)."""
+    failing_band_hz: list = field(default_factory=list)
+    q_cutoff_hz: float | None = None
+    """A Q-filter cut-off (2nd-order Butterworth, zero phase) that brings freq_sup below 1."""
+    _T: np.ndarray = field(default=None, repr=False)
+
+    @property
+    def verdict(self) -> str:
+        if self.monotonic:
+            return "converges monotonically (every iteration reduces the error norm)"
+        if self.asymptotic:
+            return ("converges only asymptotically: the error norm may grow (possibly by a "
+                    "large factor) before it decays")
+        return "does not converge: the error eventually grows without bound"
+
+    def apply(self, e: np.ndarray) -> np.ndarray:
+        """T applied to one trial's signal, shape (horizon,) or (horizon, channels)."""
+        return _convolve(self._T, e)
+
+    def predict(self, e1: np.ndarray, iterations: int) -> np.ndarray:
+        """Error 2-norms of iterations 1..iterations from the first trial's error (Q = I part)."""
+        e = np.asarray(e1, float).reshape(self.horizon, -1)
+        norms = [np.linalg.norm(e)]
+        for _ in range(iterations - 1):
+            e = self.apply(e)
+            norms.append(np.linalg.norm(e))
+        return np.array(norms)
+
+
+def _convolve(h: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """Causal convolution y(t) = sum_j h_j e(t - j) over the horizon; h (N, p, m), e (N, m)."""
+    e2 = e.reshape(len(e), -1)
+    n, p, m = h.shape
+    y = np.zeros((len(e2), p))
+    for i in range(p):
+        for j in range(m):
+            y[:, i] += fftconvolve(h[:, i, j], e2[:, j])[: len(e2)]
+    return y.reshape(e.shape) if e.ndim == 1 else y
+
+
+def _sigma_max(h: np.ndarray, iterations: int = 2000, rtol: float = 1e-12, seed: int = 0) -> float:
+    """Largest singular value of the lifted (block Toeplitz) operator: power iteration on T'T."""
+    n, p, m = h.shape
+    hT = np.transpose(h, (0, 2, 1))
+    x = np.random.default_rng(seed).normal(size=(n, m))
+    x /= np.linalg.norm(x)
+    sigma = 0.0
+    for _ in range(iterations):
+        y = _convolve(h, x)
+        x_next = _convolve(hT, y[::-1])[::-1]  # T' y: the time-reversed convolution
+        new = float(np.sqrt(np.linalg.norm(x_next)))
+        norm = np.linalg.norm(x_next)
+        if norm == 0.0:
+            return 0.0
+        x = x_next / norm
+        if abs(new - sigma) <= rtol * new:
+            return new
+        sigma = new
+    return sigma
+
+
+def _frequency_gain(T, dt, points: int = 2000):
+    nyquist = 0.5 / dt
+    f = np.unique(np.concatenate([[0.0], np.geomspace(1e-5 * nyquist, nyquist, points),
+                                  np.linspace(0, nyquist, points)]))
+    w = 2 * np.pi * f * dt
+    z = np.exp(1j * w)
+    with warnings.catch_warnings():  # a pole on the unit circle (an integrator) at some w
+        warnings.simplefilter("ignore", RuntimeWarning)
+        resp = np.asarray(T(z))  # (outputs, inputs, len(f)) for MIMO, (len(f),) for SISO
+    finite = np.all(np.isfinite(resp.reshape(-1, len(f))), axis=0)
+    f, resp = f[finite], resp[..., finite]
+    if resp.ndim == 1:
+        return f, np.abs(resp), resp
+    resp = np.moveaxis(resp.reshape(T.noutputs, T.ninputs, -1), -1, 0)
+    gain = np.linalg.svd(resp, compute_uv=False)[:, 0]
+    return f, gain, gain
+
+
+def _bands(f, failing) -> list[tuple[float, float]]:
+    bands, start = [], None
+    for fk, bad in zip(f, failing):
+        if bad and start is None:
+            start = fk
+        if not bad and start is not None:
+            bands.append((float(start), float(prev)))
+            start = None
+        prev = fk
+    if start is not None:
+        bands.append((float(start), float(f[-1])))
+    return bands
+
+
+def analyze(P, L, Q=None, horizon: int = 1000, shift: int | None = None) -> ILCAnalysis:
+    """Convergence of u_{k+1} = Q (u_k + L e_k(t + shift)) for plant P over ``horizon`` samples."""
+    P, L = _as_ss(P), _as_ss(L)
+    dt = P.dt
+    if not dt or dt is True:
+        raise ValueError("P must be a discrete-time system with a numeric sample time")
+    for name, sys in (("L", L), ("Q", Q)):
+        if sys is not None and sys.dt != dt:
+            raise ValueError(f"{name} has sample time {sys.dt}, P has {dt}")
+    r = relative_degree(P) if shift is None else shift
+    Ps = shifted(P, r)
+    n_in = Ps.ninputs
+    identity = control.ss([], [], [], np.eye(n_in), dt)
+    T = identity - L * Ps
+    if Q is not None:
+        T = _as_ss(Q) * T
+    h = markov(T, horizon)
+    rho = float(np.max(np.abs(np.linalg.eigvals(h[0]))))
+    sigma = _sigma_max(h)
+    f, gain, response = _frequency_gain(T, dt)
+    sup = float(gain.max())
+    failing = gain >= 1.0
+    result = ILCAnalysis(rho, sigma, sup, rho < 1.0, sigma < 1.0, horizon, r, dt, f, gain,
+                         response, _bands(f, failing), None, h)
+    if sup >= 1.0:
+        result.q_cutoff_hz = _restoring_cutoff(gain, f, dt)
+    return result
+
+
+def _restoring_cutoff(gain: np.ndarray, f: np.ndarray, dt: float) -> float | None:
+    """Largest 2nd-order zero-phase Butterworth cut-off with sup |Q|^2 gain < 1, if any.
+
+    None when the law fails at zero frequency, where a low-pass Q passes everything."""
+    if gain[0] >= 1.0:
+        return None
+    fc = float(f[np.argmax(gain >= 1.0)])
+    for _ in range(40):
+        b, a = butter(2, min(fc, 0.49 / dt), fs=1.0 / dt)
+        z = np.exp(1j * 2 * np.pi * f * dt)
+        q = np.abs(np.polyval(b, z) / np.polyval(a, z)) ** 2
+        if np.max(q * gain) < 1.0:
+            return fc
+        fc /= 1.25
+        if fc < f[0]:
+            return None
+    return None

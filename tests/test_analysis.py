@@ -1,0 +1,180 @@
+"""cosim.analysis: linearisation against the FMU, ILC convergence against hand-computed cases
+and against the co-simulation."""
+
+import time
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+from cosim.analysis.ilc import analyze, markov, relative_degree
+from cosim.analysis.linearize import Linearizer, discretize, joint
+from cosim.blocks import Table
+from cosim.causalize import causalize
+from cosim.export import build
+from cosim.master import Master, Wiring
+from cosim.modelica import load
+from cosim.plant import Plant
+from controllers import PIDILC
+from fmu_driver import Driver
+
+MODELS = Path(__file__).parent / "models"
+
+
+def first_order(a, b):
+    return control.tf([b], [1, -a], 1.0)
+
+
+@pytest.mark.parametrize("a, b, gamma, rho, sup, monotonic, asymptotic", [
+    (0.5, 0.5, 1.0, 0.5, 2 / 3, True, True),      # T(z) = 0.5 (z - 1) / (z - 0.5)
+    (0.9, 1.0, 0.5, 0.5, 4.0, False, True),       # |T(1)| = |1 - 0.5 / 0.1| = 4
+    (0.5, 1.0, 2.5, 1.5, None, False, False),     # |1 - gamma b| = 1.5: diverges
+])
+def test_first_order_p_type_by_hand(a, b, gamma, rho, sup, monotonic, asymptotic):
+    """P = b / (z - a), learning u_{k+1}(t) = u_k(t) + gamma e_k(t + 1)."""
+    P = first_order(a, b)
+    result = analyze(P, control.tf([gamma], [1], 1.0), horizon=2000)
+    assert result.shift == 1
+    assert result.spectral_radius == pytest.approx(rho, rel=1e-12)  # |1 - gamma b|
+    if sup is not None:
+        assert result.freq_sup == pytest.approx(sup, rel=1e-6)
+        assert 0.95 * sup <= result.lifted_sigma_max <= sup * (1 + 1e-9)
+    assert result.monotonic is monotonic and result.asymptotic is asymptotic
+
+
+def test_lifted_operator_equals_the_dense_matrix():
+    a, b, gamma, n = 0.9, 1.0, 0.5, 60
+    result = analyze(first_order(a, b), control.tf([gamma], [1], 1.0), horizon=n)
+    t = np.r_[1 - gamma * b, -gamma * b * a ** np.arange(1, n)]  # Markov parameters by hand
+    dense = np.array([[t[i - j] if i >= j else 0.0 for j in range(n)] for i in range(n)])
+    np.testing.assert_allclose(result._T[:, 0, 0], t, rtol=1e-12, atol=1e-15)
+    assert result.lifted_sigma_max == pytest.approx(np.linalg.svd(dense, compute_uv=False)[0], rel=1e-8)
+    e1 = np.random.default_rng(0).normal(size=n)
+    expected = [np.linalg.norm(np.linalg.matrix_power(dense, k) @ e1) for k in range(8)]
+    np.testing.assert_allclose(result.predict(e1, 8), expected, rtol=1e-9)
+    # Asymptotic, not monotonic: a large transient growth before the decay.
+    assert max(expected) > 3 * expected[0]
+
+
+def test_failing_band_and_restoring_q_filter():
+    # T(1) = 1 - 1.2 / 1.5 = 0.2, T(-1) = 1 - 1.2 / 0.5 = -1.4: fails at high frequency only.
+    P = first_order(-0.5, 1.0)
+    result = analyze(P, control.tf([1.2], [1], 1.0), horizon=500)
+    (low, high), = result.failing_band_hz
+    assert high == pytest.approx(0.5) and 0.1 < low < 0.5
+    assert result.freq_sup == pytest.approx(1.4, rel=1e-6)
+    assert result.q_cutoff_hz is not None and result.q_cutoff_hz <= low
+    # A law failing at zero frequency cannot be rescued by a low-pass Q.
+    assert analyze(first_order(0.9, 1.0), control.tf([0.5], [1], 1.0), horizon=100).q_cutoff_hz is None
+
+
+def test_relative_degree_and_markov():
+    P = control.tf([1.0], [1, -1.5, 0.56], 0.01)  # two poles: relative degree 2
+    assert relative_degree(P) == 2
+    assert markov(P, 3)[2, 0, 0] == pytest.approx(1.0)
+
+
+def test_mimo_and_large_horizon_is_fast():
+    """5 decoupled joints, N = 20,000 samples, in well under 30 s."""
+    start = time.perf_counter()
+    for j in range(5):
+        P = discretize(control.ss([[0, 1], [0, -0.5 - j]], [[0], [1 / (0.1 + 0.05 * j)]],
+                                  [[1, 0]], [[0]]), 1e-3)
+        result = analyze(P, control.tf([2.0e3], [1], 1e-3), horizon=20_000)
+        assert result.horizon == 20_000 and np.isfinite(result.lifted_sigma_max)
+    mimo = discretize(control.ss(-np.eye(2), np.eye(2), np.eye(2), np.zeros((2, 2))), 1e-3)
+    result = analyze(mimo, control.ss([], [], [], 500 * np.eye(2), 1e-3), horizon=20_000)
+    assert result.spectral_radius == pytest.approx(abs(1 - 500 * (1 - np.exp(-1e-3))), rel=1e-9)
+    elapsed = time.perf_counter() - start
+    print(f"5 joints + 2x2 MIMO at N = 20,000: {elapsed:.1f} s")
+    assert elapsed < 30
+
+
+# --------------------------------------------------------- against the model and the FMU
+
+def test_linearisation_matches_fmu_finite_differences(fmus, exo):
+    lin = Linearizer(exo)
+    x0 = np.r_[0.4, 0.6, -0.3, 0.2, 0.1, 0.5, -0.2, 0.3, 0.1, -0.4]
+    u0 = np.r_[1.0, -0.5, 0.3, 0.1, 0.05, np.zeros(5)]
+    h, steps, du = 1e-3, 10, 1e-4
+    sys_d = discretize(lin.linearize(x0, u0), h)
+    d = Driver(str(fmus[("Exoskeleton5DOF", 2)].path)).instantiate()
+    d.initialize(tolerance=1e-12, values={f"q[{i + 1}]": x0[i] for i in range(5)}
+                 | {f"qd[{i + 1}]": x0[5 + i] for i in range(5)})
+    start = d.state()
+    names = [f"q[{i + 1}]" for i in range(5)] + [f"qd[{i + 1}]" for i in range(5)]
+    u_vr = [d.vr[f"u[{i + 1}]"] for i in range(5)] + [d.vr[f"tau_ext[{i + 1}]"] for i in range(5)]
+
+    def run(u):
+        d.restore(start)
+        ys = []
+        for k in range(steps):
+            d.set_real(u_vr, list(u))
+            d.step(k * h, h)
+            ys.append(d.get(names))
+        return np.array(ys)
+
+    nominal = np.vstack([x0, run(u0)])  # states at t_0 .. t_steps
+    ltv = lin.along(np.arange(steps) * h, nominal[:-1], [u0] * steps, h)
+    for j in (0, 2, 4):  # torque on shoulder abduction, elbow, wrist
+        e = np.zeros(10)
+        e[j] = du
+        fd = (run(u0 + e) - run(u0 - e)) / (2 * du)
+        x_lti, x_ltv, lti, varying = np.zeros(10), np.zeros(10), [], []
+        for k in range(steps):  # the linear responses to a held input step
+            x_lti = sys_d.A @ x_lti + sys_d.B[:, j]
+            x_ltv = ltv[k].A @ x_ltv + ltv[k].B[:, j]
+            lti.append(sys_d.C @ x_lti)
+            varying.append(ltv[k].C @ x_ltv)
+        lti, varying = np.array(lti), np.array(varying)
+        scale = np.abs(fd).max()
+        lti_error, ltv_error = np.abs(fd - lti).max() / scale, np.abs(fd - varying).max() / scale
+        # At the operating point, the first step agrees to 0.3 % of the response ...
+        assert np.abs(fd[0] - lti[0]).max() < 3e-3 * np.abs(fd[0]).max()
+        # ... along the trajectory the LTV linearisation (one per sample, exact ZOH) to 0.3 %,
+        # while the frozen LTI one drifts (here 0.5-1.6 %) as the arm leaves the point.
+        assert ltv_error < 3e-3 and ltv_error < 0.2 * lti_error < 0.01
+    d.free()
+
+
+def test_joint_extraction():
+    sys = control.ss(np.arange(16.0).reshape(4, 4), np.eye(4)[:, :2], np.eye(4)[:2], np.zeros((2, 2)))
+    s1 = joint(sys, 1, 2)
+    np.testing.assert_array_equal(s1.A, [[5, 7], [13, 15]])
+
+
+def test_predicted_error_norms_match_the_cosimulation(tmp_path):
+    """A linear joint's rate under P-type learning with a time shift: prediction = co-simulation.
+
+    The rate has relative degree one (CB = h/J); learning u_{k+1}(t) = u_k(t) + g e_k(t + 1)."""
+    source = MODELS / "LinearJoint.mo"
+    fmu = build("LinearJoint", 2, tmp_path, source=source).path
+    ode = causalize(load(source, "LinearJoint"))
+    h, duration, gamma, iterations = 1e-3, 2.0, 0.6, 8
+    P_full = discretize(Linearizer(ode).linearize([0, 0], [0]), h)
+    P = control.ss(P_full.A, P_full.B, P_full.C[1:], P_full.D[1:], h)  # u -> qd
+    times = np.arange(0, duration + h / 2, h)
+    reference = 0.5 * np.sin(np.pi * times / duration) ** 2
+    w = Wiring()
+    w.add("plant", Plant(fmu, tolerance=1e-12))
+    w.add("ref", Table(times, reference, h))
+    w.add("zero", Table([0.0], [0.0], h))
+    w.add("ilc", PIDILC([gamma], [0.0], [0.0], h, duration, form="previous", shift=1))
+    for src, dst in (("ref.y", "ilc.q_d"), ("zero.y", "ilc.qd_d"), ("plant.qd", "ilc.q"),
+                     ("zero.y", "ilc.qd"), ("ilc.u", "plant.u")):
+        w.connect(src, dst)
+    master = Master(w, h, record=["plant.qd"])
+    simulated = []
+    first = None
+    for _ in range(iterations):
+        e = reference - master.run_trial(duration)["plant.qd"][:, 0]
+        first = e if first is None else first
+        simulated.append(np.linalg.norm(e))
+    master.close()
+    result = analyze(P, control.tf([gamma], [1], h), horizon=len(times) - 1, shift=1)
+    # The lifted recursion acts on e(t_1 .. t_N); e(t_0) = 0 (the trial starts on the reference).
+    predicted = result.predict(first[1:], iterations)
+    print("predicted", predicted.round(6), "simulated", np.round(simulated, 6), result.verdict)
+    np.testing.assert_allclose(simulated, predicted, rtol=1e-6)
+    assert result.monotonic and simulated[-1] < 0.1 * simulated[0]
