@@ -128,6 +128,18 @@ def _parser() -> argparse.ArgumentParser:
     gains.add_argument("--drive-inertia", type=float, default=0.05, help="kg m2 per joint (default 0.05)")
     gains.add_argument("--out", type=Path, default=None, help="write the result as JSON here")
     gains.set_defaults(run=_check_gains)
+
+    report = sub.add_parser("report", help="write an analysis report (convergence: ILC convergence)",
+                            description="Per joint: the learning law's error operator T = 1 - L P "
+                                        "over frequency and its Nyquist curve, lifted-system verdicts, "
+                                        "and the predicted error norm over iterations beside the "
+                                        "co-simulated one; report.html and summary.json.")
+    report.add_argument("kind", choices=["convergence"])
+    report.add_argument("--study", choices=["exo-nilc"], default="exo-nilc")
+    report.add_argument("--study-dir", type=Path, default=Path("out/exo-nilc"),
+                        help="a study run to compare with (default out/exo-nilc; co-simulated if absent)")
+    report.add_argument("--out", type=Path, default=Path("out/convergence"), help="output directory")
+    report.set_defaults(run=_report)
     return parser
 
 
@@ -228,6 +240,19 @@ def _check_gains(args) -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=1, default=float))
         print(f"wrote {args.out}")
+    return 0
+
+
+def _report(args) -> int:
+    from studies.convergence_report import analyse_study, write_report
+    from studies.exo_nilc import StudyConfig
+
+    summary = write_report(analyse_study(StudyConfig(), args.study_dir), args.out)
+    for kind, joints in summary["laws"].items():
+        print(f"{kind}:")
+        for j in joints:
+            print(f"  joint {j['joint']}: {j['verdict']}")
+    print(f"wrote {args.out / 'report.html'} and summary.json (analysis {summary['analysis_time_s']:.1f} s)")
     return 0
 
 

@@ -186,10 +186,28 @@ def run_study(config: StudyConfig, out_dir: str | Path, progress=None) -> dict:
             k: (np.array(runs[k]["rms_error"][-1]) / np.array(runs[k]["rms_error"][0])).tolist()
             for k in ("nilc", "ilc")}
     summary["wall_time_s"] = time.perf_counter() - wall
+    summary["traces"] = _save_traces(runs, Path(out_dir), config)
     from .exo_nilc_figures import write_figures
 
     summary["figures"] = write_figures(runs, Path(out_dir), config)
     return summary
+
+
+def _save_traces(runs: dict, out_dir: Path, config: StudyConfig) -> str:
+    """Error traces of the selected iterations, for the convergence report (npz)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    arrays = {}
+    for kind, run in runs.items():
+        if run["rms_error"]:
+            arrays["time"], arrays["q_d"] = run["time"], run["q_d"]
+        for iteration, trace in run["traces"].items():
+            arrays[f"{kind}/error/{iteration}"] = trace["error"]
+    name = f"traces_{config.start}.npz"
+    fd, tmp = tempfile.mkstemp(dir=out_dir, suffix=".npz")
+    os.close(fd)
+    np.savez_compressed(tmp, **arrays)
+    os.replace(tmp, out_dir / name)
+    return name
 
 
 def write_summary(summary: dict, path: Path) -> None:

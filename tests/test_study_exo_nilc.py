@@ -99,3 +99,25 @@ def test_check_gains_reports_margins_and_a_violation(exo_dae, tmp_path, capsys):
     sampled = max(np.linalg.eigvalsh(chain.mass_matrix(q) + np.diag(chain.j_drive))[-1]
                   for q in rng.uniform(lo, hi, (300, N)))
     assert sampled <= lam_max * (1 + 1e-9)
+
+
+def test_convergence_report_against_a_study_run(fmus, tmp_path, capsys):
+    study = tmp_path / "study"
+    assert main(["study", "exo-nilc", "--iterations", "3", "--duration", "11", "--start", "aligned",
+                 "--out", str(study)]) == 0
+    out = tmp_path / "report"
+    assert main(["report", "convergence", "--study-dir", str(study), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["horizon"] == 11001 and summary["analysis_time_s"] < 30
+    html = (out / "report.html").read_text()
+    for kind in ("ilc", "nilc"):
+        joints = summary["laws"][kind]
+        assert [j["joint"] for j in joints] == [1, 2, 3, 4, 5]
+        for j in joints:
+            assert len(j["predicted_norm"]) == len(j["cosimulated_norm"]) == 3
+            assert j["predicted_norm"][0] == pytest.approx(j["cosimulated_norm"][0], rel=1e-9)
+            assert j["lifted_sigma_max"] <= j["freq_sup"] * (1 + 1e-9)
+            assert not j["monotonic"] and j["q_cutoff_hz"]  # |T| > 1 in a band (docs/study_a.md)
+        assert "study run in" in html and html.count("<img") >= 10
+    assert "joint 1:" in printed and "analysis" in printed

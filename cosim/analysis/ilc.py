@@ -142,16 +142,27 @@ def _convolve(h: np.ndarray, e: np.ndarray) -> np.ndarray:
     return y.reshape(e.shape) if e.ndim == 1 else y
 
 
-def _sigma_max(h: np.ndarray, iterations: int = 2000, rtol: float = 1e-12, seed: int = 0) -> float:
-    """Largest singular value of the lifted (block Toeplitz) operator: power iteration on T'T."""
+def _sigma_max(h: np.ndarray, start_frequency: float, iterations: int = 300,
+               rtol: float = 1e-8, seed: int = 0) -> float:
+    """Largest singular value of the lifted (block Toeplitz) operator: power iteration on T'T,
+    started from a sinusoid at the frequency (cycles per sample) where |T| peaks."""
     n, p, m = h.shape
-    hT = np.transpose(h, (0, 2, 1))
-    x = np.random.default_rng(seed).normal(size=(n, m))
+    size = 2 * n
+    H = np.fft.rfft(h, n=size, axis=0)  # (freq, p, m), computed once
+
+    def forward(x):  # T x: causal convolution over the horizon
+        return np.fft.irfft(np.einsum("fij,fj->fi", H, np.fft.rfft(x, n=size, axis=0)), n=size, axis=0)[:n]
+
+    def adjoint(y):  # T' y: the time-reversed convolution with the transposed blocks
+        Y = np.fft.rfft(y[::-1], n=size, axis=0)
+        return np.fft.irfft(np.einsum("fji,fj->fi", H, Y), n=size, axis=0)[:n][::-1]
+
+    k = np.arange(n)[:, None]
+    x = np.cos(2 * np.pi * start_frequency * k) + 1e-3 * np.random.default_rng(seed).normal(size=(n, m))
     x /= np.linalg.norm(x)
     sigma = 0.0
     for _ in range(iterations):
-        y = _convolve(h, x)
-        x_next = _convolve(hT, y[::-1])[::-1]  # T' y: the time-reversed convolution
+        x_next = adjoint(forward(x))
         new = float(np.sqrt(np.linalg.norm(x_next)))
         norm = np.linalg.norm(x_next)
         if norm == 0.0:
@@ -213,8 +224,8 @@ def analyze(P, L, Q=None, horizon: int = 1000, shift: int | None = None) -> ILCA
         T = _as_ss(Q) * T
     h = markov(T, horizon)
     rho = float(np.max(np.abs(np.linalg.eigvals(h[0]))))
-    sigma = _sigma_max(h)
     f, gain, response = _frequency_gain(T, dt)
+    sigma = _sigma_max(h, float(f[np.argmax(gain)] * dt))
     sup = float(gain.max())
     failing = gain >= 1.0
     result = ILCAnalysis(rho, sigma, sup, rho < 1.0, sigma < 1.0, horizon, r, dt, f, gain,

@@ -1,0 +1,210 @@
+"""Convergence report for study A's learning laws (``rehab-cosim report convergence``).
+
+For each joint, the exoskeleton model (the same Modelica source as the FMUs, with the
+study's drive inertia) is linearised at the mean posture of the desired trajectory
+(holding torque = gravity), decoupled, and discretised with an exact ZOH at 1 ms. The
+learning law of study A in its current-trial form, u_{k+1} = u_k + C e_{k+1}, is the law
+u_{k+1} = u_k + L e_k of cosim.analysis.ilc with the plant P_cl = P / (1 + C P) (the feedback
+closes the loop around the plant) and L = C, learning from the error at the same instant
+(shift 0):
+
+    C(z) = s K_p + K_i + s K_i h / (z - 1) + K_d H_v(z)
+
+with H_v the velocity estimator's filter and s = 1 for the PID-type ILC, s = delta^(alpha-1)
+(the saturation's slope for small errors) for NILC. Then T = 1 - L P_cl = 1 / (1 + C P).
+The report shows |T| against 1/|Q|, the Nyquist curve of T, the lifted verdicts, and the
+predicted error norm over iterations beside the co-simulated one from study A.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import time
+from pathlib import Path
+
+import control
+import numpy as np
+
+from controllers import Saturation, VelocityEstimator
+from cosim.analysis.ilc import analyze
+from cosim.analysis.linearize import Linearizer, discretize, joint
+from cosim.causalize import causalize
+from cosim.modelica import library_path, load
+
+from .exo_nilc import N, StudyConfig, desired_trajectory, run_controller
+
+__all__ = ["analyse_study", "write_report"]
+
+JOINTS = ["shoulder abduction", "shoulder flexion", "elbow flexion", "forearm supination", "wrist flexion"]
+
+
+def _learning_controller(config: StudyConfig, j: int, slope: float) -> control.TransferFunction:
+    h = config.step
+    est = VelocityEstimator(1, h, config.cutoff_hz)
+    hv = control.tf(est.b, est.a, h)
+    kp, ki, kd = config.kp[j], config.ki[j], config.kd[j]
+    integral = control.tf([h], [1, -1], h)
+    return slope * kp + ki + slope * ki * integral + kd * hv
+
+
+def _plants(config: StudyConfig):
+    ode = causalize(load(library_path(), "Exoskeleton5DOF"))
+    p = ode.parameters(**{f"J_drive[{i + 1}]": config.drive_inertia for i in range(N)})
+    lin = Linearizer(ode, p)
+    q_mean = desired_trajectory(np.linspace(0, 2 * np.pi, 2001), config.omega)[0].mean(axis=0)
+    x = np.r_[q_mean, np.zeros(N)]
+    qdd_free = ode.rhs(0.0, x, np.zeros(2 * N), p)[N:]
+    A, B, _, _ = lin.matrices(x, np.zeros(2 * N))
+    holding = -np.linalg.solve(B[N:, :N], qdd_free)  # u with q'' = 0: the gravity torque
+    sys_d = discretize(lin.linearize(x, np.r_[holding, np.zeros(N)]), config.step)
+    return [joint(sys_d, j, N) for j in range(N)], q_mean
+
+
+def study_run(study_dir: Path | None) -> tuple[dict, dict] | None:
+    """The aligned-start summary and traces of a study A run in ``study_dir``, if there is one."""
+    if study_dir is None or not (study_dir / "summary.json").exists() or \
+            not (study_dir / "traces_aligned.npz").exists():
+        return None
+    summary = json.loads((study_dir / "summary.json").read_text())
+    summary = summary.get("starts", {}).get("aligned", summary)
+    if summary.get("start") != "aligned":
+        return None
+    return summary, dict(np.load(study_dir / "traces_aligned.npz"))
+
+
+def _cosimulated(config: StudyConfig, run, kind: str, study_dir):
+    """Iteration-1 error trace and per-iteration error norms of study A's aligned start."""
+    if run is not None:
+        summary, traces = run
+        rms = np.array(summary["controllers"][kind]["rms_error"])
+        return traces[f"{kind}/error/1"], rms * np.sqrt(len(traces["time"])), f"study run in {study_dir}"
+    result = run_controller(config, kind)
+    rms = np.array(result["rms_error"])
+    return result["traces"][1]["error"], rms * np.sqrt(len(result["time"])), "co-simulated for this report"
+
+
+def analyse_study(config: StudyConfig, study_dir: Path | None = None) -> dict:
+    """Per-joint convergence of both learning laws, with predictions against co-simulation.
+
+    With a study run in ``study_dir``, its configuration (gains, trial, drive inertia,
+    Q-filter) is analysed and compared; otherwise ``config`` is co-simulated here."""
+    from dataclasses import fields, replace
+
+    start = time.perf_counter()
+    run = study_run(study_dir)
+    if run is not None:
+        known = {f.name for f in fields(StudyConfig)}
+        config = replace(config, **{k: v for k, v in run[0]["config"].items() if k in known})
+    plants, q_mean = _plants(config)
+    sat = Saturation(config.alpha, config.beta, config.delta)
+    samples = int(round(config.duration / config.step)) + 1
+    laws = {"ilc": 1.0, "nilc": sat.slope_at_zero}
+    out = {"operating_point": q_mean.tolist(), "horizon": samples, "laws": {}}
+    analysis_time = 0.0
+    for kind, slope in laws.items():
+        e1, cosim_norms, source = _cosimulated(config, run, kind, study_dir)
+        rows = []
+        for j, P in enumerate(plants):
+            C = _learning_controller(config, j, slope)
+            P_cl = control.feedback(P, C)  # P / (1 + C P): from the feed-forward to the angle
+            tic = time.perf_counter()
+            result = analyze(P_cl, C, horizon=samples, shift=0)
+            analysis_time += time.perf_counter() - tic
+            predicted = result.predict(e1[:, j], len(cosim_norms))
+            rows.append({"joint": j + 1, "name": JOINTS[j], "result": result,
+                         "predicted_norm": predicted, "cosimulated_norm": cosim_norms[:, j]})
+        out["laws"][kind] = {"rows": rows, "cosimulation": source}
+    out["analysis_time_s"] = analysis_time
+    out["total_time_s"] = time.perf_counter() - start
+    return out
+
+
+def _verdict(row) -> str:
+    r = row["result"]
+    band = ", ".join(f"{a:.2g}-{b:.2g} Hz" for a, b in r.failing_band_hz[:3]) or "none"
+    text = (f"{row['name']}: |T| peaks at {r.freq_sup:.3g} (errors in {band} grow each iteration); "
+            f"{r.verdict}.")
+    if r.spectral_radius >= 1 - 1e-12:
+        text += (" The lifted spectral radius is 1: the law learns from the error at the same "
+                 "instant, so the error at the start of a trial is never learnt away.")
+    if r.q_cutoff_hz:
+        text += f" A zero-phase Q-filter below {r.q_cutoff_hz:.2g} Hz restores |QT| < 1."
+    ratio = row["cosimulated_norm"][-1] / row["predicted_norm"][-1]
+    if not 0.5 < ratio < 2:
+        text += (f" The co-simulated error at the last iteration is {ratio:.2g} x the linear "
+                 "prediction: the nonlinear arm departs from the linearisation here.")
+    return text
+
+
+def _figure(row, title) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    r = row["result"]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    axes[0].loglog(r.frequencies_hz[1:], r.gain[1:], label="|T| = |1 - L P|")
+    axes[0].axhline(1.0, color="k", ls="--", lw=0.8, label="1 / |Q| (Q = 1)")
+    axes[0].set_xlabel("frequency / Hz")
+    axes[0].legend(fontsize=7)
+    resp = np.asarray(r.response)
+    axes[1].plot(resp.real, resp.imag, lw=1, label="T(e^{jw})")
+    th = np.linspace(0, 2 * np.pi, 400)
+    axes[1].plot(np.cos(th), np.sin(th), "k--", lw=0.8, label="unit circle")
+    axes[1].set_aspect("equal", adjustable="datalim")
+    axes[1].legend(fontsize=7)
+    it = np.arange(1, len(row["predicted_norm"]) + 1)
+    axes[2].semilogy(it, row["predicted_norm"], "o-", ms=3, label="predicted (linearised)")
+    axes[2].semilogy(it, row["cosimulated_norm"], "s--", ms=3, label="co-simulated")
+    axes[2].set_xlabel("iteration")
+    axes[2].set_ylabel("||e||_2")
+    axes[2].legend(fontsize=7)
+    for ax in axes:
+        ax.grid(alpha=0.3, which="both")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=90)
+    plt.close(fig)
+    return base64.b64encode(buffer.getvalue()).decode()
+
+
+def write_report(analysis: dict, out_dir: Path) -> dict:
+    """report.html (self-contained) and summary.json in ``out_dir``; returns the summary."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    label = {"ilc": "PID-type ILC", "nilc": "NILC (small-error slope)"}
+    parts = ["<html><head><meta charset='utf-8'><title>ILC convergence report</title></head><body>",
+             "<h1>ILC convergence report: study A</h1>",
+             f"<p>Linearised at the mean posture {np.round(analysis['operating_point'], 3).tolist()} rad, "
+             f"horizon {analysis['horizon']} samples, analysis time {analysis['analysis_time_s']:.1f} s. "
+             "T = 1 - L P is the operator that maps one iteration's error to the next; |T| &lt; 1 at "
+             "every frequency means every iteration reduces the error.</p>"]
+    summary = {"operating_point": analysis["operating_point"], "horizon": analysis["horizon"],
+               "analysis_time_s": analysis["analysis_time_s"],
+               "total_time_s": analysis["total_time_s"], "laws": {}}
+    for kind, law in analysis["laws"].items():
+        parts.append(f"<h2>{label[kind]}</h2><p>Co-simulated error: {html.escape(law['cosimulation'])}.</p>")
+        joints = []
+        for row in law["rows"]:
+            r = row["result"]
+            verdict = _verdict(row)
+            parts.append(f"<h3>Joint {row['joint']}: {row['name']}</h3><p><b>{html.escape(verdict)}</b></p>")
+            parts.append(f"<p>spectral radius {r.spectral_radius:.6g}, lifted sigma_max "
+                         f"{r.lifted_sigma_max:.4g}, sup |T| {r.freq_sup:.4g}</p>")
+            image = _figure(row, f"{label[kind]}, joint {row['joint']}")
+            parts.append(f"<img src='data:image/png;base64,{image}'/>")
+            joints.append({"joint": row["joint"], "spectral_radius": r.spectral_radius,
+                           "lifted_sigma_max": r.lifted_sigma_max, "freq_sup": r.freq_sup,
+                           "asymptotic": r.asymptotic, "monotonic": r.monotonic,
+                           "failing_band_hz": r.failing_band_hz, "q_cutoff_hz": r.q_cutoff_hz,
+                           "predicted_norm": row["predicted_norm"].tolist(),
+                           "cosimulated_norm": row["cosimulated_norm"].tolist(), "verdict": verdict})
+        summary["laws"][kind] = joints
+    parts.append("</body></html>")
+    (out_dir / "report.html").write_text("\n".join(parts))
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
