@@ -205,11 +205,8 @@ def _study(args) -> int:
 
 
 def _check_gains(args) -> int:
-    import numpy as np
-
     from controllers import Saturation
-    from studies.exo_nilc import desired_trajectory
-    from studies.theorem1 import MassMatrixModel, check_conditions, workspace_bounds
+    from studies.theorem1 import check_exoskeleton
 
     def vector(text):
         try:
@@ -220,15 +217,8 @@ def _check_gains(args) -> int:
             raise ModelicaError(f"need 5 gains, got {len(values)} in {text!r}")
         return values
 
-    kp, ki, kd = vector(args.kp), vector(args.ki), vector(args.kd)
-    ode = causalize(load(library_path(), "Exoskeleton5DOF"))
-    p = ode.parameters(**{f"J_drive[{i + 1}]": args.drive_inertia for i in range(5)})
-    limits = [[ode.dae.parameter(f"{b}[{i + 1}]").value for i in range(5)] for b in ("q_min", "q_max")]
-    bounds = workspace_bounds(MassMatrixModel(ode, p, 5), *limits)
-    _, qd = desired_trajectory(np.linspace(0, 2 * np.pi, 2001))
-    result = check_conditions(kp, ki, kd, Saturation(args.alpha, args.beta, args.delta), bounds,
-                              float(np.max(np.linalg.norm(qd, axis=1))))
-    result["gains"] = {"kp": kp, "ki": ki, "kd": kd}
+    result = check_exoskeleton(vector(args.kp), vector(args.ki), vector(args.kd),
+                               Saturation(args.alpha, args.beta, args.delta), args.drive_inertia)
     b = result["bounds"]
     print(f"lambda_m(M) = {b['lambda_m']:.4g}, lambda_M(M) = {b['lambda_M']:.4g} kg m2, "
           f"C_M = {b['C_M']:.4g} kg m2, kappa_1 = {result['kappa1']:.4g}")

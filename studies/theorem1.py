@@ -24,7 +24,7 @@ from scipy.optimize import minimize
 
 from controllers import Saturation
 
-__all__ = ["MassMatrixModel", "workspace_bounds", "check_conditions"]
+__all__ = ["MassMatrixModel", "workspace_bounds", "check_conditions", "check_exoskeleton"]
 
 
 class MassMatrixModel:
@@ -132,3 +132,21 @@ def check_conditions(kp, ki, kd, saturation: Saturation, bounds: dict, max_speed
         c["satisfied"] = [m > 0 for m in c["margin"]]
     out["all_satisfied"] = all(all(c["satisfied"]) for c in out["conditions"].values())
     return out
+
+
+def check_exoskeleton(kp, ki, kd, saturation: Saturation, drive_inertia: float = 0.05) -> dict:
+    """Theorem 1 for study A's exoskeleton (Exoskeleton5DOF with the given drive inertia)."""
+    from cosim.causalize import causalize
+    from cosim.modelica import library_path, load
+
+    from .exo_nilc import N, desired_trajectory
+
+    ode = causalize(load(library_path(), "Exoskeleton5DOF"))
+    p = ode.parameters(**{f"J_drive[{i + 1}]": drive_inertia for i in range(N)})
+    limits = [[ode.dae.parameter(f"{b}[{i + 1}]").value for i in range(N)] for b in ("q_min", "q_max")]
+    bounds = workspace_bounds(MassMatrixModel(ode, p, N), *limits)
+    _, qd = desired_trajectory(np.linspace(0, 2 * np.pi, 2001))
+    result = check_conditions(kp, ki, kd, saturation, bounds, float(np.max(np.linalg.norm(qd, axis=1))))
+    result["gains"] = {"kp": list(kp), "ki": list(ki), "kd": list(kd)}
+    result["drive_inertia"] = drive_inertia
+    return result

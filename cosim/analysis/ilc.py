@@ -193,16 +193,15 @@ def _frequency_gain(T, dt, points: int = 2000):
 
 
 def _bands(f, failing) -> list[tuple[float, float]]:
+    """Contiguous frequency ranges where ``failing`` holds: [(first, last), ...]."""
     bands, start = [], None
-    for fk, bad in zip(f, failing):
+    for k, bad in enumerate(failing):
         if bad and start is None:
-            start = fk
-        if not bad and start is not None:
-            bands.append((float(start), float(prev)))
+            start = k
+        if start is not None and (not bad or k == len(failing) - 1):
+            last = k if bad else k - 1
+            bands.append((float(f[start]), float(f[last])))
             start = None
-        prev = fk
-    if start is not None:
-        bands.append((float(start), float(f[-1])))
     return bands
 
 
