@@ -243,7 +243,7 @@ class Master:
                    desc="trials")
         try:
             def tick(t):
-                bar.set_postfix_str(f"t = {t:.2f} / {duration:g} s", refresh=False)
+                bar.set_postfix_str(f"t = {t:.2f} / {duration:g} s")
 
             for k in range(trials):
                 try:
@@ -260,7 +260,8 @@ class Master:
             bar.close()
         return self.results
 
-    def _progress_disabled(self, trials: int, duration: float) -> bool:
+    def _progress_disabled(self, trials: int, duration: float) -> bool | None:
+        """tqdm's disable: None shows the bar on a terminal only, for runs of over 1e5 steps."""
         if self.progress is not None:
             return not self.progress
         return None if trials * duration / self.step > 1e5 else True
