@@ -1,0 +1,53 @@
+"""The compiled WAM4DOF against the independent serial-chain derivation and the published data."""
+
+import numpy as np
+import pytest
+
+from cosim.causalize import causalize
+from cosim.modelica import library_path, load
+from serial_chain_reference import Chain
+
+N = 4
+
+
+@pytest.fixture(scope="module")
+def wam_dae():
+    return load(library_path(), "WAM4DOF")
+
+
+def test_published_parameters(wam_dae):
+    value = lambda name: [wam_dae.parameter(f"{name}[{i + 1}]").value for i in range(N)]
+    assert value("m") == pytest.approx([10.7677, 3.8749, 1.8023, 1.0651])
+    assert value("dh_d") == pytest.approx([0, 0, 0.55, 0])
+    assert value("dh_a") == pytest.approx([0, 0, 0.045, -0.045])
+    assert wam_dae.parameter("Ixy[3]").value == pytest.approx(-0.00249612)
+    assert value("tau_max") == pytest.approx([25, 20, 15, 15])
+
+
+def test_rhs_matches_independent_derivation(wam_dae):
+    ode = causalize(wam_dae)
+    chain = Chain.from_dae(wam_dae)
+    lo = [wam_dae.parameter(f"q_min[{i + 1}]").value for i in range(N)]
+    hi = [wam_dae.parameter(f"q_max[{i + 1}]").value for i in range(N)]
+    rng = np.random.default_rng(7)
+    p = ode.parameters()
+    worst = 0.0
+    for q in rng.uniform(lo, hi, (200, N)):
+        qd, u, tau_ext = rng.uniform(-2, 2, N), rng.uniform(-15, 15, N), rng.uniform(-3, 3, N)
+        xdot = ode.rhs(0.0, np.r_[q, qd], np.r_[u, tau_ext], p)
+        expected = np.r_[qd, chain.forward_dynamics(q, qd, u, tau_ext)]
+        worst = max(worst, np.max(np.abs(xdot - expected)) / np.max(np.abs(expected)))
+        M = chain.mass_matrix(q)
+        assert np.linalg.eigvalsh(M).min() > 0
+    assert worst <= 1e-9
+
+
+def test_gravity_at_home_posture(wam_dae):
+    """Holding torque at the published home posture: the arm folded, mostly joint 2."""
+    ode = causalize(wam_dae)
+    chain = Chain.from_dae(wam_dae)
+    home = np.array([0, -1.96, 0, 3.15])
+    gravity = chain.bias_torques(home, np.zeros(N))
+    xdot = ode.rhs(0.0, np.r_[home, np.zeros(N)], np.r_[gravity, np.zeros(N)], ode.parameters())
+    np.testing.assert_allclose(xdot[N:], 0.0, atol=1e-9)  # gravity exactly compensated
+    assert np.abs(gravity).max() < 25  # within the torque limits
