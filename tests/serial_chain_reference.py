@@ -131,3 +131,17 @@ class Chain:
         kinetic = 0.5 * qd @ (self.mass_matrix(q) + np.diag(self.j_drive)) @ qd
         potential = -float(np.sum(self.m * (self.com_positions(q) @ self.g)))
         return kinetic, potential
+
+
+def worst_rhs_error(ode, chain: Chain, configurations, rng, rate=3.0, torque=10.0, external=5.0) -> float:
+    """Largest relative difference between the compiled x' and the reference over random
+    rates and torques at the given configurations."""
+    n, p = chain.n, ode.parameters()
+    worst = 0.0
+    for q in configurations:
+        qd, u = rng.uniform(-rate, rate, n), rng.uniform(-torque, torque, n)
+        tau_ext = rng.uniform(-external, external, n)
+        xdot = ode.rhs(0.0, np.r_[q, qd], np.r_[u, tau_ext], p)
+        expected = np.r_[qd, chain.forward_dynamics(q, qd, u, tau_ext)]
+        worst = max(worst, np.max(np.abs(xdot - expected)) / np.max(np.abs(expected)))
+    return worst

@@ -4,7 +4,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from serial_chain_reference import Chain
+from serial_chain_reference import Chain, worst_rhs_error
 
 N = 5
 
@@ -30,15 +30,7 @@ def test_table1_parameters_in_si(exo_dae):
 
 def test_rhs_matches_independent_derivation(exo, exo_dae, chain):
     rng = np.random.default_rng(1)
-    p = exo.parameters()
-    worst = 0.0
-    for q in random_configurations(exo_dae, rng, 200):
-        qd = rng.uniform(-3, 3, N)
-        u, tau_ext = rng.uniform(-10, 10, N), rng.uniform(-5, 5, N)
-        xdot = exo.rhs(0.0, np.r_[q, qd], np.r_[u, tau_ext], p)
-        expected = np.r_[qd, chain.forward_dynamics(q, qd, u, tau_ext)]
-        worst = max(worst, np.max(np.abs(xdot - expected)) / np.max(np.abs(expected)))
-    assert worst <= 1e-9
+    assert worst_rhs_error(exo, chain, random_configurations(exo_dae, rng, 200), rng) <= 1e-9
 
 
 def test_drive_inertia_adds_to_the_mass_matrix(exo, exo_dae, chain):

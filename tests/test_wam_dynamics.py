@@ -5,7 +5,7 @@ import pytest
 
 from cosim.causalize import causalize
 from cosim.modelica import library_path, load
-from serial_chain_reference import Chain
+from serial_chain_reference import Chain, worst_rhs_error
 
 N = 4
 
@@ -30,16 +30,9 @@ def test_rhs_matches_independent_derivation(wam_dae):
     lo = [wam_dae.parameter(f"q_min[{i + 1}]").value for i in range(N)]
     hi = [wam_dae.parameter(f"q_max[{i + 1}]").value for i in range(N)]
     rng = np.random.default_rng(7)
-    p = ode.parameters()
-    worst = 0.0
-    for q in rng.uniform(lo, hi, (200, N)):
-        qd, u, tau_ext = rng.uniform(-2, 2, N), rng.uniform(-15, 15, N), rng.uniform(-3, 3, N)
-        xdot = ode.rhs(0.0, np.r_[q, qd], np.r_[u, tau_ext], p)
-        expected = np.r_[qd, chain.forward_dynamics(q, qd, u, tau_ext)]
-        worst = max(worst, np.max(np.abs(xdot - expected)) / np.max(np.abs(expected)))
-        M = chain.mass_matrix(q)
-        assert np.linalg.eigvalsh(M).min() > 0
-    assert worst <= 1e-9
+    configurations = rng.uniform(lo, hi, (200, N))
+    assert worst_rhs_error(ode, chain, configurations, rng, rate=2.0, torque=15.0, external=3.0) <= 1e-9
+    assert all(np.linalg.eigvalsh(chain.mass_matrix(q)).min() > 0 for q in configurations)
 
 
 def test_gravity_at_home_posture(wam_dae):
