@@ -126,11 +126,28 @@ class Chain:
         inertia = self.mass_matrix(q) + np.diag(self.j_drive)
         return np.linalg.solve(inertia, u + tau_ext - self.b * qd - h)
 
+    def tool_jacobian(self, q, tool) -> tuple[np.ndarray, np.ndarray]:
+        """Position of the point ``tool`` (frame n coordinates) and its linear Jacobian, base frame."""
+        T = self.transforms(q)
+        point = T[-1][:3, :3] @ tool + T[-1][:3, 3]
+        J = np.column_stack([np.cross(T[j][:3, 2], point - T[j][:3, 3]) for j in range(self.n)])
+        return point, J
+
     def energy(self, q, qd) -> tuple[float, float]:
         """Kinetic and potential energy (potential zero at the base origin)."""
         kinetic = 0.5 * qd @ (self.mass_matrix(q) + np.diag(self.j_drive)) @ qd
         potential = -float(np.sum(self.m * (self.com_positions(q) @ self.g)))
         return kinetic, potential
+
+
+def input_vector(ode, **ports) -> np.ndarray:
+    """The model's input vector with the named array ports (u=..., tau_ext=...) set, others zero."""
+    values = np.zeros(len(ode.input_names))
+    index = {name: k for k, name in enumerate(ode.input_names)}
+    for port, array in ports.items():
+        for i, value in enumerate(np.atleast_1d(array)):
+            values[index[f"{port}[{i + 1}]"]] = value
+    return values
 
 
 def worst_rhs_error(ode, chain: Chain, configurations, rng, rate=3.0, torque=10.0, external=5.0) -> float:
@@ -141,7 +158,7 @@ def worst_rhs_error(ode, chain: Chain, configurations, rng, rate=3.0, torque=10.
     for q in configurations:
         qd, u = rng.uniform(-rate, rate, n), rng.uniform(-torque, torque, n)
         tau_ext = rng.uniform(-external, external, n)
-        xdot = ode.rhs(0.0, np.r_[q, qd], np.r_[u, tau_ext], p)
+        xdot = ode.rhs(0.0, np.r_[q, qd], input_vector(ode, u=u, tau_ext=tau_ext), p)
         expected = np.r_[qd, chain.forward_dynamics(q, qd, u, tau_ext)]
         worst = max(worst, np.max(np.abs(xdot - expected)) / np.max(np.abs(expected)))
     return worst

@@ -5,7 +5,7 @@ import pytest
 
 from cosim.causalize import causalize
 from cosim.modelica import library_path, load
-from serial_chain_reference import Chain, worst_rhs_error
+from serial_chain_reference import Chain, input_vector, worst_rhs_error
 
 N = 4
 
@@ -41,6 +41,30 @@ def test_gravity_at_home_posture(wam_dae):
     chain = Chain.from_dae(wam_dae)
     home = np.array([0, -1.96, 0, 3.15])
     gravity = chain.bias_torques(home, np.zeros(N))
-    xdot = ode.rhs(0.0, np.r_[home, np.zeros(N)], np.r_[gravity, np.zeros(N)], ode.parameters())
+    xdot = ode.rhs(0.0, np.r_[home, np.zeros(N)], input_vector(ode, u=gravity), ode.parameters())
     np.testing.assert_allclose(xdot[N:], 0.0, atol=1e-9)  # gravity exactly compensated
     assert np.abs(gravity).max() < 25  # within the torque limits
+
+
+def test_end_effector_kinematics_and_force(wam_dae):
+    """p, v = J qd and the hand force through J' against the reference Jacobian."""
+    ode = causalize(wam_dae)
+    chain = Chain.from_dae(wam_dae)
+    tool = np.array([0.0, 0.0, 0.36])
+    rng = np.random.default_rng(8)
+    p = ode.parameters()
+    y_index = {name: k for k, name in enumerate(ode.output_names)}
+    for _ in range(50):
+        q, qd = rng.uniform(-1.5, 1.5, N), rng.uniform(-1, 1, N)
+        u, force = rng.uniform(-10, 10, N), rng.uniform(-20, 20, 3)
+        inputs = input_vector(ode, u=u, F_ext=force)
+        y = np.asarray(ode.g(0.0, np.r_[q, qd], inputs, p)).ravel()
+        point, J = chain.tool_jacobian(q, tool)
+        np.testing.assert_allclose(y[[y_index[f"p[{k}]"] for k in (1, 2, 3)]], point, atol=1e-12)
+        np.testing.assert_allclose(y[[y_index[f"v[{k}]"] for k in (1, 2, 3)]], J @ qd, atol=1e-12)
+        xdot = ode.rhs(0.0, np.r_[q, qd], inputs, p)
+        expected = chain.forward_dynamics(q, qd, u + J.T @ force, np.zeros(N))
+        np.testing.assert_allclose(xdot[N:], expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+    # At the home posture the tool point is where the published geometry puts it.
+    home_point, _ = chain.tool_jacobian(np.array([0, -1.96, 0, 3.15]), tool)
+    assert np.linalg.norm(home_point) < 0.55  # folded: well inside the 0.55 + 0.36 m reach
