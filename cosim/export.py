@@ -39,7 +39,7 @@ from .modelica import library_path, load
 __all__ = ["ExportError", "BuildResult", "DEFAULT_MODELS", "DEFAULT_OUT", "build", "export_fmu",
            "default_port_map"]
 
-DEFAULT_MODELS = ("Exoskeleton5DOF", "PatientLimb5", "ExoPatient", "WAM4DOF")
+DEFAULT_MODELS = ("Exoskeleton5DOF", "PatientLimb5", "ExoPatient", "WAM4DOF", "VirtualPatient")
 DEFAULT_OUT = Path(__file__).resolve().parent.parent / "models" / "fmu"
 C_DIR = Path(__file__).resolve().parent / "fmi_c"
 GENERIC_SOURCES = ("fmu_core.c", "fmu_core.h", "integrators.c")

@@ -10,7 +10,7 @@ from cosim.cli import main
 from cosim.modelica import ModelicaError, library_path, load
 
 REHABLIB_CLASSES = ["SerialChain", "Exoskeleton5DOF", "SpasmTorque", "BoundedDisturbance",
-                    "PatientLimb5", "ExoPatient", "WAM4DOF"]
+                    "PatientLimb5", "ExoPatient", "WAM4DOF", "VirtualPatient"]
 
 
 def write(tmp_path, name, text):
