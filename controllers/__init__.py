@@ -1,9 +1,11 @@
 """Controller blocks for the studies: saturation function, (N)ILC, velocity estimation,
-safety supervision. Each is a :class:`cosim.blocks.Block`, testable without any FMU."""
+safety supervision (study A); online bio-impedance estimation (study B). Each is a
+:class:`cosim.blocks.Block`, testable without any FMU."""
 
 from .ilc import ILC, NILC, PIDILC
+from .rls import ImpedanceRLS
 from .safety import SafetySupervisor
 from .saturation import Saturation
 from .velocity import VelocityEstimator
 
-__all__ = ["ILC", "NILC", "PIDILC", "SafetySupervisor", "Saturation", "VelocityEstimator"]
+__all__ = ["ILC", "ImpedanceRLS", "NILC", "PIDILC", "SafetySupervisor", "Saturation", "VelocityEstimator"]

@@ -1,0 +1,65 @@
+"""Online estimation of the limb's bio-impedance (study B, eqs. 2-4) by recursive least squares.
+
+The limb is a spring-damper, f_e = b_e dx' + k_e dx (f_e the interaction force, dx the
+displacement). Its bilinear (Tustin) discretisation at the sample time T,
+
+    f_e(k) + f_e(k-1) = a1 dx(k) + a2 dx(k-1),   a1 = 2 b_e / T + k_e,   a2 = k_e - 2 b_e / T,
+
+is linear in (a1, a2), identified by RLS; b_e = T (a1 - a2) / 4 and k_e = (a1 + a2) / 2.
+
+The forgetting factor adapts (Fortescue, Kershenbaum and Ydstie 1981): the information the
+last sample brings, (1 - phi'K) e^2, is kept constant, lambda = 1 - (1 - phi'K) e^2 / sigma0,
+clipped to [lambda_min, 1]. A large prediction error (the limb changed) forgets fast; a
+small one keeps the memory long.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosim.blocks import Block
+
+__all__ = ["ImpedanceRLS"]
+
+
+class ImpedanceRLS(Block):
+    """Inputs ``f`` (interaction force) and ``dx`` (displacement); outputs ``b_e``, ``k_e``."""
+
+    def __init__(self, sample_time: float, sigma0: float = 1.0, lambda_min: float = 0.95,
+                 p0: float = 1e4, theta0=(0.0, 0.0)):
+        super().__init__(inputs={"f": 1, "dx": 1}, outputs={"b_e": 1, "k_e": 1, "lambda": 1},
+                         sample_time=sample_time)
+        if not 0 < lambda_min <= 1:
+            raise ValueError(f"lambda_min must lie in (0, 1], not {lambda_min}")
+        self.sigma0, self.lambda_min, self.p0 = sigma0, lambda_min, p0
+        self.theta0 = np.asarray(theta0, float)
+        self.reset()
+
+    def reset(self) -> None:
+        self.theta = self.theta0.copy()
+        self.P = self.p0 * np.eye(2)
+        self.lam = 1.0
+        self._previous = None
+
+    @property
+    def impedance(self) -> tuple[float, float]:
+        """(b_e, k_e) from the current (a1, a2)."""
+        a1, a2 = self.theta
+        return self.sample_time * (a1 - a2) / 4, (a1 + a2) / 2
+
+    def update(self, t, inputs):
+        f, dx = float(inputs["f"][0]), float(inputs["dx"][0])
+        if self._previous is not None:
+            f_prev, dx_prev = self._previous
+            phi = np.array([dx, dx_prev])
+            y = f + f_prev
+            Pphi = self.P @ phi
+            gain = Pphi / (self.lam + phi @ Pphi)
+            error = y - phi @ self.theta
+            self.theta = self.theta + gain * error
+            self.P = (self.P - np.outer(gain, Pphi)) / self.lam
+            info = (1 - phi @ gain) * error ** 2
+            self.lam = float(np.clip(1 - info / self.sigma0, self.lambda_min, 1.0))
+        self._previous = (f, dx)
+        b_e, k_e = self.impedance
+        return {"b_e": np.array([b_e]), "k_e": np.array([k_e]), "lambda": np.array([self.lam])}
