@@ -26,7 +26,7 @@ from typing import Mapping
 
 import numpy as np
 
-__all__ = ["Block", "PDController", "Constant", "Signal", "Table"]
+__all__ = ["Block", "PDController", "Constant", "Signal", "Table", "Sum"]
 
 
 class Block:
@@ -120,3 +120,13 @@ class Table(Block):
     def update(self, t, inputs):
         row = max(int(np.searchsorted(self.times, t + 1e-12 * max(1.0, abs(t)), side="right")) - 1, 0)
         return {self.name: self.values[row]}
+
+
+class Sum(Block):
+    """y = a + b (e.g. gravity compensation plus a controller's torque)."""
+
+    def __init__(self, size: int, sample_time: float):
+        super().__init__(inputs={"a": size, "b": size}, outputs={"y": size}, sample_time=sample_time)
+
+    def update(self, t, inputs):
+        return {"y": inputs["a"] + inputs["b"]}

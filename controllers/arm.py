@@ -1,0 +1,74 @@
+"""Arm-model-based blocks for study B: gravity compensation and the resistance controller.
+
+Both use the compiled arm model (the same Modelica source as the FMU): the gravity torque
+G(q) = -M(q) q''(q, 0, u = 0) and the end-effector Jacobian transpose J(q)' = M(q) d q''/d F,
+with M(q) = (d q''/d u)^-1, built once as CasADi functions of q.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from cosim.blocks import Block
+
+__all__ = ["ArmModel", "GravityCompensation", "ResistanceController"]
+
+
+class ArmModel:
+    """G(q) and J(q)' of an arm ExplicitODE with inputs u[n], tau_ext[n], F_ext[3]."""
+
+    def __init__(self, ode, parameters=None, n: int = 4):
+        self.n = n
+        p = ode.parameters() if parameters is None else np.asarray(parameters, float)
+        index = {name: k for k, name in enumerate(ode.input_names)}
+        u_idx = [index[f"u[{i + 1}]"] for i in range(n)]
+        f_idx = [index[f"F_ext[{k + 1}]"] for k in range(3)]
+        q = ca.SX.sym("q", n)
+        inputs = ca.SX.sym("inputs", len(ode.input_names))
+        qdd = ode.f(0.0, ca.vertcat(q, ca.DM.zeros(n)), inputs, p)[n:]
+        zero = ca.DM.zeros(len(ode.input_names))
+        inv_m = ca.substitute(ca.jacobian(qdd, inputs[u_idx]), inputs, zero)
+        M = ca.inv(inv_m)
+        gravity = -M @ ca.substitute(qdd, inputs, zero)
+        jacobian_t = M @ ca.substitute(ca.jacobian(qdd, inputs[f_idx]), inputs, zero)
+        self._gravity = ca.Function("gravity", [q], [gravity])
+        self._jacobian_t = ca.Function("jacobian_t", [q], [jacobian_t])
+
+    def gravity(self, q) -> np.ndarray:
+        return np.asarray(self._gravity(q)).ravel()
+
+    def jacobian_transpose(self, q) -> np.ndarray:
+        return np.asarray(self._jacobian_t(q))
+
+
+class GravityCompensation(Block):
+    """u = fraction G(q): full (1), none (0) or partial compensation of the arm's weight."""
+
+    def __init__(self, arm: ArmModel, fraction: float, sample_time: float):
+        super().__init__(inputs={"q": arm.n}, outputs={"u": arm.n}, sample_time=sample_time)
+        self.arm, self.fraction = arm, float(fraction)
+
+    def update(self, t, inputs):
+        return {"u": self.fraction * self.arm.gravity(inputs["q"])}
+
+
+class ResistanceController(Block):
+    """Joint torques u = J(q)' F_res that resist the hand's motion with the commanded force:
+
+        F_res = -f_cmd v / sqrt(|v|^2 + v_smooth^2)
+
+    (|F_res| -> f_cmd when |v| >> v_smooth, smoothly to zero at rest). Inputs ``q``,
+    ``v`` (end-effector velocity) and ``f_cmd`` (N); outputs ``u`` and ``F`` (the force)."""
+
+    def __init__(self, arm: ArmModel, sample_time: float, v_smooth: float = 0.01):
+        super().__init__(inputs={"q": arm.n, "v": 3, "f_cmd": 1}, outputs={"u": arm.n, "F": 3},
+                         sample_time=sample_time)
+        if not v_smooth > 0:
+            raise ValueError("v_smooth must be positive")
+        self.arm, self.v_smooth = arm, float(v_smooth)
+
+    def update(self, t, inputs):
+        v = inputs["v"]
+        force = -inputs["f_cmd"][0] * v / np.sqrt(v @ v + self.v_smooth ** 2)
+        return {"u": self.arm.jacobian_transpose(inputs["q"]) @ force, "F": force}
