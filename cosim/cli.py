@@ -8,6 +8,7 @@ import sys
 from itertools import groupby
 from pathlib import Path
 
+from .atomic import write_atomic
 from .causalize import ExplicitODE, causalize
 from .export import DEFAULT_MODELS, DEFAULT_OUT, ExportError, build
 from .fmu_tools import SimulationSettings, fmu_summary, format_fmu_summary, simulate, write_csv
@@ -227,8 +228,7 @@ def _check_gains(args) -> int:
         print(f"({name}) {c['text']}\n      required {c['required']:.4g}: {verdict}")
     print("all conditions satisfied" if result["all_satisfied"] else "some conditions are violated")
     if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(result, indent=1, default=float))
+        write_atomic(args.out, json.dumps(result, indent=1, default=float))
         print(f"wrote {args.out}")
     return 0
 

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from .atomic import write_atomic
 from .causalize import ExplicitODE, causalize
 from .model_description import FmuInterface, fmu_interface, model_description_xml
 from .modelica import library_path, load
@@ -83,8 +84,8 @@ def build(model: str, fmi_version: int = 2, out_dir: str | Path = DEFAULT_OUT,
     ode = causalize(load(source, model))
     token = "{" + str(uuid.UUID(digest[:32])) + "}"
     export_fmu(ode, path, fmi_version, identifier, token)
-    _atomic_write(path.with_suffix(".toml"), default_port_map(ode).encode())
-    _atomic_write(stamp, (digest + "\n").encode())
+    write_atomic(path.with_suffix(".toml"), default_port_map(ode))
+    write_atomic(stamp, digest + "\n")
     return BuildResult(model, fmi_version, path, True, time.perf_counter() - start)
 
 
@@ -111,14 +112,12 @@ def export_fmu(ode: ExplicitODE, path: str | Path, fmi_version: int = 2,
         (Path(tmp) / "modelDescription.xml").write_bytes(xml)
         if fmi_version == 3:
             (sources / "buildDescription.xml").write_bytes(_build_description(identifier, names))
-        path.parent.mkdir(parents=True, exist_ok=True)
         archive = Path(tmp) / "model.fmu"
         with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as zf:
             for file in sorted(Path(tmp).rglob("*")):
                 if file.is_file() and file != archive:
                     zf.write(file, file.relative_to(tmp).as_posix())
-        shutil.move(str(archive), str(path.with_suffix(".fmu.tmp")))
-        os.replace(path.with_suffix(".fmu.tmp"), path)
+        write_atomic(path, archive.read_bytes())
     return path
 
 
@@ -323,8 +322,3 @@ def _tool_versions() -> str:
         gcc = "no compiler"
     return f"pymoca {pymoca.__version__}; {gcc.splitlines()[0] if gcc else ''}"
 
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)

@@ -7,14 +7,14 @@ CSV files follow the FMI cross-check layout: a header row of (optionally quoted)
 from __future__ import annotations
 
 import csv
-import os
-import tempfile
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from fmpy import read_model_description
 
+from .atomic import write_atomic
 from .blocks import Table
 from .master import Master, Wiring
 from .plant import Plant, PlantError, PortMap
@@ -94,18 +94,12 @@ def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
 
 def write_csv(path: str | Path, names: list[str], time: np.ndarray, values: np.ndarray) -> None:
     """Cross-check CSV: quoted header, ``time`` first; written atomically."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            writer = csv.writer(f, quoting=csv.QUOTE_MINIMAL)
-            f.write(",".join(f'"{n}"' for n in ["time", *names]) + "\n")
-            for t, row in zip(time, values):
-                writer.writerow([repr(float(t)), *[repr(float(v)) for v in row]])
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    text = io.StringIO(newline="")
+    text.write(",".join(f'"{n}"' for n in ["time", *names]) + "\n")
+    writer = csv.writer(text, quoting=csv.QUOTE_MINIMAL)
+    for t, row in zip(time, values):
+        writer.writerow([repr(float(t)), *[repr(float(v)) for v in row]])
+    write_atomic(path, text.getvalue())
 
 
 @dataclass

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import io
 import json
-import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .atomic import write_atomic
 
 __all__ = ["TrialResult", "Results"]
 
@@ -52,9 +52,7 @@ class Results:
         return iter(self.trials)
 
     def save(self, path: str | Path) -> Path:
-        """Write atomically: a temporary file in the same directory, then a rename."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
+        """Write atomically (cosim.atomic): the file is whole or not there."""
         arrays = {}
         for k, trial in enumerate(self.trials):
             arrays[f"trial{k}/time"] = trial.time
@@ -62,20 +60,14 @@ class Results:
                 arrays[f"trial{k}/{name}"] = values
         meta = {"run": self.metadata, "trials": [t.metadata for t in self.trials],
                 "signals": [list(t.signals) for t in self.trials]}
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                with zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as zf:
-                    for name, values in arrays.items():
-                        buffer = io.BytesIO()
-                        np.lib.format.write_array(buffer, np.ascontiguousarray(values), allow_pickle=False)
-                        zf.writestr(name + ".npy", buffer.getvalue())
-                    zf.writestr("metadata.json", json.dumps(meta, indent=1, default=_json_default))
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        archive = io.BytesIO()
+        with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as zf:
+            for name, values in arrays.items():
+                buffer = io.BytesIO()
+                np.lib.format.write_array(buffer, np.ascontiguousarray(values), allow_pickle=False)
+                zf.writestr(name + ".npy", buffer.getvalue())
+            zf.writestr("metadata.json", json.dumps(meta, indent=1, default=_json_default))
+        return write_atomic(path, archive.getvalue())
 
     @classmethod
     def load(cls, path: str | Path) -> "Results":

@@ -29,6 +29,7 @@ import control
 import numpy as np
 
 from controllers import Saturation, VelocityEstimator
+from cosim.atomic import write_atomic
 from cosim.analysis.ilc import analyze
 from cosim.analysis.linearize import Linearizer, discretize, joint
 from cosim.causalize import causalize
@@ -205,6 +206,6 @@ def write_report(analysis: dict, out_dir: Path) -> dict:
                            "cosimulated_norm": row["cosimulated_norm"].tolist(), "verdict": verdict})
         summary["laws"][kind] = joints
     parts.append("</body></html>")
-    (out_dir / "report.html").write_text("\n".join(parts))
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    write_atomic(out_dir / "report.html", "\n".join(parts))
+    write_atomic(out_dir / "summary.json", json.dumps(summary, indent=1))
     return summary

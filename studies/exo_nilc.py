@@ -15,9 +15,8 @@ differentiator) and drives the arm through a safety supervisor (torque limits, l
 
 from __future__ import annotations
 
+import io
 import json
-import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -25,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers import NILC, PIDILC, SafetySupervisor, Saturation, VelocityEstimator
+from cosim.atomic import write_atomic
 from cosim.blocks import Table
 from cosim.export import DEFAULT_OUT, build
 from cosim.master import Master, Wiring
@@ -195,7 +195,6 @@ def run_study(config: StudyConfig, out_dir: str | Path, progress=None) -> dict:
 
 def _save_traces(runs: dict, out_dir: Path, config: StudyConfig) -> str:
     """Error traces of the selected iterations, for the convergence report (npz)."""
-    out_dir.mkdir(parents=True, exist_ok=True)
     arrays = {}
     for kind, run in runs.items():
         if run["rms_error"]:
@@ -203,19 +202,10 @@ def _save_traces(runs: dict, out_dir: Path, config: StudyConfig) -> str:
         for iteration, trace in run["traces"].items():
             arrays[f"{kind}/error/{iteration}"] = trace["error"]
     name = f"traces_{config.start}.npz"
-    fd, tmp = tempfile.mkstemp(dir=out_dir, suffix=".npz")
-    os.close(fd)
-    np.savez_compressed(tmp, **arrays)
-    os.replace(tmp, out_dir / name)
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    write_atomic(out_dir / name, buffer.getvalue())
     return name
-
-
-def write_summary(summary: dict, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(summary, f, indent=1)
-    os.replace(tmp, path)
 
 
 def main(config: StudyConfig, starts: list[str], out_dir: str | Path) -> dict:
@@ -239,5 +229,5 @@ def main(config: StudyConfig, starts: list[str], out_dir: str | Path) -> dict:
                 break
     summary = summaries[starts[0]] if len(summaries) == 1 else {
         "starts": summaries, "wall_time_s": time.perf_counter() - wall}
-    write_summary(summary, out_dir / "summary.json")
+    write_atomic(out_dir / "summary.json", json.dumps(summary, indent=1))
     return summary

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
+
+from cosim.atomic import write_atomic
 
 JOINTS = ["shoulder abd.", "shoulder flex.", "elbow flex.", "forearm sup.", "wrist flex."]
 LABEL = {"nilc": "NILC", "ilc": "PID-type ILC"}
@@ -21,9 +24,9 @@ def write_figures(runs: dict, out_dir: Path, config) -> list[str]:
 
     def save(fig, name):
         fig.tight_layout(rect=(0, 0, 1, 0.96))
-        path = out_dir / name
-        fig.savefig(path.with_suffix(".png.tmp"), dpi=110, format="png")
-        path.with_suffix(".png.tmp").replace(path)
+        buffer = io.BytesIO()
+        fig.savefig(buffer, dpi=110, format="png")
+        write_atomic(out_dir / name, buffer.getvalue())
         plt.close(fig)
         names.append(name)
 
