@@ -2,12 +2,12 @@
 message, and the instance stays usable (at once, or after reset)."""
 
 import math
-import os
 
 import numpy as np
 import pytest
 
 from fmu_driver import Driver, FMICallException
+from memory import resident_kb
 
 N = 5
 ERROR, DISCARD = 3, 2
@@ -181,11 +181,6 @@ def test_two_instances_keep_independent_state(fmus):
         assert a.get(names) != b.get(names)
         for d in (a, b, alone):
             d.free()
-
-
-def resident_kb():
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") // 1024
 
 
 @pytest.mark.parametrize("version", VERSIONS)

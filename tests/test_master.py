@@ -1,6 +1,5 @@
 """cosim.master with cosim.plant and cosim.blocks: coupling, wiring checks, trials, faults."""
 
-import os
 
 import numpy as np
 import pytest
@@ -9,6 +8,7 @@ from cosim.blocks import Block, Constant, PDController, Signal
 from cosim.master import CosimulationError, Master, Wiring, WiringError
 from cosim.plant import Plant, PlantError, PortMap
 from cosim.results import Results
+from memory import resident_kb
 
 N = 5
 KP, KD = [50, 50, 20, 2, 2], [5, 5, 2, 0.2, 0.2]
@@ -281,11 +281,6 @@ def test_results_save_and_load_atomically(fmus, tmp_path):
         results.save(path)
     assert path.read_bytes() == before  # the old file is intact, no temporary left behind
     assert [p.name for p in tmp_path.iterdir()] == ["run.npz"]
-
-
-def resident_kb():
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") // 1024
 
 
 def test_thousand_trials_do_not_grow_memory(fmus):
