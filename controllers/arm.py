@@ -1,8 +1,10 @@
-"""Arm-model-based blocks for study B: gravity compensation and the resistance controller.
+"""Arm-model-based blocks for study B: gravity compensation, the resistance controller and
+the null-space posture hold of the redundant WAM.
 
-Both use the compiled arm model (the same Modelica source as the FMU): the gravity torque
+All use the compiled arm model (the same Modelica source as the FMU): the gravity torque
 G(q) = -M(q) q''(q, 0, u = 0) and the end-effector Jacobian transpose J(q)' = M(q) d q''/d F,
-with M(q) = (d q''/d u)^-1, built once as CasADi functions of q.
+with M(q) = (d q''/d u)^-1, and the hand position p(q) (the model's output), built once
+as CasADi functions of q.
 """
 
 from __future__ import annotations
@@ -12,11 +14,12 @@ import numpy as np
 
 from cosim.blocks import Block
 
-__all__ = ["ArmModel", "GravityCompensation", "ResistanceController"]
+__all__ = ["ArmModel", "GravityCompensation", "NullSpaceHold", "ResistanceController"]
 
 
 class ArmModel:
-    """G(q) and J(q)' of an arm ExplicitODE with inputs u[n], tau_ext[n], F_ext[3]."""
+    """G(q), J(q)' and p(q) of an arm ExplicitODE with inputs u[n], tau_ext[n], F_ext[3]
+    and outputs p[3]."""
 
     def __init__(self, ode, parameters=None, n: int = 4):
         self.n = n
@@ -34,12 +37,39 @@ class ArmModel:
         jacobian_t = M @ ca.substitute(ca.jacobian(qdd, inputs[f_idx]), inputs, zero)
         self._gravity = ca.Function("gravity", [q], [gravity])
         self._jacobian_t = ca.Function("jacobian_t", [q], [jacobian_t])
+        p_idx = [ode.output_names.index(f"p[{k + 1}]") for k in range(3)]
+        hand = ode.g(0.0, ca.vertcat(q, ca.DM.zeros(n)), zero, p)[p_idx]
+        self._hand = ca.Function("hand", [q], [hand])
 
     def gravity(self, q) -> np.ndarray:
         return np.asarray(self._gravity(q)).ravel()
 
     def jacobian_transpose(self, q) -> np.ndarray:
         return np.asarray(self._jacobian_t(q))
+
+    def hand_position(self, q) -> np.ndarray:
+        return np.asarray(self._hand(q)).ravel()
+
+    def inverse_kinematics(self, target, q_guess, fixed: int | None = None) -> np.ndarray:
+        """Joint angles that put the hand at ``target``, near ``q_guess``; joint ``fixed``
+        (0-based, e.g. the redundant one) keeps its guessed angle. Raises if unreachable."""
+        from scipy.optimize import least_squares
+
+        q_guess = np.asarray(q_guess, float)
+        free = [i for i in range(self.n) if i != fixed]
+
+        def residual(z):
+            q = q_guess.copy()
+            q[free] = z
+            return self.hand_position(q) - target
+
+        fit = least_squares(residual, q_guess[free], xtol=1e-14, ftol=1e-14, gtol=1e-14)
+        if np.linalg.norm(fit.fun) > 1e-9:
+            raise ValueError(f"hand target {np.round(target, 4).tolist()} m is out of reach "
+                             f"(closest {np.linalg.norm(fit.fun):.3g} m away)")
+        q = q_guess.copy()
+        q[free] = fit.x
+        return q
 
 
 class GravityCompensation(Block):
@@ -72,3 +102,22 @@ class ResistanceController(Block):
         v = inputs["v"]
         force = -inputs["f_cmd"][0] * v / np.sqrt(v @ v + self.v_smooth ** 2)
         return {"u": self.arm.jacobian_transpose(inputs["q"]) @ force, "F": force}
+
+
+class NullSpaceHold(Block):
+    """Holds the posture of a redundant arm without pushing the hand:
+
+        u = (I - J' J'^+) (K_p (q_0 - q) - K_d qd)
+
+    The projection removes every torque that would make a static force at the hand, so only
+    the redundant motion (the WAM's elbow swivel) is held (redundancy resolution, Khatib
+    1987). Inputs ``q``, ``qd``; output ``u``."""
+
+    def __init__(self, arm: ArmModel, q0, kp: float, kd: float, sample_time: float):
+        super().__init__(inputs={"q": arm.n, "qd": arm.n}, outputs={"u": arm.n}, sample_time=sample_time)
+        self.arm, self.q0, self.kp, self.kd = arm, np.asarray(q0, float), float(kp), float(kd)
+
+    def update(self, t, inputs):
+        jt = self.arm.jacobian_transpose(inputs["q"])
+        projection = np.eye(self.arm.n) - jt @ np.linalg.pinv(jt)
+        return {"u": projection @ (self.kp * (self.q0 - inputs["q"]) - self.kd * inputs["qd"])}

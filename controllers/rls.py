@@ -10,7 +10,13 @@ is linear in (a1, a2), identified by RLS; b_e = T (a1 - a2) / 4 and k_e = (a1 + 
 The forgetting factor adapts (Fortescue, Kershenbaum and Ydstie 1981): the information the
 last sample brings, (1 - phi'K) e^2, is kept constant, lambda = 1 - (1 - phi'K) e^2 / sigma0,
 clipped to [lambda_min, 1]. A large prediction error (the limb changed) forgets fast; a
-small one keeps the memory long.
+small one keeps the memory long. While the limb is at rest the data excite nothing and P
+would grow as lambda^-k; its trace is bounded by 2 p0 (covariance limiting).
+
+With ``axes`` > 1 the force and displacement are vectors (e.g. the three Cartesian axes of
+the end effector) and every axis gives one equation for the same (a1, a2): an isotropic
+impedance. The batch update uses S = lambda I + Phi P Phi' and the information
+lambda e' S^-1 e, which reduces to the scalar formula for one axis.
 """
 
 from __future__ import annotations
@@ -23,11 +29,12 @@ __all__ = ["ImpedanceRLS"]
 
 
 class ImpedanceRLS(Block):
-    """Inputs ``f`` (interaction force) and ``dx`` (displacement); outputs ``b_e``, ``k_e``."""
+    """Inputs ``f`` (interaction force) and ``dx`` (displacement), ``axes`` values each;
+    outputs ``b_e``, ``k_e`` and the forgetting factor ``lambda``."""
 
     def __init__(self, sample_time: float, sigma0: float = 1.0, lambda_min: float = 0.95,
-                 p0: float = 1e4, theta0=(0.0, 0.0)):
-        super().__init__(inputs={"f": 1, "dx": 1}, outputs={"b_e": 1, "k_e": 1, "lambda": 1},
+                 p0: float = 1e8, theta0=(0.0, 0.0), axes: int = 1):
+        super().__init__(inputs={"f": axes, "dx": axes}, outputs={"b_e": 1, "k_e": 1, "lambda": 1},
                          sample_time=sample_time)
         if not 0 < lambda_min <= 1:
             raise ValueError(f"lambda_min must lie in (0, 1], not {lambda_min}")
@@ -48,17 +55,20 @@ class ImpedanceRLS(Block):
         return self.sample_time * (a1 - a2) / 4, (a1 + a2) / 2
 
     def update(self, t, inputs):
-        f, dx = float(inputs["f"][0]), float(inputs["dx"][0])
+        f, dx = np.array(inputs["f"], float), np.array(inputs["dx"], float)
         if self._previous is not None:
             f_prev, dx_prev = self._previous
-            phi = np.array([dx, dx_prev])
-            y = f + f_prev
-            Pphi = self.P @ phi
-            gain = Pphi / (self.lam + phi @ Pphi)
-            error = y - phi @ self.theta
-            self.theta = self.theta + gain * error
-            self.P = (self.P - np.outer(gain, Pphi)) / self.lam
-            info = (1 - phi @ gain) * error ** 2
+            phi = np.column_stack([dx, dx_prev])
+            PphiT = self.P @ phi.T
+            S = self.lam * np.eye(len(f)) + phi @ PphiT
+            gain = np.linalg.solve(S, PphiT.T).T
+            error = f + f_prev - phi @ self.theta
+            self.theta = self.theta + gain @ error
+            self.P = (self.P - gain @ PphiT.T) / self.lam
+            trace = np.trace(self.P)
+            if trace > 2 * self.p0:  # no excitation (hand at rest): stop P winding up
+                self.P *= 2 * self.p0 / trace
+            info = self.lam * error @ np.linalg.solve(S, error)
             self.lam = float(np.clip(1 - info / self.sigma0, self.lambda_min, 1.0))
         self._previous = (f, dx)
         b_e, k_e = self.impedance

@@ -123,10 +123,12 @@ class Table(Block):
 
 
 class Sum(Block):
-    """y = a + b (e.g. gravity compensation plus a controller's torque)."""
+    """y = a + b (e.g. gravity compensation plus a controller's torque); ``signs=(1, -1)``
+    gives the difference a - b."""
 
-    def __init__(self, size: int, sample_time: float):
+    def __init__(self, size: int, sample_time: float, signs=(1.0, 1.0)):
         super().__init__(inputs={"a": size, "b": size}, outputs={"y": size}, sample_time=sample_time)
+        self.signs = tuple(float(s) for s in signs)
 
     def update(self, t, inputs):
-        return {"y": inputs["a"] + inputs["b"]}
+        return {"y": self.signs[0] * inputs["a"] + self.signs[1] * inputs["b"]}

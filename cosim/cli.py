@@ -99,23 +99,40 @@ def _parser() -> argparse.ArgumentParser:
                      help="set a parameter or start value before initialisation (repeatable)")
     sim.set_defaults(run=_simulate)
 
-    study = sub.add_parser("study", help="run a study (exo-nilc: study A, NILC vs PID-type ILC)",
+    study = sub.add_parser("study", help="run a study (exo-nilc: study A; wam-section: study B, one section)",
                            description="Run a study end to end through the FMUs and the master; "
                                        "writes figures and summary.json.")
-    study.add_argument("name", choices=["exo-nilc"], help="the study")
-    study.add_argument("--iterations", type=int, default=20, help="ILC iterations (default 20)")
-    study.add_argument("--start", choices=["paper", "aligned", "both"], default="both",
-                       help="initial state: the paper's q0 = 0, q0' = 2 pi, or on the trajectory "
-                            "(Assumption 1); default both")
-    study.add_argument("--duration", type=float, default=20.0, help="trial length in s (default 20)")
-    study.add_argument("--spasm", choices=["slow", "sudden", "none"], default="slow",
-                       help="spasm onset: slow (sigma 0.1/s, the paper's), sudden (50/s), none")
-    study.add_argument("--drive-inertia", type=float, default=0.05,
-                       help="reflected drive inertia per joint, kg m2 (default 0.05; see docs/study_a.md)")
-    study.add_argument("--q-filter", type=float, default=None, metavar="HZ",
-                       help="zero-phase Q-filter cut-off of the learning (not in the paper; default off)")
-    study.add_argument("--out", type=Path, default=Path("out/exo-nilc"), help="output directory")
-    study.set_defaults(run=_study)
+    studies = study.add_subparsers(dest="name", required=True, metavar="STUDY")
+    exo = studies.add_parser("exo-nilc", help="study A: NILC vs PID-type ILC on the exoskeleton",
+                             description="Study A: nonlinear ILC versus PID-type ILC on the 5-DOF "
+                                         "exoskeleton under patient spasm.")
+    exo.add_argument("--iterations", type=int, default=20, help="ILC iterations (default 20)")
+    exo.add_argument("--start", choices=["paper", "aligned", "both"], default="both",
+                     help="initial state: the paper's q0 = 0, q0' = 2 pi, or on the trajectory "
+                          "(Assumption 1); default both")
+    exo.add_argument("--duration", type=float, default=20.0, help="trial length in s (default 20)")
+    exo.add_argument("--spasm", choices=["slow", "sudden", "none"], default="slow",
+                     help="spasm onset: slow (sigma 0.1/s, the paper's), sudden (50/s), none")
+    exo.add_argument("--drive-inertia", type=float, default=0.05,
+                     help="reflected drive inertia per joint, kg m2 (default 0.05; see docs/study_a.md)")
+    exo.add_argument("--q-filter", type=float, default=None, metavar="HZ",
+                     help="zero-phase Q-filter cut-off of the learning (not in the paper; default off)")
+    exo.add_argument("--out", type=Path, default=Path("out/exo-nilc"), help="output directory")
+    exo.set_defaults(run=_study)
+    wam = studies.add_parser("wam-section", help="study B: one resistance-training section on the WAM",
+                             description="Study B, one training section (15 cycles) on the Barrett WAM: "
+                                         "a virtual patient reaches back and forth against constant "
+                                         "resistance while the limb's bio-impedance is estimated online.")
+    wam.add_argument("--patient", choices=["R1", "R2", "R3", "R4"], default="R1",
+                     help="virtual patient (Table 2; default R1)")
+    wam.add_argument("--resistance", type=float, default=None, metavar="N",
+                     help="constant resistance in N (default 60%% of the patient's strength)")
+    wam.add_argument("--gravity", choices=["full", "zero", "both"], default="both",
+                     help="gravity compensation of the WAM; both runs two sections and compares "
+                          "the estimated impedance (SPEC Fig. 7); default both")
+    wam.add_argument("--cycles", type=int, default=15, help="repetition cycles (default 15)")
+    wam.add_argument("--out", type=Path, default=Path("out/wam-section"), help="output directory")
+    wam.set_defaults(run=_wam_section)
 
     gains = sub.add_parser("check-gains", help="check Theorem 1's gain conditions (study A)",
                            description="Evaluate the sufficient conditions (15), (17), (18) of study "
@@ -202,6 +219,30 @@ def _study(args) -> int:
         print("  limit-switch trips: " + ", ".join(f"{k} {n}" for k, n in trips.items()))
     wall = summary.get("wall_time_s")
     print(f"\nwrote {args.out / 'summary.json'} and figures in {args.out}; wall time {wall:.1f} s")
+    return 0
+
+
+def _wam_section(args) -> int:
+    from studies.wam_section import SectionConfig, main as run
+
+    config = SectionConfig(patient=args.patient, resistance=args.resistance, cycles=args.cycles)
+    gravities = ["full", "zero"] if args.gravity == "both" else [args.gravity]
+    summary = run(config, gravities, args.out)
+    sections = summary.get("sections", {gravities[0]: summary})
+    print(f"\npatient {config.patient}, resistance {config.resistance:g} N, cued reach "
+          f"{next(iter(sections.values()))['cued_reach_duration_s']:.2f} s")
+    for gravity, s in sections.items():
+        z = s["mean_impedance_while_moving"]
+        speed = "n/a" if s["mean_speed_cm_s"] is None else f"{s['mean_speed_cm_s']:.1f} cm/s"
+        print(f"  {gravity:4s} gravity: {s['completed_cycles']}/{config.cycles} cycles completed, "
+              f"mean speed {speed}, b_e {z['b_e_N_s_m']:.1f} N s/m, k_e {z['k_e_N_m']:.0f} N/m")
+        if "warning" in s:
+            print(f"  warning: {s['warning']}")
+    if "gravity_comparison" in summary:
+        higher = summary["gravity_comparison"]["higher_with_zero"]
+        print("  zero vs full compensation: " + ", ".join(
+            f"{k.split('_')[0]} {'higher' if v else 'NOT higher'}" for k, v in higher.items()))
+    print(f"wrote {args.out / 'summary.json'} and figures in {args.out}")
     return 0
 
 

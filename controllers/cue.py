@@ -1,0 +1,50 @@
+"""The reaching cue of study B: the movement the training screen asks the patient to make.
+
+Back and forth between targets A and B: a minimum-jerk reach (Flash and Hogan 1985) of
+duration ``T_move``, then a pause ``T_pause`` at the target, repeated. It is the same
+intended path as the VirtualPatient's (which is told the same timing), written separately
+here because on the real rig the robot side generates the cue; the bio-impedance estimator
+measures the limb's deflection from it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosim.blocks import Block
+
+__all__ = ["ReachingCue"]
+
+
+class ReachingCue(Block):
+    """Outputs ``x`` and ``v``: the cued hand position and velocity at time t."""
+
+    def __init__(self, x_a, x_b, T_move: float, T_pause: float, sample_time: float):
+        super().__init__(inputs={}, outputs={"x": 3, "v": 3}, sample_time=sample_time, feedthrough=False)
+        if not (T_move > 0 and T_pause >= 0):
+            raise ValueError(f"T_move must be positive and T_pause non-negative, not {T_move}, {T_pause}")
+        self.x_a, self.x_b = np.asarray(x_a, float), np.asarray(x_b, float)
+        self.T_move, self.T_pause = float(T_move), float(T_pause)
+
+    @property
+    def cycle(self) -> float:
+        """Duration of one back-and-forth cycle."""
+        return 2 * (self.T_move + self.T_pause)
+
+    def progress(self, t: float) -> tuple[float, float]:
+        """(s, ds/dt) of the minimum-jerk profile, s = 0 at A and 1 at B."""
+        phase = t % self.cycle
+        half = self.T_move + self.T_pause
+        outbound = phase < half
+        tau = min((phase if outbound else phase - half) / self.T_move, 1.0)
+        moving = tau < 1.0
+        s = 10 * tau ** 3 - 15 * tau ** 4 + 6 * tau ** 5
+        rate = (30 * tau ** 2 - 60 * tau ** 3 + 30 * tau ** 4) / self.T_move if moving else 0.0
+        return (s, rate) if outbound else (1 - s, -rate)
+
+    def update(self, t, inputs):
+        s, rate = self.progress(t)
+        return {"x": self.x_a + (self.x_b - self.x_a) * s, "v": (self.x_b - self.x_a) * rate}
+
+    def initial_outputs(self):
+        return {"x": self.x_a.copy(), "v": np.zeros(3)}

@@ -1,0 +1,281 @@
+"""Study B, one training section: a virtual patient reaches against constant resistance on
+the Barrett WAM while the bio-impedance of the limb is estimated online.
+
+The loop (split FMUs coupled by the master, 1 ms):
+
+    WAM4DOF.p, v  -> VirtualPatient.x, v       the hand moves with the end effector
+    VirtualPatient.F -> WAM4DOF.F_ext           the hand pushes on the force sensor
+    GravityCompensation + ResistanceController + NullSpaceHold -> SafetySupervisor -> WAM.u
+    ReachingCue.x - WAM.p = dx,  VirtualPatient.F = f  -> ImpedanceRLS -> b_e, k_e
+
+The displacement the estimator sees is the hand's deflection from the cued path on the
+training screen (the patient reaches along the cue), on all three axes with one isotropic
+impedance. The patient cannot push harder than F_max; a reach that does not get within
+``TARGET_TOLERANCE`` of its target before the next one is cued is reported as incomplete.
+
+    rehab-cosim study wam-section [--patient R1..R4] [--resistance N] [--gravity full|zero]
+                                  [--cycles 15] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from controllers import ImpedanceRLS, SafetySupervisor
+from controllers.arm import ArmModel, GravityCompensation, NullSpaceHold, ResistanceController
+from controllers.cue import ReachingCue
+from cosim.analysis.movement import ldlj, smoothness_sm, sparc
+from cosim.atomic import write_atomic
+from cosim.blocks import Constant, Sum
+from cosim.causalize import causalize
+from cosim.export import DEFAULT_OUT, build
+from cosim.master import Master, Wiring
+from cosim.modelica import library_path, load
+from cosim.plant import Plant, PortMap
+
+from .wam_patients import PATIENTS, reach_duration
+
+__all__ = ["SectionConfig", "run_section", "reach_measures"]
+
+GRAVITY = {"full": 1.0, "zero": 0.0}
+POSTURE = np.array([0.0, 0.6, 0.0, 1.6])
+"""WAM posture at the centre of the reach (hand at 0.665, 0, 0.253 m)."""
+REACH_DIRECTION = np.array([0.0, np.cos(np.pi / 6), np.sin(np.pi / 6)])
+"""From A to B: sideways and 30 degrees up, so the patient lifts the arm (SPEC Fig. 7)."""
+TAU_MAX = np.array([25.0, 20.0, 15.0, 15.0])
+TARGET_TOLERANCE = 0.03
+"""A reach is complete when the hand gets this close (m) to its target."""
+ONSET = 0.02
+"""Hand speed (m/s) that marks the start and end of a movement."""
+
+
+@dataclass
+class SectionConfig:
+    patient: str = "R1"
+    resistance: float | None = None
+    """Constant resistance, N; default 60 % of the patient's strength (the first-section rule)."""
+    gravity: str = "full"
+    cycles: int = 15
+    distance: float = 0.3
+    pause: float = 0.5
+    step: float = 1e-3
+    v_smooth: float = 0.01
+    rls_sigma0: float = 50.0
+    rls_lambda_min: float = 0.98
+    rls_step: float = 0.01
+    rls_p0: float = 1e8
+    patient_overrides: dict = field(default_factory=dict)
+    fmi_version: int = 2
+    fmu_dir: str = str(DEFAULT_OUT)
+
+    def __post_init__(self):
+        if self.patient not in PATIENTS:
+            raise ValueError(f"unknown patient {self.patient!r}; choose from {', '.join(PATIENTS)}")
+        if self.gravity not in GRAVITY:
+            raise ValueError(f"gravity must be full or zero, not {self.gravity!r}")
+        if self.resistance is None:
+            self.resistance = round(0.6 * PATIENTS[self.patient].F_max, 2)
+        if self.resistance < 0 or self.cycles < 1:
+            raise ValueError("resistance must be >= 0 N and cycles >= 1")
+
+
+def _arm() -> ArmModel:
+    return ArmModel(causalize(load(library_path(), "WAM4DOF")))
+
+
+def _targets(arm: ArmModel, distance: float):
+    centre = arm.hand_position(POSTURE)
+    offset = distance / 2 * REACH_DIRECTION
+    x_a, x_b = centre - offset, centre + offset
+    return x_a, x_b, arm.inverse_kinematics(x_a, POSTURE, fixed=2)
+
+
+def _wiring(config: SectionConfig, arm: ArmModel):
+    h, patient = config.step, PATIENTS[config.patient]
+    x_a, x_b, q_a = _targets(arm, config.distance)
+    T_move = round(reach_duration(patient, config.resistance, config.distance) / h) * h
+    paths = {m: build(m, config.fmi_version, config.fmu_dir).path for m in ("WAM4DOF", "VirtualPatient")}
+    wam_ports = PortMap.from_toml(paths["WAM4DOF"].with_suffix(".toml"))
+    wam_ports.start.update({f"q[{i + 1}]": float(q_a[i]) for i in range(4)})
+    patient_ports = PortMap.from_toml(paths["VirtualPatient"].with_suffix(".toml"))
+    patient_ports.parameters.update({f"x_A[{k + 1}]": float(x_a[k]) for k in range(3)})
+    patient_ports.parameters.update({f"x_B[{k + 1}]": float(x_b[k]) for k in range(3)})
+    patient_ports.parameters.update({"T_move": T_move, "T_pause": config.pause,
+                                     **patient.parameters(), **config.patient_overrides})
+    w = Wiring()
+    w.add("wam", Plant(paths["WAM4DOF"], wam_ports, name="wam", tolerance=1e-8))
+    w.add("patient", Plant(paths["VirtualPatient"], patient_ports, name="patient", tolerance=1e-8))
+    w.add("cue", ReachingCue(x_a, x_b, T_move, config.pause, h))
+    w.add("gravity", GravityCompensation(arm, GRAVITY[config.gravity], h))
+    w.add("resistance", ResistanceController(arm, h, config.v_smooth))
+    w.add("f_cmd", Constant([config.resistance], h))
+    w.add("posture", NullSpaceHold(arm, q_a, kp=20.0, kd=2.0, sample_time=h))
+    w.add("sum1", Sum(4, h))
+    w.add("sum2", Sum(4, h))
+    w.add("deflection", Sum(3, h, signs=(1, -1)))
+    w.add("rls", ImpedanceRLS(config.rls_step, sigma0=config.rls_sigma0, lambda_min=config.rls_lambda_min,
+                              p0=config.rls_p0, axes=3))
+    safety = w.add("safety", SafetySupervisor(*_joint_limits(paths["WAM4DOF"]), TAU_MAX, h))
+    for src, dst in (("wam.p", "patient.x"), ("wam.v", "patient.v"), ("patient.F", "wam.F_ext"),
+                     ("wam.q", "gravity.q"), ("wam.q", "resistance.q"), ("wam.v", "resistance.v"),
+                     ("f_cmd.y", "resistance.f_cmd"), ("wam.q", "posture.q"), ("wam.qd", "posture.qd"),
+                     ("gravity.u", "sum1.a"), ("resistance.u", "sum1.b"), ("sum1.y", "sum2.a"),
+                     ("posture.u", "sum2.b"), ("sum2.y", "safety.u"), ("wam.q", "safety.q"),
+                     ("safety.u", "wam.u"), ("cue.x", "deflection.a"), ("wam.p", "deflection.b"),
+                     ("deflection.y", "rls.dx"), ("patient.F", "rls.f")):
+        w.connect(src, dst)
+    w.add("zero", Constant(np.zeros(4), h))
+    w.connect("zero.y", "wam.tau_ext")
+    return w, safety, {"x_A": x_a, "x_B": x_b, "q_A": q_a, "T_move": T_move}
+
+
+def _joint_limits(fmu: Path):
+    from fmpy import read_model_description
+
+    start = {v.name: v.start for v in read_model_description(str(fmu)).modelVariables}
+    return tuple(np.array([float(start[f"q_{side}[{i + 1}]"]) for i in range(4)]) for side in ("min", "max"))
+
+
+RECORD = ["wam.p", "wam.v", "patient.F", "resistance.F", "rls.b_e", "rls.k_e", "rls.lambda", "safety.u", "cue.x"]
+
+
+def simulate_section(config: SectionConfig, arm: ArmModel | None = None, progress=None) -> dict:
+    """Co-simulate the section; the recorded traces and the setup. ``progress(t, duration)``
+    is called as the simulation advances."""
+    wiring, safety, setup = _wiring(config, arm or _arm())
+    cycle = 2 * (setup["T_move"] + config.pause)
+    master = Master(wiring, config.step, record=RECORD, progress=False)
+    try:
+        duration = round(config.cycles * cycle / config.step) * config.step
+        tick = (lambda t: progress(t, duration)) if progress else None
+        result = master.run_trial(duration, progress=tick)
+    finally:
+        master.close()
+    traces = {name: result[name] for name in RECORD}
+    traces["time"] = result.time
+    return {"traces": traces, "setup": setup, "cycle": cycle, "limit_events": safety.events,
+            "saturated_samples": safety.saturated}
+
+
+def reach_measures(t, p, v, f_res, start, window, target, origin) -> dict:
+    """Measures of one reach cued at ``start`` (lasting ``window`` s) from ``origin`` to ``target``.
+
+    Movement = the samples between the first and the last where the hand speed exceeds
+    ``ONSET``; mean resistance overcome = mean |F_res| over it."""
+    inside = (t >= start) & (t < start + window)
+    t, p, v, f_res = t[inside], p[inside], v[inside], f_res[inside]
+    speed = np.linalg.norm(v, axis=1)
+    moving = np.flatnonzero(speed > ONSET)
+    distance_left = float(np.min(np.linalg.norm(p - target, axis=1)))
+    out = {"start": float(start), "completed": bool(distance_left <= TARGET_TOLERANCE),
+           "closest_to_target_m": distance_left,
+           "progress": float(1 - np.linalg.norm(p[-1] - target) / np.linalg.norm(target - origin))}
+    if len(moving) < 10:
+        return {**out, "movement_time_s": 0.0, "path_m": 0.0, "mean_speed_m_s": 0.0,
+                "mean_resistance_N": 0.0, "S_m": None, "sparc": None, "ldlj": None}
+    seg = slice(moving[0], moving[-1] + 1)
+    duration = float(t[seg][-1] - t[seg][0])
+    path = float(np.trapezoid(speed[seg], t[seg]))
+    fs = 1 / float(np.median(np.diff(t)))
+    return {**out, "movement_time_s": duration, "path_m": path, "mean_speed_m_s": path / duration,
+            "mean_resistance_N": float(np.mean(np.linalg.norm(f_res[seg], axis=1))),
+            "S_m": smoothness_sm(t[seg], p[seg]), "sparc": sparc(speed[seg], fs),
+            "ldlj": ldlj(t[seg], speed[seg])}
+
+
+def cycle_measures(run: dict, config: SectionConfig) -> list[dict]:
+    """Per cycle: both reaches (A to B, B to A) and their means."""
+    tr, setup = run["traces"], run["setup"]
+    half = setup["T_move"] + config.pause
+    cycles = []
+    for c in range(config.cycles):
+        reaches = [reach_measures(tr["time"], tr["wam.p"], tr["wam.v"], tr["resistance.F"],
+                                  c * run["cycle"] + r * half, half, *ends)
+                   for r, ends in enumerate(((setup["x_B"], setup["x_A"]), (setup["x_A"], setup["x_B"])))]
+        keys = ("movement_time_s", "path_m", "mean_speed_m_s", "mean_resistance_N")
+        cycles.append({"cycle": c + 1, "completed": all(r["completed"] for r in reaches),
+                       **{k: float(np.mean([r[k] for r in reaches])) for k in keys}, "reaches": reaches})
+    return cycles
+
+
+def run_section(config: SectionConfig, out_dir: str | Path | None = None, progress=None) -> dict:
+    """Simulate, measure, and (with ``out_dir``) write figures; the section summary."""
+    wall = time.perf_counter()
+    run = simulate_section(config, progress=progress)
+    cycles = cycle_measures(run, config)
+    tr = run["traces"]
+    moving = np.linalg.norm(tr["wam.v"], axis=1) > ONSET
+    done = [c for c in cycles if c["completed"]]
+    summary = {
+        "config": asdict(config),
+        "patient": PATIENTS[config.patient].describe(),
+        "cued_reach_duration_s": run["setup"]["T_move"],
+        "targets_m": {"A": run["setup"]["x_A"].tolist(), "B": run["setup"]["x_B"].tolist()},
+        "cycles": cycles,
+        "completed_cycles": len(done),
+        "completed": len(done) == config.cycles,
+        "mean_speed_cm_s": 100 * float(np.mean([c["mean_speed_m_s"] for c in done])) if done else None,
+        "mean_resistance_N": float(np.mean([c["mean_resistance_N"] for c in done])) if done else None,
+        "mean_impedance_while_moving": {
+            "b_e_N_s_m": float(np.mean(tr["rls.b_e"][moving])) if moving.any() else None,
+            "k_e_N_m": float(np.mean(tr["rls.k_e"][moving])) if moving.any() else None},
+        "limit_events": run["limit_events"],
+        "saturated_samples": run["saturated_samples"],
+    }
+    if not summary["completed"]:
+        summary["warning"] = (f"patient {config.patient} completed {len(done)} of {config.cycles} cycles "
+                              f"against {config.resistance} N (strength {PATIENTS[config.patient].F_max} N); "
+                              "speed and resistance means are over completed cycles only")
+    summary["wall_time_s"] = time.perf_counter() - wall
+    if out_dir is not None:
+        from .wam_section_figures import write_figures
+
+        summary["figures"] = write_figures(run, cycles, Path(out_dir), config)
+        summary["traces"] = _save_traces(run["traces"], Path(out_dir) / f"traces_{config.patient}_{config.gravity}.npz")
+    return summary
+
+
+def _save_traces(traces: dict, path: Path) -> str:
+    import io
+
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **traces)
+    write_atomic(path, buffer.getvalue())
+    return path.name
+
+
+def _comparison(sections: dict) -> dict:
+    """Full against zero gravity compensation (SPEC Fig. 7): the mean estimated impedance."""
+    full, zero = (sections[g]["mean_impedance_while_moving"] for g in ("full", "zero"))
+    return {"full": full, "zero": zero,
+            "higher_with_zero": {k: bool(zero[k] > full[k]) for k in full if full[k] is not None
+                                 and zero[k] is not None}}
+
+
+def main(config: SectionConfig, gravities: list[str], out_dir: str | Path) -> dict:
+    """One section per gravity setting with a progress bar; summary.json, traces, figures."""
+    import json
+    from dataclasses import replace
+
+    from tqdm import tqdm
+
+    out_dir = Path(out_dir)
+    sections = {}
+    for gravity in gravities:
+        cfg = replace(config, gravity=gravity)
+        with tqdm(desc=f"{cfg.patient} {gravity} gravity", unit="s sim", disable=None,
+                  bar_format="{desc}: {n:.0f}/{total:.0f} s simulated [{elapsed}<{remaining}]") as bar:
+            def progress(t, duration, bar=bar):
+                bar.total, bar.n = duration, t
+                bar.refresh()
+
+            sections[gravity] = run_section(cfg, out_dir, progress)
+    summary = sections[gravities[0]] if len(gravities) == 1 else {"sections": sections}
+    if set(gravities) == {"full", "zero"}:
+        summary["gravity_comparison"] = _comparison(sections)
+    write_atomic(out_dir / "summary.json", json.dumps(summary, indent=1))
+    return summary
