@@ -18,8 +18,8 @@ __all__ = ["ArmModel", "GravityCompensation", "NullSpaceHold", "ResistanceContro
 
 
 class ArmModel:
-    """G(q), J(q)' and p(q) of an arm ExplicitODE with inputs u[n], tau_ext[n], F_ext[3]
-    and outputs p[3]."""
+    """G(q), J(q)', its null-space projection and p(q) of an arm ExplicitODE with inputs
+    u[n], tau_ext[n], F_ext[3] and outputs p[3]."""
 
     def __init__(self, ode, parameters=None, n: int = 4):
         self.n = n
@@ -35,17 +35,31 @@ class ArmModel:
         M = ca.inv(inv_m)
         gravity = -M @ ca.substitute(qdd, inputs, zero)
         jacobian_t = M @ ca.substitute(ca.jacobian(qdd, inputs[f_idx]), inputs, zero)
-        self._gravity = ca.Function("gravity", [q], [gravity])
-        self._jacobian_t = ca.Function("jacobian_t", [q], [jacobian_t])
+        projection = ca.DM.eye(n) - jacobian_t @ ca.solve(jacobian_t.T @ jacobian_t, jacobian_t.T)
+        # One function for all terms, evaluated once per sample however many blocks ask.
+        self._terms = ca.Function("arm_terms", [q], [gravity, jacobian_t, projection])
+        self._cached = (None, None)
         p_idx = [ode.output_names.index(f"p[{k + 1}]") for k in range(3)]
         hand = ode.g(0.0, ca.vertcat(q, ca.DM.zeros(n)), zero, p)[p_idx]
         self._hand = ca.Function("hand", [q], [hand])
 
+    def _at(self, q):
+        key = np.asarray(q, float).tobytes()
+        if self._cached[0] != key:
+            self._cached = (key, [np.asarray(v) for v in self._terms(np.asarray(q, float))])
+        return self._cached[1]
+
     def gravity(self, q) -> np.ndarray:
-        return np.asarray(self._gravity(q)).ravel()
+        """Torque that holds the arm still at q."""
+        return self._at(q)[0].ravel()
 
     def jacobian_transpose(self, q) -> np.ndarray:
-        return np.asarray(self._jacobian_t(q))
+        """J(q)': hand force (base frame) to joint torque."""
+        return self._at(q)[1]
+
+    def null_space_projection(self, q) -> np.ndarray:
+        """I - J' (J J')^-1 J: removes the torques that make a static hand force."""
+        return self._at(q)[2]
 
     def hand_position(self, q) -> np.ndarray:
         return np.asarray(self._hand(q)).ravel()
@@ -86,22 +100,38 @@ class GravityCompensation(Block):
 class ResistanceController(Block):
     """Joint torques u = J(q)' F_res that resist the hand's motion with the commanded force:
 
-        F_res = -f_cmd v / sqrt(|v|^2 + v_smooth^2)
+        F_res = -c f_cmd v / sqrt(|v|^2 + v_smooth^2)
 
-    (|F_res| -> f_cmd when |v| >> v_smooth, smoothly to zero at rest). Inputs ``q``,
-    ``v`` (end-effector velocity) and ``f_cmd`` (N); outputs ``u`` and ``F`` (the force)."""
+    (|F_res| -> f_cmd when |v| >> v_smooth, smoothly to zero at rest). With ``tau_limit``
+    the force is scaled down (c < 1, direction kept) so that no joint needs more than its
+    share of the torque limits. Inputs ``q``, ``v`` (end-effector velocity) and ``f_cmd``
+    (N); outputs ``u`` and ``F`` (the force applied)."""
 
-    def __init__(self, arm: ArmModel, sample_time: float, v_smooth: float = 0.01):
+    def __init__(self, arm: ArmModel, sample_time: float, v_smooth: float = 0.01, tau_limit=None):
         super().__init__(inputs={"q": arm.n, "v": 3, "f_cmd": 1}, outputs={"u": arm.n, "F": 3},
                          sample_time=sample_time)
         if not v_smooth > 0:
             raise ValueError("v_smooth must be positive")
         self.arm, self.v_smooth = arm, float(v_smooth)
+        self.tau_limit = None if tau_limit is None else np.broadcast_to(np.asarray(tau_limit, float), (arm.n,))
+        if self.tau_limit is not None and not np.all(self.tau_limit > 0):
+            raise ValueError(f"tau_limit must be positive, not {self.tau_limit}")
+        self.limited = 0
+        """Samples of the running trial at which the force was scaled down."""
+
+    def reset(self) -> None:
+        self.limited = 0
 
     def update(self, t, inputs):
         v = inputs["v"]
         force = -inputs["f_cmd"][0] * v / np.sqrt(v @ v + self.v_smooth ** 2)
-        return {"u": self.arm.jacobian_transpose(inputs["q"]) @ force, "F": force}
+        u = self.arm.jacobian_transpose(inputs["q"]) @ force
+        if self.tau_limit is not None:
+            worst = np.max(np.abs(u) / self.tau_limit)
+            if worst > 1:
+                force, u = force / worst, u / worst
+                self.limited += 1
+        return {"u": u, "F": force}
 
 
 class NullSpaceHold(Block):
@@ -118,6 +148,5 @@ class NullSpaceHold(Block):
         self.arm, self.q0, self.kp, self.kd = arm, np.asarray(q0, float), float(kp), float(kd)
 
     def update(self, t, inputs):
-        jt = self.arm.jacobian_transpose(inputs["q"])
-        projection = np.eye(self.arm.n) - jt @ np.linalg.pinv(jt)
+        projection = self.arm.null_space_projection(inputs["q"])
         return {"u": projection @ (self.kp * (self.q0 - inputs["q"]) - self.kd * inputs["qd"])}

@@ -64,7 +64,11 @@ class ImpedanceRLS(Block):
             gain = np.linalg.solve(S, PphiT.T).T
             error = f + f_prev - phi @ self.theta
             self.theta = self.theta + gain @ error
-            self.P = (self.P - gain @ PphiT.T) / self.lam
+            # Joseph form: algebraically (P - K Phi P) / lambda, but it keeps P symmetric
+            # positive definite in floating point (the short form loses it under noise).
+            i_kphi = np.eye(2) - gain @ phi
+            self.P = (i_kphi @ self.P @ i_kphi.T + self.lam * gain @ gain.T) / self.lam
+            self.P = (self.P + self.P.T) / 2
             trace = np.trace(self.P)
             if trace > 2 * self.p0:  # no excitation (hand at rest): stop P winding up
                 self.P *= 2 * self.p0 / trace

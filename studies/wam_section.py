@@ -111,7 +111,7 @@ def _wiring(config: SectionConfig, arm: ArmModel):
     w.add("patient", Plant(paths["VirtualPatient"], patient_ports, name="patient", tolerance=1e-8))
     w.add("cue", ReachingCue(x_a, x_b, T_move, config.pause, h))
     w.add("gravity", GravityCompensation(arm, GRAVITY[config.gravity], h))
-    w.add("resistance", ResistanceController(arm, h, config.v_smooth))
+    resistance = w.add("resistance", ResistanceController(arm, h, config.v_smooth, _torque_share(arm, config, q_a)))
     w.add("f_cmd", Constant([config.resistance], h))
     w.add("posture", NullSpaceHold(arm, q_a, kp=20.0, kd=2.0, sample_time=h))
     w.add("sum1", Sum(4, h))
@@ -130,7 +130,13 @@ def _wiring(config: SectionConfig, arm: ArmModel):
         w.connect(src, dst)
     w.add("zero", Constant(np.zeros(4), h))
     w.connect("zero.y", "wam.tau_ext")
-    return w, safety, {"x_A": x_a, "x_B": x_b, "q_A": q_a, "T_move": T_move}
+    return w, (safety, resistance), {"x_A": x_a, "x_B": x_b, "q_A": q_a, "T_move": T_move}
+
+
+def _torque_share(arm: ArmModel, config: SectionConfig, q_a) -> np.ndarray:
+    """Torque left for the resistance: the limits less the gravity compensation (at the
+    reach's start) and a 1 N m reserve for the posture hold."""
+    return TAU_MAX - GRAVITY[config.gravity] * np.abs(arm.gravity(q_a)) - 1.0
 
 
 def _joint_limits(fmu: Path):
@@ -143,14 +149,15 @@ def _joint_limits(fmu: Path):
 RECORD = ["wam.p", "wam.v", "patient.F", "resistance.F", "rls.b_e", "rls.k_e", "rls.lambda", "safety.u", "cue.x"]
 
 
-def simulate_section(config: SectionConfig, arm: ArmModel | None = None, progress=None) -> dict:
-    """Co-simulate the section; the recorded traces and the setup. ``progress(t, duration)``
-    is called as the simulation advances."""
-    wiring, safety, setup = _wiring(config, arm or _arm())
+def simulate_section(config: SectionConfig, arm: ArmModel | None = None, progress=None,
+                     reaches: int | None = None) -> dict:
+    """Co-simulate the section (or its first ``reaches`` reaches); the recorded traces and
+    the setup. ``progress(t, duration)`` is called as the simulation advances."""
+    wiring, (safety, resistance), setup = _wiring(config, arm or _arm())
     cycle = 2 * (setup["T_move"] + config.pause)
     master = Master(wiring, config.step, record=RECORD, progress=False)
     try:
-        duration = round(config.cycles * cycle / config.step) * config.step
+        duration = round((reaches or 2 * config.cycles) * cycle / 2 / config.step) * config.step
         tick = (lambda t: progress(t, duration)) if progress else None
         result = master.run_trial(duration, progress=tick)
     finally:
@@ -158,7 +165,7 @@ def simulate_section(config: SectionConfig, arm: ArmModel | None = None, progres
     traces = {name: result[name] for name in RECORD}
     traces["time"] = result.time
     return {"traces": traces, "setup": setup, "cycle": cycle, "limit_events": safety.events,
-            "saturated_samples": safety.saturated}
+            "saturated_samples": safety.saturated, "resistance_limited_samples": resistance.limited}
 
 
 def reach_measures(t, p, v, f_res, start, window, target, origin) -> dict:
@@ -187,15 +194,21 @@ def reach_measures(t, p, v, f_res, start, window, target, origin) -> dict:
             "ldlj": ldlj(t[seg], speed[seg])}
 
 
+def all_reaches(run: dict) -> list[dict]:
+    """Measures of every simulated reach, alternately A to B and B to A."""
+    tr, setup = run["traces"], run["setup"]
+    half = run["cycle"] / 2
+    ends = ((setup["x_B"], setup["x_A"]), (setup["x_A"], setup["x_B"]))
+    return [reach_measures(tr["time"], tr["wam.p"], tr["wam.v"], tr["resistance.F"], r * half, half, *ends[r % 2])
+            for r in range(int(round(tr["time"][-1] / half)))]
+
+
 def cycle_measures(run: dict, config: SectionConfig) -> list[dict]:
     """Per cycle: both reaches (A to B, B to A) and their means."""
-    tr, setup = run["traces"], run["setup"]
-    half = setup["T_move"] + config.pause
+    every = all_reaches(run)
     cycles = []
-    for c in range(config.cycles):
-        reaches = [reach_measures(tr["time"], tr["wam.p"], tr["wam.v"], tr["resistance.F"],
-                                  c * run["cycle"] + r * half, half, *ends)
-                   for r, ends in enumerate(((setup["x_B"], setup["x_A"]), (setup["x_A"], setup["x_B"])))]
+    for c in range(len(every) // 2):
+        reaches = every[2 * c:2 * c + 2]
         keys = ("movement_time_s", "path_m", "mean_speed_m_s", "mean_resistance_N")
         cycles.append({"cycle": c + 1, "completed": all(r["completed"] for r in reaches),
                        **{k: float(np.mean([r[k] for r in reaches])) for k in keys}, "reaches": reaches})
@@ -225,7 +238,11 @@ def run_section(config: SectionConfig, out_dir: str | Path | None = None, progre
             "k_e_N_m": float(np.mean(tr["rls.k_e"][moving])) if moving.any() else None},
         "limit_events": run["limit_events"],
         "saturated_samples": run["saturated_samples"],
+        "resistance_limited_samples": run["resistance_limited_samples"],
     }
+    if run["resistance_limited_samples"]:
+        summary["note"] = (f"the WAM's torque limits capped the resistance in {run['resistance_limited_samples']} "
+                           "samples; mean_resistance_N is the force actually applied")
     if not summary["completed"]:
         summary["warning"] = (f"patient {config.patient} completed {len(done)} of {config.cycles} cycles "
                               f"against {config.resistance} N (strength {PATIENTS[config.patient].F_max} N); "
@@ -246,6 +263,35 @@ def _save_traces(traces: dict, path: Path) -> str:
     np.savez_compressed(buffer, **traces)
     write_atomic(path, buffer.getvalue())
     return path.name
+
+
+def maximal_resistance(config: SectionConfig, tolerance: float = 0.5, arm: ArmModel | None = None) -> dict:
+    """The maximal-resistance test: the largest resistance (N) against which the patient
+    completes a reach from A to B, found by bisection on single reaches (completion falls
+    monotonically with resistance) to within ``tolerance`` N. ``applied_N`` is the mean force
+    the WAM actually applied in that reach; ``robot_limited`` says its torque limits capped it."""
+    from dataclasses import replace
+
+    arm = arm or _arm()
+    strength = PATIENTS[config.patient].F_max
+    probes = []
+
+    def completes(resistance):
+        run = simulate_section(replace(config, resistance=resistance), arm, reaches=1)
+        reach = all_reaches(run)[0]
+        probes.append({"resistance_N": resistance, "completed": reach["completed"],
+                       "applied_N": reach["mean_resistance_N"],
+                       "robot_limited": run["resistance_limited_samples"] > 0})
+        return reach["completed"]
+
+    low, high = 0.0, 2.0 * strength
+    if completes(low):
+        while high - low > tolerance:
+            middle = (low + high) / 2
+            low, high = (middle, high) if completes(middle) else (low, middle)
+    best = max((p for p in probes if p["completed"]), key=lambda p: p["resistance_N"], default=None)
+    return {"max_resistance_N": low, "applied_N": best["applied_N"] if best else 0.0,
+            "robot_limited": bool(best and best["robot_limited"]), "probes": probes}
 
 
 def _comparison(sections: dict) -> dict:

@@ -49,7 +49,7 @@ def test_impedance_rises_with_activation(patient):
 
 
 def test_force_never_exceeds_the_available_strength(patient):
-    p = patient.parameters(quality=1.0, F_max=30.0)
+    p = patient.parameters(quality=0.0, F_max=30.0)  # the noise cannot break the limit either
     rng = np.random.default_rng(0)
     for _ in range(200):
         state = [rng.uniform(0, 1), rng.uniform(0, 0.8)]

@@ -30,6 +30,7 @@ model VirtualPatient "Virtual patient holding the WAM's end effector (study B): 
   Real v_int[3](each unit="m/s") "Intended hand velocity";
   Real F_demand[3](each unit="N") "Force the limb impedance asks for";
   Real demand(unit="N") "Magnitude of the demanded force";
+  Real effort(unit="N") "Magnitude of the demanded force with motor noise";
   Real F_avail(unit="N") "Force available: the strength less fatigue";
   Real limit(unit="1") "Scaling of the demand to what is available";
   Real noise(unit="1") "Relative force noise";
@@ -43,15 +44,16 @@ equation
     x_int[k] = x_A[k] + (x_B[k] - x_A[k])*s;
     v_int[k] = (x_B[k] - x_A[k])*s_rate;
     F_demand[k] = (K_rest + K_active*activation)*(x_int[k] - x[k]) + (B_rest + B_active*activation)*(v_int[k] - v[k]);
-    F[k] = F_demand[k]*limit*(1 + noise);
+    F[k] = F_demand[k]*(1 + noise)*limit;
   end for;
   demand = sqrt(F_demand[1]^2 + F_demand[2]^2 + F_demand[3]^2);
   F_avail = F_max*(1 - fatigue);
-  limit = min(1, F_avail/max(demand, 1e-9));
+  effort = demand*(1 + noise);
+  limit = min(1, F_avail/max(effort, 1e-9));
   noise = noise_gain*(1 - quality)*(sin(noise_freq[1]*time + noise_phase[1]) + sin(noise_freq[2]*time + noise_phase[2])
     + sin(noise_freq[3]*time + noise_phase[3]) + sin(noise_freq[4]*time + noise_phase[4]))/sqrt(2);
   tau_act*der(activation) = min(1, demand/F_max) - activation;
-  der(fatigue) = fatigue_rate*(demand*limit/F_max)*(1 - fatigue) - recovery_rate*fatigue;
+  der(fatigue) = fatigue_rate*(effort*limit/F_max)*(1 - fatigue) - recovery_rate*fatigue;
   annotation(Documentation(info="<html>
 <p>The patient of study B holds the WAM's end effector through the force sensor and reaches
 back and forth between targets A and B. The intended hand path is a minimum-jerk profile
@@ -63,7 +65,8 @@ normalised effort with a first-order lag. The force cannot exceed the strength c
 less fatigue, <code>F_max (1 - fatigue)</code>; fatigue builds up with the force produced and
 recovers slowly. Motor noise is signal-dependent (Harris and Wolpert 1998): a relative
 perturbation of standard deviation <code>noise_gain (1 - quality)</code>, made of four
-sinusoids so that the FMU stays deterministic. All parameters are FMU parameters so that a
+sinusoids so that the FMU stays deterministic; the strength limit applies to the noisy
+force, so the hand never pushes harder than the available strength. All parameters are FMU parameters so that a
 study can set a patient up and change it between sessions.</p>
 </html>"));
 end VirtualPatient;

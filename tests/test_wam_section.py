@@ -1,0 +1,169 @@
+"""Study B, one section: the blocks around the WAM, the estimator on the virtual patient's
+FMU, full against zero gravity compensation, and a patient too weak for the resistance."""
+
+import json
+
+import numpy as np
+import pytest
+
+from controllers import ImpedanceRLS
+from controllers.arm import NullSpaceHold, ResistanceController
+from controllers.cue import ReachingCue
+from cosim.causalize import causalize
+from cosim.modelica import library_path, load
+from fmu_driver import Driver
+from studies.wam_patients import PATIENTS
+from studies.wam_section import POSTURE, SectionConfig, _arm, main, maximal_resistance, run_section
+
+A = np.array([0.45, -0.15, 0.25])
+B = np.array([0.45, 0.15, 0.35])
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return _arm()
+
+
+def test_cue_is_the_patients_intended_path():
+    patient = causalize(load(library_path(), "VirtualPatient"))
+    T_move, pause = 1.3, 0.4
+    p = patient.parameters(T_move=T_move, T_pause=pause, **{f"x_A[{k + 1}]": A[k] for k in range(3)},
+                           **{f"x_B[{k + 1}]": B[k] for k in range(3)})
+    names = [n.name for n in patient.dae.algebraics]
+    cue = ReachingCue(A, B, T_move, pause, 1e-3)
+    for t in np.linspace(0, 3 * cue.cycle, 157):
+        z = np.asarray(patient.algebraics(t, [0, 0], np.zeros(6), p)).ravel()
+        intended = [z[names.index(f"{v}[{k}]")] for v in ("x_int", "v_int") for k in (1, 2, 3)]
+        out = cue.update(t, {})
+        np.testing.assert_allclose(np.r_[out["x"], out["v"]], intended, atol=1e-12)
+
+
+def test_inverse_kinematics_reaches_the_target_or_says_why(arm):
+    target = arm.hand_position(POSTURE) + np.array([0.0, -0.15, -0.05])
+    q = arm.inverse_kinematics(target, POSTURE, fixed=2)
+    np.testing.assert_allclose(arm.hand_position(q), target, atol=1e-10)
+    assert q[2] == POSTURE[2]
+    with pytest.raises(ValueError, match="out of reach"):
+        arm.inverse_kinematics(np.array([2.0, 0.0, 0.0]), POSTURE, fixed=2)
+
+
+def test_null_space_hold_never_pushes_the_hand(arm):
+    hold = NullSpaceHold(arm, POSTURE, kp=20.0, kd=2.0, sample_time=1e-3)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q = POSTURE + rng.normal(scale=0.2, size=4)
+        u = hold.update(0.0, {"q": q, "qd": rng.normal(size=4)})["u"]
+        hand_force = np.linalg.lstsq(arm.jacobian_transpose(q), u, rcond=None)[0]
+        assert np.linalg.norm(arm.jacobian_transpose(q) @ hand_force) < 1e-9 * max(1.0, np.linalg.norm(u))
+        assert np.linalg.norm(u) > 0
+
+
+def test_resistance_stays_within_its_torque_share(arm):
+    share = np.array([5.0, 4.0, 3.0, 3.0])
+    ctrl = ResistanceController(arm, 1e-3, tau_limit=share)
+    out = ctrl.update(0.0, {"q": POSTURE, "v": np.array([0.0, 0.3, 0.1]), "f_cmd": np.array([60.0])})
+    assert np.all(np.abs(out["u"]) <= share * (1 + 1e-12)) and ctrl.limited == 1
+    assert out["F"] @ np.array([0.0, 0.3, 0.1]) < 0  # still against the motion
+    assert np.linalg.norm(out["F"]) < 60.0
+
+
+def drive_patient(fmus, K, B_damp, quality=1.0, T=0.01, seconds=12.0, change_at=6.0, lambda_min=0.98):
+    """The patient FMU held still at A (x_B = x_A, impedance independent of activation), the
+    hand moved by a known multi-sine; RLS on its force and the deflection A - x."""
+    d = Driver(str(fmus[("VirtualPatient", 2)].path))
+    d.instantiate()
+    still = {**{f"x_A[{k + 1}]": A[k] for k in range(3)}, **{f"x_B[{k + 1}]": A[k] for k in range(3)}}
+    d.initialize(tolerance=1e-10, values={**still, "K_active": 0.0, "B_active": 0.0, "K_rest": K[0],
+                                          "B_rest": B_damp[0], "quality": quality, "F_max": 500.0})
+    rls = ImpedanceRLS(T, sigma0=50.0, lambda_min=lambda_min, axes=3)
+    freq = np.array([[0.7, 1.9, 3.1], [1.1, 2.3, 0.5], [0.9, 2.9, 1.6]])
+    estimates = []
+    for k in range(int(round(seconds / T))):
+        t = k * T
+        if abs(t - change_at) < T / 2:
+            d.set({"K_rest": K[1], "B_rest": B_damp[1]})
+        dx = 0.02 * np.sin(2 * np.pi * freq * t).sum(axis=1)
+        dv = 0.02 * (2 * np.pi * freq * np.cos(2 * np.pi * freq * t)).sum(axis=1)
+        d.set({**{f"x[{i + 1}]": A[i] + dx[i] for i in range(3)}, **{f"v[{i + 1}]": dv[i] for i in range(3)}})
+        force = np.array(d.get([f"F[{i + 1}]" for i in range(3)]))
+        out = rls.update(t, {"f": force, "dx": -dx})
+        estimates.append((out["b_e"][0], out["k_e"][0]))
+        d.step(t, T)
+    d.free()
+    return np.array(estimates)
+
+
+def test_rls_recovers_the_virtual_patients_impedance_and_tracks_a_step(fmus):
+    T, change = 0.01, 600
+    est = drive_patient(fmus, K=(300.0, 450.0), B_damp=(12.0, 20.0), T=T)
+    before, after = est[change - 1], est[-1]
+    assert before == pytest.approx([12.0, 300.0], rel=0.05)
+    assert after == pytest.approx([20.0, 450.0], rel=0.05)
+    error = np.abs(est[change:] / [20.0, 450.0] - 1).max(axis=1)
+    settle = int(np.flatnonzero(error > 0.05)[-1]) + 1  # samples until it stays within 5 %
+    assert settle <= 250  # 2.5 s at 10 ms (measured 227)
+
+
+def test_motor_noise_degrades_the_estimate_gracefully(fmus):
+    clean = drive_patient(fmus, K=(300.0, 300.0), B_damp=(12.0, 12.0))
+    noisy = drive_patient(fmus, K=(300.0, 300.0), B_damp=(12.0, 12.0), quality=0.0)  # 30 % noise
+    truth = np.array([12.0, 300.0])
+    error = lambda est: np.abs(est[300:] / truth - 1)  # after the first 3 s
+    assert error(clean).max() < 0.01
+    assert error(noisy).mean() > error(clean).mean()
+    assert np.all(error(noisy).mean(axis=0) < 0.12) and np.all(error(noisy).max(axis=0) < 0.35)
+    # Fast forgetting under the same noise: worse, but bounded (P stays positive definite).
+    fast = drive_patient(fmus, K=(300.0, 300.0), B_damp=(12.0, 12.0), quality=0.0, lambda_min=0.95)
+    assert np.all(np.isfinite(fast)) and np.all(error(fast).max(axis=0) < 0.6)
+
+
+@pytest.fixture(scope="module")
+def both_gravities(fmus, tmp_path_factory):
+    out = tmp_path_factory.mktemp("wam-section")
+    config = SectionConfig(patient="R1", resistance=5.0, cycles=2,
+                           fmu_dir=str(fmus[("WAM4DOF", 2)].path.parent.parent))
+    return main(config, ["full", "zero"], out), out
+
+
+def test_zero_gravity_compensation_raises_the_estimated_impedance(both_gravities):
+    summary, out = both_gravities
+    comparison = summary["gravity_comparison"]
+    assert comparison["higher_with_zero"] == {"b_e_N_s_m": True, "k_e_N_m": True}
+    assert comparison["zero"]["k_e_N_m"] > 1.3 * comparison["full"]["k_e_N_m"]
+    for gravity, section in summary["sections"].items():
+        assert section["completed"] and section["completed_cycles"] == 2
+        assert 4.5 < section["mean_resistance_N"] <= 5.0
+        assert (out / f"hand_path_R1_{gravity}.png").stat().st_size > 10_000
+        assert np.load(out / section["traces"])["wam.p"].shape[1] == 3
+    json.loads((out / "summary.json").read_text())
+
+
+def test_section_measures_are_consistent(both_gravities):
+    section = both_gravities[0]["sections"]["full"]
+    for cycle in section["cycles"]:
+        for reach in cycle["reaches"]:
+            assert reach["completed"] and reach["closest_to_target_m"] < 0.03
+            assert 0.25 < reach["path_m"] < 0.4  # a 0.3 m reach less the slow ends, roughly straight
+            assert reach["mean_speed_m_s"] == pytest.approx(reach["path_m"] / reach["movement_time_s"])
+            assert reach["sparc"] < 0 and reach["ldlj"] < 0 and reach["S_m"] > 0
+
+
+def test_a_patient_weaker_than_the_resistance_cannot_complete(fmus):
+    strength = PATIENTS["R3"].F_max
+    config = SectionConfig(patient="R3", resistance=1.5 * strength, cycles=1,
+                           fmu_dir=str(fmus[("WAM4DOF", 2)].path.parent.parent))
+    summary = run_section(config)
+    assert not summary["completed"] and summary["completed_cycles"] == 0
+    assert "completed 0 of 1 cycles" in summary["warning"]
+    assert summary["mean_speed_cm_s"] is None
+    assert all(r["progress"] < 0.8 for r in summary["cycles"][0]["reaches"])
+    json.dumps(summary, allow_nan=False)  # no NaN anywhere
+
+
+def test_maximal_resistance_test_finds_the_patients_strength(fmus, arm):
+    config = SectionConfig(patient="R3", fmu_dir=str(fmus[("WAM4DOF", 2)].path.parent.parent))
+    result = maximal_resistance(config, tolerance=1.0, arm=arm)
+    strength = PATIENTS["R3"].F_max
+    assert 0.85 * strength <= result["max_resistance_N"] <= 1.1 * strength
+    assert not result["robot_limited"]
+    assert [p["completed"] for p in result["probes"]][0]
