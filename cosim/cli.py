@@ -127,9 +127,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="virtual patient (Table 2; default R1)")
     wam.add_argument("--resistance", type=float, default=None, metavar="N",
                      help="constant resistance in N (default 60%% of the patient's strength)")
-    wam.add_argument("--gravity", choices=["full", "zero", "both"], default="both",
-                     help="gravity compensation of the WAM; both runs two sections and compares "
-                          "the estimated impedance (SPEC Fig. 7); default both")
+    wam.add_argument("--gravity", choices=["full", "zero", "both"], default="full",
+                     help="gravity compensation of the WAM (default full); both runs one section "
+                          "each and compares the estimated impedance (SPEC Fig. 7)")
     wam.add_argument("--cycles", type=int, default=15, help="repetition cycles (default 15)")
     wam.add_argument("--out", type=Path, default=Path("out/wam-section"), help="output directory")
     wam.set_defaults(run=_wam_section)
@@ -239,9 +239,13 @@ def _wam_section(args) -> int:
         if "warning" in s:
             print(f"  warning: {s['warning']}")
     if "gravity_comparison" in summary:
-        higher = summary["gravity_comparison"]["higher_with_zero"]
-        print("  zero vs full compensation: " + ", ".join(
-            f"{k.split('_')[0]} {'higher' if v else 'NOT higher'}" for k, v in higher.items()))
+        comparison = summary["gravity_comparison"]
+        if comparison["comparable"]:
+            print("  zero vs full compensation: " + ", ".join(
+                f"{k.split('_')[0]} {'higher' if v else 'NOT higher'}" for k, v in comparison["higher_with_zero"].items()))
+        else:
+            print(f"  zero vs full compensation not comparable: {comparison['why_not']} "
+                  "(try a lower --resistance)")
     print(f"wrote {args.out / 'summary.json'} and figures in {args.out}")
     return 0
 

@@ -297,7 +297,10 @@ def maximal_resistance(config: SectionConfig, tolerance: float = 0.5, arm: ArmMo
 def _comparison(sections: dict) -> dict:
     """Full against zero gravity compensation (SPEC Fig. 7): the mean estimated impedance."""
     full, zero = (sections[g]["mean_impedance_while_moving"] for g in ("full", "zero"))
-    return {"full": full, "zero": zero,
+    comparable = all(sections[g]["completed"] for g in ("full", "zero"))
+    return {"full": full, "zero": zero, "comparable": comparable,
+            **({} if comparable else {"why_not": "a section was not completed: its estimate describes "
+                                                "a failed movement, not the trained limb"}),
             "higher_with_zero": {k: bool(zero[k] > full[k]) for k in full if full[k] is not None
                                  and zero[k] is not None}}
 

@@ -43,7 +43,8 @@ def test_gravity_at_home_posture(wam_dae):
     gravity = chain.bias_torques(home, np.zeros(N))
     xdot = ode.rhs(0.0, np.r_[home, np.zeros(N)], input_vector(ode, u=gravity), ode.parameters())
     np.testing.assert_allclose(xdot[N:], 0.0, atol=1e-9)  # gravity exactly compensated
-    assert np.abs(gravity).max() < 25  # within the torque limits
+    # The holding torque at home, stated in docs/models.md: (0, 10.42, -0.0002, -1.231) N m.
+    np.testing.assert_allclose(gravity, [0.0, 10.4202, -0.0002, -1.2310], atol=5e-5)
 
 
 def test_end_effector_kinematics_and_force(wam_dae):

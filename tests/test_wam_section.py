@@ -128,6 +128,7 @@ def both_gravities(fmus, tmp_path_factory):
 def test_zero_gravity_compensation_raises_the_estimated_impedance(both_gravities):
     summary, out = both_gravities
     comparison = summary["gravity_comparison"]
+    assert comparison["comparable"]
     assert comparison["higher_with_zero"] == {"b_e_N_s_m": True, "k_e_N_m": True}
     assert comparison["zero"]["k_e_N_m"] > 1.3 * comparison["full"]["k_e_N_m"]
     for gravity, section in summary["sections"].items():
