@@ -37,7 +37,7 @@ class ArmModel:
         jacobian_t = M @ ca.substitute(ca.jacobian(qdd, inputs[f_idx]), inputs, zero)
         projection = ca.DM.eye(n) - jacobian_t @ ca.solve(jacobian_t.T @ jacobian_t, jacobian_t.T)
         # One function for all terms, evaluated once per sample however many blocks ask.
-        self._terms = ca.Function("arm_terms", [q], [gravity, jacobian_t, projection])
+        self._terms = ca.Function("arm_terms", [q], [ca.vertcat(gravity, ca.vec(jacobian_t.T), ca.vec(projection.T))])
         self._cached = (None, None)
         p_idx = [ode.output_names.index(f"p[{k + 1}]") for k in range(3)]
         hand = ode.g(0.0, ca.vertcat(q, ca.DM.zeros(n)), zero, p)[p_idx]
@@ -46,7 +46,9 @@ class ArmModel:
     def _at(self, q):
         key = np.asarray(q, float).tobytes()
         if self._cached[0] != key:
-            self._cached = (key, [np.asarray(v) for v in self._terms(np.asarray(q, float))])
+            flat = self._terms(np.asarray(q, float)).full().ravel()
+            n = self.n
+            self._cached = (key, (flat[:n], flat[n:4 * n].reshape(n, 3), flat[4 * n:].reshape(n, n)))
         return self._cached[1]
 
     def gravity(self, q) -> np.ndarray:
@@ -98,17 +100,17 @@ class GravityCompensation(Block):
 
 
 class ResistanceController(Block):
-    """Joint torques u = J(q)' F_res that resist the hand's motion with the commanded force:
+    """Sets the magnitude ``f_res`` of the resistance the WAM renders against the hand's
+    motion, F_res = -f_res v / sqrt(|v|^2 + v_smooth^2) (the WAM4DOF model's servo-loop
+    resistance, smooth through rest).
 
-        F_res = -c f_cmd v / sqrt(|v|^2 + v_smooth^2)
-
-    (|F_res| -> f_cmd when |v| >> v_smooth, smoothly to zero at rest). With ``tau_limit``
-    the force is scaled down (c < 1, direction kept) so that no joint needs more than its
-    share of the torque limits. Inputs ``q``, ``v`` (end-effector velocity) and ``f_cmd``
-    (N); outputs ``u`` and ``F`` (the force applied)."""
+    ``f_res`` is the commanded ``f_cmd``, scaled down when at the present velocity direction
+    some joint would need more than its share ``tau_limit`` of the torque, J(q)' F_res.
+    Inputs ``q``, ``v`` (end-effector velocity) and ``f_cmd`` (N); outputs ``f_res`` and
+    ``F``, the force that is rendered at this sample."""
 
     def __init__(self, arm: ArmModel, sample_time: float, v_smooth: float = 0.01, tau_limit=None):
-        super().__init__(inputs={"q": arm.n, "v": 3, "f_cmd": 1}, outputs={"u": arm.n, "F": 3},
+        super().__init__(inputs={"q": arm.n, "v": 3, "f_cmd": 1}, outputs={"f_res": 1, "F": 3},
                          sample_time=sample_time)
         if not v_smooth > 0:
             raise ValueError("v_smooth must be positive")
@@ -122,16 +124,19 @@ class ResistanceController(Block):
     def reset(self) -> None:
         self.limited = 0
 
+    def force(self, f_res: float, v) -> np.ndarray:
+        """The rendered resistance for magnitude ``f_res`` at hand velocity ``v``."""
+        return -f_res * np.asarray(v) / np.sqrt(np.dot(v, v) + self.v_smooth ** 2)
+
     def update(self, t, inputs):
-        v = inputs["v"]
-        force = -inputs["f_cmd"][0] * v / np.sqrt(v @ v + self.v_smooth ** 2)
-        u = self.arm.jacobian_transpose(inputs["q"]) @ force
+        f_res = max(float(inputs["f_cmd"][0]), 0.0)
+        force = self.force(f_res, inputs["v"])
         if self.tau_limit is not None:
-            worst = np.max(np.abs(u) / self.tau_limit)
+            worst = np.max(np.abs(self.arm.jacobian_transpose(inputs["q"]) @ force) / self.tau_limit)
             if worst > 1:
-                force, u = force / worst, u / worst
+                f_res, force = f_res / worst, force / worst
                 self.limited += 1
-        return {"u": u, "F": force}
+        return {"f_res": np.array([f_res]), "F": force}
 
 
 class NullSpaceHold(Block):

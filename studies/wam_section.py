@@ -1,11 +1,12 @@
 """Study B, one training section: a virtual patient reaches against constant resistance on
 the Barrett WAM while the bio-impedance of the limb is estimated online.
 
-The loop (split FMUs coupled by the master, 1 ms):
+The loop (split FMUs coupled by the master at 2 ms, the WAM's 500 Hz servo rate):
 
     WAM4DOF.p, v  -> VirtualPatient.x, v       the hand moves with the end effector
     VirtualPatient.F -> WAM4DOF.F_ext           the hand pushes on the force sensor
-    GravityCompensation + ResistanceController + NullSpaceHold -> SafetySupervisor -> WAM.u
+    GravityCompensation + NullSpaceHold -> SafetySupervisor -> WAM.u
+    ResistanceController.f_res -> WAM.f_res     the WAM renders the resistance (servo loop)
     ReachingCue.x - WAM.p = dx,  VirtualPatient.F = f  -> ImpedanceRLS -> b_e, k_e
 
 The displacement the estimator sees is the hand's deflection from the cued path on the
@@ -62,8 +63,11 @@ class SectionConfig:
     cycles: int = 15
     distance: float = 0.3
     pause: float = 0.5
-    step: float = 1e-3
+    step: float = 2e-3
+    """Master step, s: the WAM's 500 Hz servo rate; converged (tests/test_wam_section.py
+    compares with 0.5 ms)."""
     v_smooth: float = 0.01
+    """Hand speed over which the resistance fades in, m/s (rendered inside the WAM FMU)."""
     rls_sigma0: float = 50.0
     rls_lambda_min: float = 0.98
     rls_step: float = 0.01
@@ -101,6 +105,7 @@ def _wiring(config: SectionConfig, arm: ArmModel):
     paths = {m: build(m, config.fmi_version, config.fmu_dir).path for m in ("WAM4DOF", "VirtualPatient")}
     wam_ports = PortMap.from_toml(paths["WAM4DOF"].with_suffix(".toml"))
     wam_ports.start.update({f"q[{i + 1}]": float(q_a[i]) for i in range(4)})
+    wam_ports.parameters["v_smooth"] = config.v_smooth
     patient_ports = PortMap.from_toml(paths["VirtualPatient"].with_suffix(".toml"))
     patient_ports.parameters.update({f"x_A[{k + 1}]": float(x_a[k]) for k in range(3)})
     patient_ports.parameters.update({f"x_B[{k + 1}]": float(x_b[k]) for k in range(3)})
@@ -114,17 +119,16 @@ def _wiring(config: SectionConfig, arm: ArmModel):
     resistance = w.add("resistance", ResistanceController(arm, h, config.v_smooth, _torque_share(arm, config, q_a)))
     w.add("f_cmd", Constant([config.resistance], h))
     w.add("posture", NullSpaceHold(arm, q_a, kp=20.0, kd=2.0, sample_time=h))
-    w.add("sum1", Sum(4, h))
-    w.add("sum2", Sum(4, h))
+    w.add("torque", Sum(4, h))
     w.add("deflection", Sum(3, h, signs=(1, -1)))
     w.add("rls", ImpedanceRLS(config.rls_step, sigma0=config.rls_sigma0, lambda_min=config.rls_lambda_min,
                               p0=config.rls_p0, axes=3))
     safety = w.add("safety", SafetySupervisor(*_joint_limits(paths["WAM4DOF"]), TAU_MAX, h))
     for src, dst in (("wam.p", "patient.x"), ("wam.v", "patient.v"), ("patient.F", "wam.F_ext"),
                      ("wam.q", "gravity.q"), ("wam.q", "resistance.q"), ("wam.v", "resistance.v"),
-                     ("f_cmd.y", "resistance.f_cmd"), ("wam.q", "posture.q"), ("wam.qd", "posture.qd"),
-                     ("gravity.u", "sum1.a"), ("resistance.u", "sum1.b"), ("sum1.y", "sum2.a"),
-                     ("posture.u", "sum2.b"), ("sum2.y", "safety.u"), ("wam.q", "safety.q"),
+                     ("f_cmd.y", "resistance.f_cmd"), ("resistance.f_res", "wam.f_res"),
+                     ("wam.q", "posture.q"), ("wam.qd", "posture.qd"), ("gravity.u", "torque.a"),
+                     ("posture.u", "torque.b"), ("torque.y", "safety.u"), ("wam.q", "safety.q"),
                      ("safety.u", "wam.u"), ("cue.x", "deflection.a"), ("wam.p", "deflection.b"),
                      ("deflection.y", "rls.dx"), ("patient.F", "rls.f")):
         w.connect(src, dst)

@@ -141,12 +141,13 @@ class Chain:
 
 
 def input_vector(ode, **ports) -> np.ndarray:
-    """The model's input vector with the named array ports (u=..., tau_ext=...) set, others zero."""
+    """The model's input vector with the named ports (u=..., tau_ext=..., a scalar f_res=...)
+    set, others zero."""
     values = np.zeros(len(ode.input_names))
     index = {name: k for k, name in enumerate(ode.input_names)}
     for port, array in ports.items():
         for i, value in enumerate(np.atleast_1d(array)):
-            values[index[f"{port}[{i + 1}]"]] = value
+            values[index[port if port in index else f"{port}[{i + 1}]"]] = value
     return values
 
 

@@ -62,7 +62,8 @@ def test_resistance_stays_within_its_torque_share(arm):
     share = np.array([5.0, 4.0, 3.0, 3.0])
     ctrl = ResistanceController(arm, 1e-3, tau_limit=share)
     out = ctrl.update(0.0, {"q": POSTURE, "v": np.array([0.0, 0.3, 0.1]), "f_cmd": np.array([60.0])})
-    assert np.all(np.abs(out["u"]) <= share * (1 + 1e-12)) and ctrl.limited == 1
+    torque = arm.jacobian_transpose(POSTURE) @ out["F"]
+    assert np.all(np.abs(torque) <= share * (1 + 1e-12)) and ctrl.limited == 1
     assert out["F"] @ np.array([0.0, 0.3, 0.1]) < 0  # still against the motion
     assert np.linalg.norm(out["F"]) < 60.0
 
@@ -168,3 +169,15 @@ def test_maximal_resistance_test_finds_the_patients_strength(fmus, arm):
     assert 0.85 * strength <= result["max_resistance_N"] <= 1.1 * strength
     assert not result["robot_limited"]
     assert [p["completed"] for p in result["probes"]][0]
+
+
+def test_the_section_step_is_converged(fmus, arm):
+    from dataclasses import replace
+
+    from studies.wam_section import all_reaches, simulate_section
+
+    config = SectionConfig(patient="R2", cycles=1, fmu_dir=str(fmus[("WAM4DOF", 2)].path.parent.parent))
+    runs = [all_reaches(simulate_section(replace(config, step=h), arm)) for h in (5e-4, config.step)]
+    for fine, coarse in zip(*runs):
+        for key in ("mean_speed_m_s", "mean_resistance_N", "movement_time_s", "S_m"):
+            assert coarse[key] == pytest.approx(fine[key], rel=0.02), key

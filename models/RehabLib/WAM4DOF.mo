@@ -2,14 +2,18 @@ within RehabLib;
 model WAM4DOF "Barrett WAM, 4-DOF configuration (study B): published DH table and link inertias"
   parameter Real tau_max[4](each unit="N.m") = {25, 20, 15, 15} "Joint torque limits (libbarrett)";
   parameter Real d_tool(unit="m") = 0.36 "Tool plate (force sensor) offset along z of frame 4";
+  parameter Real v_smooth(unit="m/s") = 0.01 "Hand speed over which the rendered resistance fades in";
   input Real F_ext[3](each unit="N") "Force on the end effector (from the patient's hand), base frame";
+  input Real f_res(unit="N") "Magnitude of the resistance rendered against the hand's motion (>= 0)";
   output Real p[3](each unit="m") "End-effector position, base frame";
   output Real v[3](each unit="m/s") "End-effector velocity, base frame";
   Real R0[5, 9](each unit="1") "Rotation of frame i-1 in the base frame, row-major (row 1: base)";
   Real o0[5, 3](each unit="m") "Origin of frame i-1, base frame";
   Real w0[5, 3](each unit="rad/s") "Angular velocity of frame i-1, base frame";
   Real vo[5, 3](each unit="m/s") "Velocity of the origin of frame i-1, base frame";
-  Real ft[3](each unit="N") "F_ext in frame 4";
+  Real ft[3](each unit="N") "Total force on the tool point (F_ext + F_res) in frame 4";
+  Real F_res[3](each unit="N") "Rendered resistance on the end effector, base frame";
+  Real speed_s(unit="m/s") "Smoothed hand speed sqrt(|v|^2 + v_smooth^2)";
   extends SerialChainBase(
     n=4,
     dh_a={0, 0, 0.045, -0.045},
@@ -69,10 +73,15 @@ equation
   v[1] = vo[5, 1] + w0[5, 2]*(p[3] - o0[5, 3]) - w0[5, 3]*(p[2] - o0[5, 2]);
   v[2] = vo[5, 2] + w0[5, 3]*(p[1] - o0[5, 1]) - w0[5, 1]*(p[3] - o0[5, 3]);
   v[3] = vo[5, 3] + w0[5, 1]*(p[2] - o0[5, 2]) - w0[5, 2]*(p[1] - o0[5, 1]);
-  // The hand's force acts on the tool point: link 4 exerts -F_ext on its environment.
-  ft[1] = R0[5, 1]*F_ext[1] + R0[5, 4]*F_ext[2] + R0[5, 7]*F_ext[3];
-  ft[2] = R0[5, 2]*F_ext[1] + R0[5, 5]*F_ext[2] + R0[5, 8]*F_ext[3];
-  ft[3] = R0[5, 3]*F_ext[1] + R0[5, 6]*F_ext[2] + R0[5, 9]*F_ext[3];
+  // Resistance rendered by the servo loop: f_res against the hand's motion, smooth at rest.
+  speed_s = sqrt(v[1]^2 + v[2]^2 + v[3]^2 + v_smooth^2);
+  for k in 1:3 loop
+    F_res[k] = -f_res*v[k]/speed_s;
+  end for;
+  // The hand's force and the resistance act on the tool point: link 4 exerts -(F_ext + F_res).
+  ft[1] = R0[5, 1]*(F_ext[1] + F_res[1]) + R0[5, 4]*(F_ext[2] + F_res[2]) + R0[5, 7]*(F_ext[3] + F_res[3]);
+  ft[2] = R0[5, 2]*(F_ext[1] + F_res[1]) + R0[5, 5]*(F_ext[2] + F_res[2]) + R0[5, 8]*(F_ext[3] + F_res[3]);
+  ft[3] = R0[5, 3]*(F_ext[1] + F_res[1]) + R0[5, 6]*(F_ext[2] + F_res[2]) + R0[5, 9]*(F_ext[3] + F_res[3]);
   for k in 1:3 loop
     fc[4, k] = -ft[k];
   end for;
@@ -92,5 +101,11 @@ the published 180 deg limit; both are kept as published.</p>
 the end-effector position <code>p</code> and velocity <code>v</code> in the base frame; the
 force <code>F_ext</code> the patient's hand exerts on it (base frame) enters the dynamics
 through the tip load of the Newton-Euler recursion, i.e. as J(q)' F_ext.</p>
+<p>The resistance of study B is rendered here, as the WAM's servo loop would:
+<code>F_res = -f_res v / sqrt(|v|^2 + v_smooth^2)</code> (against the motion, smooth through
+rest) adds to the tip load. Inside the integrator the steep slope f_res/v_smooth at rest is
+resolved by the error control; sampled by a co-simulation step it would be a stiff damper
+that chatters unless the step is tiny. The controller sets only the magnitude
+<code>f_res</code> (within the torque limits).</p>
 </html>"));
 end WAM4DOF;
