@@ -45,9 +45,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return args.run(args)
-    except (ModelicaError, ExportError, PlantError, WiringError, CosimulationError) as exc:
+    except (ModelicaError, ExportError, PlantError, WiringError, CosimulationError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print("interrupted: finished results are kept (wam-programme resumes where it stopped)", file=sys.stderr)
+        return 130
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -133,6 +136,26 @@ def _parser() -> argparse.ArgumentParser:
     wam.add_argument("--cycles", type=int, default=15, help="repetition cycles (default 15)")
     wam.add_argument("--out", type=Path, default=Path("out/wam-section"), help="output directory")
     wam.set_defaults(run=_wam_section)
+    prog = studies.add_parser("wam-programme", help="study B: the 16-week programme, hierarchical vs constant",
+                              description="Study B's 16-week training programme for the virtual patients "
+                                          "under the hierarchical fuzzy controller and the constant-resistance "
+                                          "baseline, fanned out over Dask; resumes an interrupted run. Needs "
+                                          "the patients' calibration (rehab-cosim calibrate; shipped).")
+    prog.add_argument("--patients", default="R1,R2,R3,R4", help="comma-separated (default R1,R2,R3,R4)")
+    prog.add_argument("--controllers", default="hierarchical,constant",
+                      help="comma-separated: hierarchical, constant (default both)")
+    prog.add_argument("--weeks", type=int, default=16, help="programme length (default 16)")
+    prog.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                      help="Dask scheduler (tcp://host:8786); default: a local cluster")
+    prog.add_argument("--workers", type=int, default=2, help="local cluster workers (default 2)")
+    prog.add_argument("--out", type=Path, default=Path("out/wam-programme"), help="output directory")
+    prog.set_defaults(run=_wam_programme)
+
+    calib = sub.add_parser("calibrate", help="calibrate study B's virtual patients to Table 3",
+                           description="Fit the virtual patients' pre-training state and adaptation rates "
+                                       "(studies/wam_calibration.py) and write studies/data/wam_patients.json.")
+    calib.add_argument("--patients", default="R1,R2,R3,R4", help="comma-separated (default all)")
+    calib.set_defaults(run=_calibrate)
 
     gains = sub.add_parser("check-gains", help="check Theorem 1's gain conditions (study A)",
                            description="Evaluate the sufficient conditions (15), (17), (18) of study "
@@ -247,6 +270,49 @@ def _wam_section(args) -> int:
             print(f"  zero vs full compensation not comparable: {comparison['why_not']} "
                   "(try a lower --resistance)")
     print(f"wrote {args.out / 'summary.json'} and figures in {args.out}")
+    return 0
+
+
+def _names(text: str, allowed, what: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in allowed]
+    if unknown or not names:
+        raise ModelicaError(f"unknown {what} {', '.join(unknown) or '(none given)'}; choose from {', '.join(allowed)}")
+    return names
+
+
+def _wam_programme(args) -> int:
+    from studies.wam_patients import PATIENTS
+    from studies.wam_programme import CONTROLLERS, main as run
+
+    patients = _names(args.patients, PATIENTS, "patient")
+    controllers = _names(args.controllers, CONTROLLERS, "controller")
+    summary = run(patients, args.weeks, args.out, args.scheduler, args.workers, controllers)
+    print(f"\n{'patient':8s}{'controller':14s}{'measure':14s}{'pre':>8s}{'post':>8s}{'paper post':>12s}  improved")
+    for r in summary["table3"]:
+        fmt = lambda v: "n/a" if v is None else f"{v:.1f}"
+        print(f"{r['patient']:8s}{r['controller']:14s}{r['measure']:14s}{fmt(r['pre']):>8s}{fmt(r['post']):>8s}"
+              f"{r['paper_post']:>12g}  {r['improved']}")
+    for c in summary["controller_comparison"]:
+        print(f"{c['patient']} {c['measure']}: hierarchical {c['hierarchical']:.1f} vs constant {c['constant']:.1f} "
+              f"-> hierarchical {'better' if c['hierarchical_better'] else 'not better'}")
+    wall = summary["wall_time_s"]
+    for name, seconds in wall["per_programme"].items():
+        print(f"wall time {name}: {seconds:.0f} s")
+    print(f"wall time, all {len(wall['per_programme'])} programmes: {wall['total']:.0f} s")
+    print(f"wrote {args.out / 'summary.json'}, table3.md and figures in {args.out}")
+    return 0
+
+
+def _calibrate(args) -> int:
+    from studies.wam_calibration import CALIBRATION, calibrate
+    from studies.wam_patients import PATIENTS
+    from studies.wam_section import _arm
+
+    result = calibrate(_arm(), str(DEFAULT_OUT), _names(args.patients, PATIENTS, "patient"))
+    for name, entry in result["patients"].items():
+        print(f"{name}: pre {entry['pre']}, adaptation {entry['adaptation']}")
+    print(f"wrote {CALIBRATION}")
     return 0
 
 

@@ -29,6 +29,8 @@ import numpy as np
 from controllers import ImpedanceRLS, SafetySupervisor
 from controllers.arm import ArmModel, GravityCompensation, NullSpaceHold, ResistanceController
 from controllers.cue import ReachingCue
+from controllers.fuzzy import trigger_controller
+from controllers.progressive import ImpedanceTrigger
 from cosim.analysis.movement import ldlj, smoothness_sm, sparc
 from cosim.atomic import write_atomic
 from cosim.blocks import Constant, Sum
@@ -38,7 +40,7 @@ from cosim.master import Master, Wiring
 from cosim.modelica import library_path, load
 from cosim.plant import Plant, PortMap
 
-from .wam_patients import PATIENTS, reach_duration
+from .wam_patients import PATIENTS, PatientPreset, reach_duration
 
 __all__ = ["SectionConfig", "run_section", "reach_measures"]
 
@@ -72,6 +74,13 @@ class SectionConfig:
     rls_lambda_min: float = 0.98
     rls_step: float = 0.01
     rls_p0: float = 1e8
+    controller: str = "constant"
+    """constant: the resistance stays; triggered: the impedance-triggered lower level."""
+    u_v: float = 0.0
+    """The triggered controller's coefficient at the section's start."""
+    preset: PatientPreset | None = None
+    """The patient as they are today (default: PATIENTS[patient], pre-training)."""
+    fatigue_start: float = 0.0
     patient_overrides: dict = field(default_factory=dict)
     fmi_version: int = 2
     fmu_dir: str = str(DEFAULT_OUT)
@@ -79,12 +88,18 @@ class SectionConfig:
     def __post_init__(self):
         if self.patient not in PATIENTS:
             raise ValueError(f"unknown patient {self.patient!r}; choose from {', '.join(PATIENTS)}")
+        if self.controller not in ("constant", "triggered"):
+            raise ValueError(f"controller must be constant or triggered, not {self.controller!r}")
         if self.gravity not in GRAVITY:
             raise ValueError(f"gravity must be full or zero, not {self.gravity!r}")
         if self.resistance is None:
-            self.resistance = round(0.6 * PATIENTS[self.patient].F_max, 2)
+            self.resistance = round(0.6 * self.patient_now.F_max, 2)
         if self.resistance < 0 or self.cycles < 1:
             raise ValueError("resistance must be >= 0 N and cycles >= 1")
+
+    @property
+    def patient_now(self) -> PatientPreset:
+        return self.preset or PATIENTS[self.patient]
 
 
 def _arm() -> ArmModel:
@@ -99,7 +114,7 @@ def _targets(arm: ArmModel, distance: float):
 
 
 def _wiring(config: SectionConfig, arm: ArmModel):
-    h, patient = config.step, PATIENTS[config.patient]
+    h, patient = config.step, config.patient_now
     x_a, x_b, q_a = _targets(arm, config.distance)
     T_move = round(reach_duration(patient, config.resistance, config.distance) / h) * h
     paths = {m: build(m, config.fmi_version, config.fmu_dir).path for m in ("WAM4DOF", "VirtualPatient")}
@@ -111,13 +126,20 @@ def _wiring(config: SectionConfig, arm: ArmModel):
     patient_ports.parameters.update({f"x_B[{k + 1}]": float(x_b[k]) for k in range(3)})
     patient_ports.parameters.update({"T_move": T_move, "T_pause": config.pause,
                                      **patient.parameters(), **config.patient_overrides})
+    patient_ports.start["fatigue"] = config.fatigue_start
+    patient_ports.outputs["fatigue"] = ["fatigue"]
     w = Wiring()
     w.add("wam", Plant(paths["WAM4DOF"], wam_ports, name="wam", tolerance=1e-8))
     w.add("patient", Plant(paths["VirtualPatient"], patient_ports, name="patient", tolerance=1e-8))
     w.add("cue", ReachingCue(x_a, x_b, T_move, config.pause, h))
     w.add("gravity", GravityCompensation(arm, GRAVITY[config.gravity], h))
     resistance = w.add("resistance", ResistanceController(arm, h, config.v_smooth, _torque_share(arm, config, q_a)))
-    w.add("f_cmd", Constant([config.resistance], h))
+    cycle = 2 * (T_move + config.pause)
+    if config.controller == "triggered":
+        w.add("f_cmd", ImpedanceTrigger(trigger_controller(), config.resistance, cycle, config.rls_step,
+                                        u_v=config.u_v))
+    else:
+        w.add("f_cmd", Constant([config.resistance], h))
     w.add("posture", NullSpaceHold(arm, q_a, kp=20.0, kd=2.0, sample_time=h))
     w.add("torque", Sum(4, h))
     w.add("deflection", Sum(3, h, signs=(1, -1)))
@@ -126,7 +148,7 @@ def _wiring(config: SectionConfig, arm: ArmModel):
     safety = w.add("safety", SafetySupervisor(*_joint_limits(paths["WAM4DOF"]), TAU_MAX, h))
     for src, dst in (("wam.p", "patient.x"), ("wam.v", "patient.v"), ("patient.F", "wam.F_ext"),
                      ("wam.q", "gravity.q"), ("wam.q", "resistance.q"), ("wam.v", "resistance.v"),
-                     ("f_cmd.y", "resistance.f_cmd"), ("resistance.f_res", "wam.f_res"),
+                     (f"f_cmd.{'f_cmd' if config.controller == 'triggered' else 'y'}", "resistance.f_cmd"), ("resistance.f_res", "wam.f_res"),
                      ("wam.q", "posture.q"), ("wam.qd", "posture.qd"), ("gravity.u", "torque.a"),
                      ("posture.u", "torque.b"), ("torque.y", "safety.u"), ("wam.q", "safety.q"),
                      ("safety.u", "wam.u"), ("cue.x", "deflection.a"), ("wam.p", "deflection.b"),
@@ -134,6 +156,9 @@ def _wiring(config: SectionConfig, arm: ArmModel):
         w.connect(src, dst)
     w.add("zero", Constant(np.zeros(4), h))
     w.connect("zero.y", "wam.tau_ext")
+    if config.controller == "triggered":
+        for src, dst in (("rls.b_e", "f_cmd.b_e"), ("rls.k_e", "f_cmd.k_e"), ("wam.v", "f_cmd.v")):
+            w.connect(src, dst)
     return w, (safety, resistance), {"x_A": x_a, "x_B": x_b, "q_A": q_a, "T_move": T_move}
 
 
@@ -150,7 +175,8 @@ def _joint_limits(fmu: Path):
     return tuple(np.array([float(start[f"q_{side}[{i + 1}]"]) for i in range(4)]) for side in ("min", "max"))
 
 
-RECORD = ["wam.p", "wam.v", "patient.F", "resistance.F", "rls.b_e", "rls.k_e", "rls.lambda", "safety.u", "cue.x"]
+RECORD = ["wam.p", "wam.v", "patient.F", "patient.fatigue", "resistance.F", "rls.b_e", "rls.k_e",
+          "rls.lambda", "safety.u", "cue.x"]
 
 
 def simulate_section(config: SectionConfig, arm: ArmModel | None = None, progress=None,
@@ -168,8 +194,12 @@ def simulate_section(config: SectionConfig, arm: ArmModel | None = None, progres
         master.close()
     traces = {name: result[name] for name in RECORD}
     traces["time"] = result.time
-    return {"traces": traces, "setup": setup, "cycle": cycle, "limit_events": safety.events,
-            "saturated_samples": safety.saturated, "resistance_limited_samples": resistance.limited}
+    out = {"traces": traces, "setup": setup, "cycle": cycle, "limit_events": safety.events,
+           "saturated_samples": safety.saturated, "resistance_limited_samples": resistance.limited}
+    trigger = wiring.components["f_cmd"]
+    if isinstance(trigger, ImpedanceTrigger):
+        out["trigger"] = {"events": trigger.events, "u_v": trigger.u_v, "f_trig": trigger.f_trig}
+    return out
 
 
 def reach_measures(t, p, v, f_res, start, window, target, origin) -> dict:
@@ -219,17 +249,18 @@ def cycle_measures(run: dict, config: SectionConfig) -> list[dict]:
     return cycles
 
 
-def run_section(config: SectionConfig, out_dir: str | Path | None = None, progress=None) -> dict:
+def run_section(config: SectionConfig, out_dir: str | Path | None = None, progress=None,
+                arm: ArmModel | None = None) -> dict:
     """Simulate, measure, and (with ``out_dir``) write figures; the section summary."""
     wall = time.perf_counter()
-    run = simulate_section(config, progress=progress)
+    run = simulate_section(config, arm, progress=progress)
     cycles = cycle_measures(run, config)
     tr = run["traces"]
     moving = np.linalg.norm(tr["wam.v"], axis=1) > ONSET
     done = [c for c in cycles if c["completed"]]
     summary = {
         "config": asdict(config),
-        "patient": PATIENTS[config.patient].describe(),
+        "patient": config.patient_now.describe(),
         "cued_reach_duration_s": run["setup"]["T_move"],
         "targets_m": {"A": run["setup"]["x_A"].tolist(), "B": run["setup"]["x_B"].tolist()},
         "cycles": cycles,
@@ -243,13 +274,15 @@ def run_section(config: SectionConfig, out_dir: str | Path | None = None, progre
         "limit_events": run["limit_events"],
         "saturated_samples": run["saturated_samples"],
         "resistance_limited_samples": run["resistance_limited_samples"],
+        "fatigue_end": float(tr["patient.fatigue"][-1, 0]),
+        **({"trigger": run["trigger"]} if "trigger" in run else {}),
     }
     if run["resistance_limited_samples"]:
         summary["note"] = (f"the WAM's torque limits capped the resistance in {run['resistance_limited_samples']} "
                            "samples; mean_resistance_N is the force actually applied")
     if not summary["completed"]:
         summary["warning"] = (f"patient {config.patient} completed {len(done)} of {config.cycles} cycles "
-                              f"against {config.resistance} N (strength {PATIENTS[config.patient].F_max} N); "
+                              f"against {config.resistance} N (strength {config.patient_now.F_max:.1f} N); "
                               "speed and resistance means are over completed cycles only")
     summary["wall_time_s"] = time.perf_counter() - wall
     if out_dir is not None:
@@ -277,7 +310,7 @@ def maximal_resistance(config: SectionConfig, tolerance: float = 0.5, arm: ArmMo
     from dataclasses import replace
 
     arm = arm or _arm()
-    strength = PATIENTS[config.patient].F_max
+    strength = config.patient_now.F_max
     probes = []
 
     def completes(resistance):

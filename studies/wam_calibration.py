@@ -1,0 +1,116 @@
+"""One-off calibration of the virtual patients R1-R4 to Table 3, kept apart from the
+controllers (``rehab-cosim calibrate`` writes studies/data/wam_patients.json; the programme
+only reads it).
+
+Pre-training state, per patient, through the same assessment the programme uses:
+F_max = Table 3's pre max force; the unresisted speed and the movement quality are solved
+(Brent, alternately, two rounds) so that the assessment's mean speed and S_m equal Table 3's.
+
+Adaptation rates, per patient, against a *reference dose* that is neither controller: every
+reach of every section completed at 65 % of the current strength (the clinical
+prescription). k1 (strength per impulse) is then closed-form in the impulse-response model;
+the post-training speed and quality are solved like the pre state with Table 3's post
+values and F_max = its post max force, and the practice exponent alpha follows from the
+quality after the reference programme's reaches. A controller that delivers a different
+dose gets a different outcome: the controllers are compared, not fitted.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import brentq
+
+from cosim.atomic import write_atomic
+
+from .wam_assessment import assess_movement
+from .wam_patients import PATIENTS, PatientPreset
+from .wam_training import K2_OVER_K1, N0, R_MIN, TAU_FATIGUE, TAU_FITNESS
+
+__all__ = ["TABLE3", "CALIBRATION", "REFERENCE_LOAD", "calibrate", "load_calibration"]
+
+CALIBRATION = Path(__file__).parent / "data" / "wam_patients.json"
+REFERENCE_LOAD = 0.65
+
+TABLE3 = {  # (mean, s.e.): S_m, speed cm/s, max force N; pre and post (SPEC study B)
+    "R1": {"pre": {"S_m": (258, 32.24), "speed_cm_s": (18, 3.269), "max_force_N": (22, 3.57)},
+           "post": {"S_m": (103, 21.57), "speed_cm_s": (32, 1.97), "max_force_N": (67.6, 3.65)}},
+    "R2": {"pre": {"S_m": (722, 76.11), "speed_cm_s": (11, 1.379), "max_force_N": (15, 2.25)},
+           "post": {"S_m": (214, 35.24), "speed_cm_s": (25, 3.16), "max_force_N": (52.8, 2.78)}},
+    "R3": {"pre": {"S_m": (847, 83.90), "speed_cm_s": (9, 2.325), "max_force_N": (9, 1.21)},
+           "post": {"S_m": (291, 29.23), "speed_cm_s": (18, 1.59), "max_force_N": (39, 4.47)}},
+    "R4": {"pre": {"S_m": (695, 52.26), "speed_cm_s": (10, 2.38), "max_force_N": (12, 2.36)},
+           "post": {"S_m": (196, 30.14), "speed_cm_s": (26, 3.16), "max_force_N": (45, 4.74)}},
+}
+
+
+def _fit_state(preset: PatientPreset, target: dict, arm, fmu_dir: str, log) -> tuple[PatientPreset, dict]:
+    """Unresisted speed and quality so that the assessment hits the target speed and S_m."""
+    def measured(p):
+        m = assess_movement(p, arm, fmu_dir)
+        return m["speed_cm_s"]["mean"] or 0.0, m["S_m"]["mean"]
+
+    for _ in range(2):
+        speed_gap = lambda v: measured(replace(preset, free_speed=v))[0] - target["speed_cm_s"][0]
+        preset = replace(preset, free_speed=brentq(speed_gap, 0.03, 2.0, xtol=1e-3))
+        sm_gap = lambda q: np.log(measured(replace(preset, quality=q))[1] or 1e9) - np.log(target["S_m"][0])
+        low, high = sm_gap(0.0), sm_gap(1.0)
+        quality = 1.0 if high > 0 else 0.0 if low < 0 else brentq(sm_gap, 0.0, 1.0, xtol=1e-3)
+        preset = replace(preset, quality=quality)
+        log(f"{preset.name}: free speed {preset.free_speed:.3f} m/s, quality {quality:.3f}")
+    speed, s_m = measured(preset)
+    return preset, {"speed_cm_s": speed, "S_m": s_m}
+
+
+def reference_impulse_factor(weeks: int = 16) -> tuple[float, int]:
+    """sum_i w_i (exp(-D_i/tau1) - k2/k1 exp(-D_i/tau2)) per unit k1 for the reference dose,
+    seen on the post-assessment day, and the reference programme's reaches."""
+    from .wam_programme import CYCLES, SECTIONS_PER_DAY, training_days
+
+    days = training_days(weeks)
+    reaches = 2 * CYCLES * SECTIONS_PER_DAY
+    w = reaches * (REFERENCE_LOAD - R_MIN) / (1 - R_MIN)
+    post_day = 7 * weeks
+    factor = sum(w * (np.exp(-(post_day - d) / TAU_FITNESS) - K2_OVER_K1 * np.exp(-(post_day - d) / TAU_FATIGUE))
+                 for d in days)
+    return float(factor), reaches * len(days)
+
+
+def calibrate(arm, fmu_dir: str, patients=tuple(PATIENTS), log=print) -> dict:
+    """Calibrate the patients and write studies/data/wam_patients.json."""
+    factor, n_ref = reference_impulse_factor()
+    previous = json.loads(CALIBRATION.read_text())["patients"] if CALIBRATION.exists() else {}
+    result = {"reference": {"load": REFERENCE_LOAD, "reaches": n_ref, "impulse_factor": factor},
+              "patients": previous}
+    for name in patients:
+        table = TABLE3[name]
+        base = replace(PATIENTS[name], F_max=float(table["pre"]["max_force_N"][0]))
+        pre, pre_fit = _fit_state(base, table["pre"], arm, fmu_dir, log)
+        post_base = replace(pre, F_max=float(table["post"]["max_force_N"][0]))
+        post, post_fit = _fit_state(post_base, table["post"], arm, fmu_dir, log)
+        k1 = (post.F_max - pre.F_max) / factor
+        gain = (1 - post.quality) / (1 - pre.quality) if pre.quality < 1 else 1.0
+        alpha = max(-np.log(max(gain, 1e-9)) / np.log(1 + n_ref / N0), 0.0)
+        result["patients"][name] = {
+            "pre": {"F_max": pre.F_max, "free_speed": pre.free_speed, "quality": pre.quality},
+            "adaptation": {"k1": k1, "alpha": alpha, "v_post": post.free_speed, "n_ref": n_ref},
+            "post_state": {"F_max": post.F_max, "free_speed": post.free_speed, "quality": post.quality},
+            "assessment_at_fit": {"pre": pre_fit, "post": post_fit}, "table3": table}
+    write_atomic(CALIBRATION, json.dumps(result, indent=1))
+    return result
+
+
+def load_calibration(name: str):
+    """(pre-training preset, Adaptation) of a calibrated patient."""
+    from .wam_training import Adaptation
+
+    if not CALIBRATION.exists():
+        raise FileNotFoundError(f"{CALIBRATION} is missing: run `rehab-cosim calibrate` first")
+    data = json.loads(CALIBRATION.read_text())["patients"]
+    if name not in data:
+        raise KeyError(f"patient {name!r} is not calibrated (have {', '.join(data)})")
+    entry = data[name]
+    return replace(PATIENTS[name], **entry["pre"]), Adaptation(**entry["adaptation"])

@@ -1,0 +1,221 @@
+"""Study B, the 16-week programme for one virtual patient under one controller.
+
+Protocol (SPEC study B): a training day every other day, 2 sections a day, 15 cycles a
+section; pre and post assessment (studies.wam_assessment). The first section's resistance
+is 60 % of the best of 10 maximal tests (10 noise seeds). Then either
+
+- ``hierarchical``: the upper level (eq. 1) sets each section's base resistance from the
+  last two sections' mean speed and overcome resistance, the lower level (eqs. 5-7) adds the
+  impedance-triggered resistance inside the section; or
+- ``constant``: the first section's resistance throughout (the practice the paper improves on).
+
+Between days the patient adapts (studies.wam_training). Every section is written to
+``<out>/<patient>/<controller>/section_NNN.json`` (atomically) with everything needed to
+resume, so an interrupted run continues after the last finished section.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from controllers.fuzzy import upper_supervisor
+from controllers.progressive import ProgressiveResistance, first_section_resistance
+from cosim.atomic import write_atomic
+from cosim.export import DEFAULT_OUT
+
+from .wam_assessment import assess
+from .wam_section import SectionConfig, _arm, maximal_resistance, run_section
+from .wam_training import TrainingState
+
+__all__ = ["CONTROLLERS", "CYCLES", "SECTIONS_PER_DAY", "ProgrammeConfig", "training_days", "run_programme"]
+
+CONTROLLERS = ("hierarchical", "constant")
+CYCLES = 15
+SECTIONS_PER_DAY = 2
+MAX_TESTS = 10
+FIRST_FRACTION = 0.6
+
+
+def training_days(weeks: int) -> list[int]:
+    """Every other day over ``weeks`` weeks, from day 0."""
+    return list(range(0, 7 * weeks, 2))
+
+
+@dataclass
+class ProgrammeConfig:
+    patient: str
+    controller: str = "hierarchical"
+    weeks: int = 16
+    out_dir: str = "out/wam-programme"
+    fmu_dir: str = str(DEFAULT_OUT)
+    max_tests: int = MAX_TESTS
+    """Maximal tests before the first section (the paper's 10)."""
+    max_sections: int | None = None
+    """Stop after this many sections (for tests and benchmarks); None runs the protocol."""
+
+    def __post_init__(self):
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f"controller must be one of {CONTROLLERS}, not {self.controller!r}")
+        if self.weeks < 1:
+            raise ValueError("weeks must be >= 1")
+
+    @property
+    def directory(self) -> Path:
+        return Path(self.out_dir) / self.patient / self.controller
+
+    def sections(self) -> list[tuple[int, int]]:
+        """(day, section of the day) of every training section."""
+        every = [(d, k) for d in training_days(self.weeks) for k in range(SECTIONS_PER_DAY)]
+        return every[:self.max_sections] if self.max_sections else every
+
+
+def _cached(path: Path, compute):
+    if path.exists():
+        return json.loads(path.read_text())
+    value = compute()
+    write_atomic(path, json.dumps(value, indent=1))
+    return value
+
+
+def _first_resistance(preset, arm, fmu_dir: str, count: int) -> dict:
+    """60 % of the best of ``count`` maximal tests; the tests differ by the motor-noise seed."""
+    rng = np.random.default_rng(7)
+    tests = []
+    for _ in range(count):
+        phases = {f"noise_phase[{k + 1}]": float(rng.uniform(0, 2 * np.pi)) for k in range(4)}
+        config = SectionConfig(patient=preset.name, preset=preset, patient_overrides=phases, fmu_dir=fmu_dir)
+        tests.append(maximal_resistance(config, tolerance=0.5, arm=arm)["max_resistance_N"])
+    return {"max_tests_N": tests, "fraction": FIRST_FRACTION,
+            "f_first_N": first_section_resistance(tests, FIRST_FRACTION)}
+
+
+def _section_means(summary: dict) -> tuple[float, float]:
+    """Mean speed (cm/s) and mean overcome resistance (N) over all reaches of the section."""
+    reaches = [r for c in summary["cycles"] for r in c["reaches"]]
+    return (100 * float(np.mean([r["mean_speed_m_s"] for r in reaches])),
+            float(np.mean([r["mean_resistance_N"] for r in reaches])))
+
+
+def run_programme(config: ProgrammeConfig, calibration, progress=None) -> dict:
+    """Run (or resume) the programme; returns pre, first-section and post results and the
+    per-section records. ``calibration`` = (pre-training preset, Adaptation)."""
+    directory = config.directory
+    directory.mkdir(parents=True, exist_ok=True)
+    arm = _arm()
+    state = TrainingState(*calibration)
+    pre = _cached(directory / "pre.json", lambda: assess(state.pre, arm, config.fmu_dir, keep_traces=True))
+    first = _cached(directory / "first_section.json", lambda: _first_resistance(state.pre, arm, config.fmu_dir, config.max_tests))
+    upper = ProgressiveResistance(upper_supervisor(), first["f_first_N"])
+    u_v, fatigue, records = 0.0, 0.0, []
+    for index, (day, k) in enumerate(config.sections()):
+        path = directory / f"section_{index + 1:03d}.json"
+        if path.exists():
+            record = json.loads(path.read_text())
+        else:
+            record = _run_section(config, state, upper, first["f_first_N"], (day, k), u_v,
+                                  fatigue if k else 0.0, arm)
+            record.update(index=index + 1, day=day, section_of_day=k + 1)
+            write_atomic(path, json.dumps(record, indent=1))
+        state.restore(record["training_state"])
+        upper.f_ini, upper.u_f, upper.history = record["upper"]["f_ini"], record["upper"]["u_f"], record["upper"]["history"]
+        u_v, fatigue = record["u_v"], record["fatigue_end"]
+        records.append(record)
+        if progress:
+            progress(index + 1)
+    post_day = 7 * config.weeks
+    post = _cached(directory / "post.json",
+                   lambda: assess(state.preset(post_day), arm, config.fmu_dir, keep_traces=True))
+    return {"patient": config.patient, "controller": config.controller, "weeks": config.weeks,
+            "pre": pre, "first_section": first, "post": post, "sections": records,
+            "strength_post_model_N": state.strength(post_day)}
+
+
+def _run_section(config, state, upper, f_first, when, u_v, fatigue, arm) -> dict:
+    day, _ = when
+    preset = state.preset(day)
+    resistance = upper.f_ini if config.controller == "hierarchical" else f_first
+    section = SectionConfig(patient=config.patient, preset=preset, resistance=round(resistance, 3),
+                            cycles=CYCLES, controller="triggered" if config.controller == "hierarchical" else "constant",
+                            u_v=u_v, fatigue_start=fatigue, fmu_dir=config.fmu_dir)
+    summary = run_section(section, arm=arm)
+    reaches = [r for c in summary["cycles"] for r in c["reaches"]]
+    state.record(day, [(r["mean_resistance_N"] / preset.F_max, r["completed"]) for r in reaches])
+    vbar, fbar = _section_means(summary)
+    if config.controller == "hierarchical":
+        upper.end_of_section(vbar, fbar)
+    else:
+        upper.history.append({"f_ini": resistance, "vbar_cm_s": vbar, "fbar_res_N": fbar})
+    trigger = summary.get("trigger", {"events": [], "u_v": u_v, "f_trig": 0.0})
+    return {"patient_state": preset.describe(), "resistance_N": resistance,
+            "completed_cycles": summary["completed_cycles"], "vbar_cm_s": vbar, "fbar_res_N": fbar,
+            "mean_impedance": summary["mean_impedance_while_moving"], "fatigue_end": summary["fatigue_end"],
+            "trigger_events": trigger["events"], "u_v": trigger["u_v"], "f_trig_end": trigger["f_trig"],
+            "S_m_mean": float(np.mean(scores)) if (scores := [r["S_m"] for r in reaches if r["S_m"] is not None]) else None,
+            "training_state": state.to_dict(),
+            "upper": {"f_ini": upper.f_ini, "u_f": upper.u_f, "history": upper.history}}
+
+
+def _task(config: ProgrammeConfig, calibration) -> dict:
+    """One (patient, controller) programme on a Dask worker: loads the FMUs itself."""
+    import time
+
+    wall = time.perf_counter()
+    result = run_programme(config, calibration)
+    result["wall_time_s"] = time.perf_counter() - wall
+    return result
+
+
+def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | None = None,
+         workers: int = 2, controllers=CONTROLLERS, fmu_dir: str = str(DEFAULT_OUT), **options) -> dict:
+    """Fan the programmes out over Dask (a local cluster unless ``scheduler`` is given), with
+    a progress bar per patient and controller; write the report and summary.json."""
+    import time
+
+    from dask.distributed import Client, LocalCluster
+    from tqdm import tqdm
+
+    from cosim.export import build
+
+    from .wam_calibration import load_calibration
+    from .wam_programme_report import write_report
+
+    calibration = {name: load_calibration(name) for name in patients}  # fails before any cluster starts
+    for model in ("WAM4DOF", "VirtualPatient"):
+        build(model, 2, fmu_dir)  # once here; the workers find them up to date
+    configs = [ProgrammeConfig(p, c, weeks, str(out_dir), fmu_dir, **options) for p in patients for c in controllers]
+    wall = time.perf_counter()
+    cluster = None if scheduler else LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                                  dashboard_address=None)
+    client = Client(scheduler or cluster)
+    bars = [tqdm(total=len(c.sections()), desc=f"{c.patient} {c.controller:12s}", unit="section",
+                 position=i, disable=None) for i, c in enumerate(configs)]
+    results = []
+    try:
+        futures = {client.submit(_task, c, calibration[c.patient], pure=False): i for i, c in enumerate(configs)}
+        pending = set(futures)
+        while pending:
+            for i, c in enumerate(configs):  # progress from the section files on disk
+                bars[i].n = min(len(list(c.directory.glob("section_*.json"))), bars[i].total)
+                bars[i].refresh()
+            done = {f for f in pending if f.done()}
+            for future in done:
+                results.append(future.result())
+            pending -= done
+            time.sleep(1.0)
+    finally:
+        for bar in bars:
+            bar.close()
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    order = {(c.patient, c.controller): i for i, c in enumerate(configs)}
+    results.sort(key=lambda r: order[(r["patient"], r["controller"])])
+    summary = write_report(results, Path(out_dir))
+    summary["wall_time_s"] = {"total": time.perf_counter() - wall, "workers": workers if not scheduler else None,
+                              "per_programme": {f"{r['patient']} {r['controller']}": r["wall_time_s"] for r in results}}
+    write_atomic(Path(out_dir) / "summary.json", json.dumps(summary, indent=1))
+    return summary

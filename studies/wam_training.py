@@ -1,0 +1,108 @@
+"""How a virtual patient changes between training sessions (study B's 16-week programme).
+
+Strength follows the fitness-fatigue impulse-response model (Banister et al. 1975; Busso
+2003): every training day d_i leaves an impulse w_i, and on day d
+
+    F_max(d) = F_max,pre + k1 sum_i w_i exp(-(d - d_i)/tau1) - k2 sum_i w_i exp(-(d - d_i)/tau2)
+
+with tau1 = 42 days, tau2 = 7 days and k2 = 2 k1 (Banister's classic values): a hard day
+lowers strength for about six days, then raises it. The impulse of a day counts its
+reaches by their relative load r = resistance / F_max: a completed reach adds
+(r - R_MIN)+ / (1 - R_MIN), so loads below R_MIN = 30 % of strength do not train strength
+(the too-easy case stalls and, through tau1, detrains); a reach the patient could not
+complete is a maximal effort and adds 1 (overload: much fatigue for a little fitness).
+
+Practice makes movements smoother and faster by the power law of practice (Newell and
+Rosenbloom 1981): after n completed reaches the movement quality is
+1 - (1 - q_pre)(1 + n/N0)^(-alpha) and the unresisted speed
+v_pre + (v_post - v_pre) P(n)/P(n_ref), P(n) = 1 - (1 + n/N0)^(-alpha).
+
+k1 and alpha (and v_post) are per-patient calibration constants (studies.wam_calibration).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .wam_patients import PatientPreset
+
+__all__ = ["TAU_FITNESS", "TAU_FATIGUE", "K2_OVER_K1", "R_MIN", "N0", "Adaptation",
+           "TrainingState", "reach_impulse"]
+
+TAU_FITNESS = 42.0
+TAU_FATIGUE = 7.0
+K2_OVER_K1 = 2.0
+R_MIN = 0.3
+N0 = 100.0
+"""Reaches over which practice starts to pay (the power law's offset)."""
+
+
+@dataclass(frozen=True)
+class Adaptation:
+    """A patient's calibrated adaptation constants."""
+
+    k1: float
+    """Strength gain per unit impulse, N."""
+    alpha: float
+    """Exponent of the power law of practice."""
+    v_post: float
+    """Unresisted speed after n_ref practised reaches, m/s."""
+    n_ref: float
+    """Reaches of the calibration's reference programme."""
+
+
+def reach_impulse(relative_load: float, completed: bool) -> float:
+    """Training impulse of one reach at ``relative_load`` = resistance / strength."""
+    if not completed:
+        return 1.0
+    return max(relative_load - R_MIN, 0.0) / (1 - R_MIN)
+
+
+@dataclass
+class TrainingState:
+    """A virtual patient during the programme: the pre-training preset, the calibrated
+    adaptation, and what training has done so far (impulses per day, reaches practised)."""
+
+    pre: PatientPreset
+    adaptation: Adaptation
+    impulses: dict = field(default_factory=dict)
+    """Training day -> impulse."""
+    practised: int = 0
+    """Completed reaches so far."""
+
+    def strength(self, day: float) -> float:
+        """F_max on ``day`` (impulses of earlier days only)."""
+        k1 = self.adaptation.k1
+        total = 0.0
+        for d, w in self.impulses.items():
+            if d < day:
+                total += w * (k1 * np.exp(-(day - d) / TAU_FITNESS) - K2_OVER_K1 * k1 * np.exp(-(day - d) / TAU_FATIGUE))
+        return max(self.pre.F_max + total, 0.2 * self.pre.F_max)
+
+    def _practice(self, n: float) -> float:
+        return 1 - (1 + n / N0) ** -self.adaptation.alpha
+
+    def quality(self) -> float:
+        return 1 - (1 - self.pre.quality) * (1 + self.practised / N0) ** -self.adaptation.alpha
+
+    def free_speed(self) -> float:
+        a = self.adaptation
+        return self.pre.free_speed + (a.v_post - self.pre.free_speed) * self._practice(self.practised) / self._practice(a.n_ref)
+
+    def preset(self, day: float) -> PatientPreset:
+        """The patient as they come to training on ``day``."""
+        return replace(self.pre, F_max=self.strength(day), quality=self.quality(), free_speed=self.free_speed())
+
+    def record(self, day: float, reaches: list[tuple[float, bool]]) -> None:
+        """Add a session's reaches, each (relative load, completed)."""
+        self.impulses[day] = self.impulses.get(day, 0.0) + sum(reach_impulse(r, c) for r, c in reaches)
+        self.practised += sum(1 for _, c in reaches if c)
+
+    def to_dict(self) -> dict:
+        return {"impulses": {str(d): w for d, w in self.impulses.items()}, "practised": self.practised}
+
+    def restore(self, data: dict) -> None:
+        self.impulses = {float(d): float(w) for d, w in data["impulses"].items()}
+        self.practised = int(data["practised"])

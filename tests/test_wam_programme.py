@@ -1,0 +1,87 @@
+"""Study B's programme: the training-adaptation model, the calibration's reference dose, and
+the Dask-fanned programme with resume."""
+
+import json
+
+import numpy as np
+import pytest
+
+from studies import wam_calibration
+from studies.wam_patients import PATIENTS
+from studies.wam_programme import CYCLES, SECTIONS_PER_DAY, training_days
+from studies.wam_training import R_MIN, Adaptation, TrainingState, reach_impulse
+
+R1 = PATIENTS["R1"]
+ADAPT = Adaptation(k1=0.05, alpha=0.3, v_post=0.6, n_ref=3360)
+
+
+def test_impulse_counts_only_challenging_loads_and_overload_most():
+    assert reach_impulse(0.2, True) == 0.0 and reach_impulse(R_MIN, True) == 0.0
+    assert reach_impulse(0.65, True) == pytest.approx(0.5)
+    assert reach_impulse(0.3, False) == 1.0  # a failed reach was a maximal effort
+
+
+def test_strength_dips_after_a_hard_day_then_rises():
+    state = TrainingState(R1, ADAPT)
+    state.record(0, [(1.2, False)] * 30)  # an overload session
+    strength = [state.strength(d) for d in range(1, 60)]
+    assert min(strength[:6]) < R1.F_max  # fatigue first (k2 = 2 k1, tau2 = 7 d)
+    assert max(strength[10:]) > R1.F_max  # then fitness (tau1 = 42 d)
+    easy = TrainingState(R1, ADAPT)
+    for day in training_days(4):
+        easy.record(day, [(0.2, True)] * 30)  # too easy: no stimulus, no change
+    assert easy.strength(28) == R1.F_max
+
+
+def test_practice_makes_smoother_and_faster_up_to_the_calibrated_values():
+    state = TrainingState(R1, ADAPT)
+    qualities, speeds = [], []
+    for day in training_days(16):
+        state.record(day, [(0.65, True)] * (2 * CYCLES * SECTIONS_PER_DAY))
+        qualities.append(state.quality())
+        speeds.append(state.free_speed())
+    assert np.all(np.diff(qualities) > 0) and np.all(np.diff(speeds) > 0)
+    assert state.practised == ADAPT.n_ref and speeds[-1] == pytest.approx(ADAPT.v_post)
+
+
+def test_the_reference_dose_reaches_the_calibrated_strength():
+    """k1 from the closed form, then the reference programme day by day: F_max(post) = target."""
+    factor, reaches = wam_calibration.reference_impulse_factor(16)
+    target = 67.6
+    adaptation = Adaptation(k1=(target - R1.F_max) / factor, alpha=0.3, v_post=0.6, n_ref=reaches)
+    state = TrainingState(R1, adaptation)
+    for day in training_days(16):
+        state.record(day, [(wam_calibration.REFERENCE_LOAD, True)] * (2 * CYCLES * SECTIONS_PER_DAY))
+    assert state.strength(7 * 16) == pytest.approx(target, rel=1e-12)
+
+
+def test_programme_runs_on_dask_and_resumes(fmus, tmp_path, monkeypatch):
+    from studies.wam_programme import ProgrammeConfig, main
+
+    calibration = tmp_path / "patients.json"
+    calibration.write_text(json.dumps({"patients": {"R3": {
+        "pre": {"F_max": 9.0, "free_speed": 0.2, "quality": 0.3},
+        "adaptation": {"k1": 0.05, "alpha": 0.3, "v_post": 0.3, "n_ref": 3360}}}}))
+    monkeypatch.setattr(wam_calibration, "CALIBRATION", calibration)
+    fmu_dir = str(fmus[("WAM4DOF", 2)].path.parent.parent)
+    out = tmp_path / "programme"
+    options = dict(fmu_dir=fmu_dir, max_tests=1)
+    main(["R3"], 1, out, workers=2, max_sections=1, **options)
+    first = out / "R3" / "hierarchical" / "section_001.json"
+    stamp = first.stat().st_mtime_ns
+    summary = main(["R3"], 1, out, workers=2, max_sections=2, **options)
+    assert first.stat().st_mtime_ns == stamp  # the finished section was not redone
+    for controller in ("hierarchical", "constant"):
+        sections = sorted((out / "R3" / controller).glob("section_*.json"))
+        assert [s.name for s in sections] == ["section_001.json", "section_002.json"]
+        record = json.loads(sections[1].read_text())
+        assert record["day"] == 0 and record["section_of_day"] == 2 and record["fatigue_end"] > 0
+    rows = {(r["controller"], r["measure"]): r for r in summary["table3"]}
+    assert rows[("constant", "max force N")]["paper_pre"] == 9
+    assert len(summary["controller_comparison"]) == 3
+    assert set(summary["wall_time_s"]["per_programme"]) == {"R3 hierarchical", "R3 constant"}
+    for name in ("table3.md", "fig6_base_resistance.png", "fuzzy_surfaces.png", "fig10_11_paths_and_speed.png"):
+        assert (out / name).stat().st_size > 0
+    json.loads((out / "summary.json").read_text())
+    with pytest.raises(ValueError, match="controller"):
+        ProgrammeConfig("R3", "pid")
