@@ -121,13 +121,14 @@ def run_programme(config: ProgrammeConfig, calibration, progress=None) -> dict:
             record.update(index=index + 1, day=day, section_of_day=k + 1)
             write_atomic(path, json.dumps(record, indent=1))
         state.restore(record["training_state"])
-        upper.f_ini, upper.u_f, upper.history = record["upper"]["f_ini"], record["upper"]["u_f"], record["upper"]["history"]
+        upper.f_ini, upper.u_f = record["upper"]["f_ini"], record["upper"]["u_f"]
+        upper.history = list(record["upper"]["history"])
         u_v, fatigue = record["u_v"], record["fatigue_end"]
         records.append(record)
         if progress:
             progress(index + 1)
     post_day = 7 * config.weeks
-    post = _cached(directory / "post.json",
+    post = _cached(directory / f"post_after_{len(records):03d}_sections.json",
                    lambda: assess(state.preset(post_day), arm, config.fmu_dir, keep_traces=True))
     return {"patient": config.patient, "controller": config.controller, "weeks": config.weeks,
             "pre": pre, "first_section": first, "post": post, "sections": records,
@@ -156,7 +157,7 @@ def _run_section(config, state, upper, f_first, when, u_v, fatigue, arm) -> dict
             "trigger_events": trigger["events"], "u_v": trigger["u_v"], "f_trig_end": trigger["f_trig"],
             "S_m_mean": float(np.mean(scores)) if (scores := [r["S_m"] for r in reaches if r["S_m"] is not None]) else None,
             "training_state": state.to_dict(),
-            "upper": {"f_ini": upper.f_ini, "u_f": upper.u_f, "history": upper.history}}
+            "upper": {"f_ini": upper.f_ini, "u_f": upper.u_f, "history": list(upper.history)}}
 
 
 def _task(config: ProgrammeConfig, calibration) -> dict:

@@ -15,9 +15,10 @@ complete is a maximal effort and adds 1 (overload: much fatigue for a little fit
 Practice makes movements smoother and faster by the power law of practice (Newell and
 Rosenbloom 1981): after n completed reaches the movement quality is
 1 - (1 - q_pre)(1 + n/N0)^(-alpha) and the unresisted speed
-v_pre + (v_post - v_pre) P(n)/P(n_ref), P(n) = 1 - (1 + n/N0)^(-alpha).
+v_pre + (v_post - v_pre) P(n)/P(n_ref), P(n) = 1 - (1 + n/N0)^(-SPEED_EXPONENT).
 
-k1 and alpha (and v_post) are per-patient calibration constants (studies.wam_calibration).
+k1, alpha and v_post are per-patient calibration constants (studies.wam_calibration); the
+speed's exponent is fixed at a typical 0.4.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ K2_OVER_K1 = 2.0
 R_MIN = 0.3
 N0 = 100.0
 """Reaches over which practice starts to pay (the power law's offset)."""
+SPEED_EXPONENT = 0.4
 
 
 @dataclass(frozen=True)
@@ -46,7 +48,7 @@ class Adaptation:
     k1: float
     """Strength gain per unit impulse, N."""
     alpha: float
-    """Exponent of the power law of practice."""
+    """Exponent of the power law of practice for the movement quality (0: no change)."""
     v_post: float
     """Unresisted speed after n_ref practised reaches, m/s."""
     n_ref: float
@@ -81,8 +83,9 @@ class TrainingState:
                 total += w * (k1 * np.exp(-(day - d) / TAU_FITNESS) - K2_OVER_K1 * k1 * np.exp(-(day - d) / TAU_FATIGUE))
         return max(self.pre.F_max + total, 0.2 * self.pre.F_max)
 
-    def _practice(self, n: float) -> float:
-        return 1 - (1 + n / N0) ** -self.adaptation.alpha
+    @staticmethod
+    def _practice(n: float) -> float:
+        return 1 - (1 + n / N0) ** -SPEED_EXPONENT
 
     def quality(self) -> float:
         return 1 - (1 - self.pre.quality) * (1 + self.practised / N0) ** -self.adaptation.alpha
