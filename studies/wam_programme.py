@@ -9,7 +9,8 @@ is 60 % of the best of 10 maximal tests (10 noise seeds). Then either
   impedance-triggered resistance inside the section; or
 - ``constant``: the first section's resistance throughout (the practice the paper improves on).
 
-Between days the patient adapts (studies.wam_training). Every section is written to
+Between days the patient adapts (studies.wam_training); within a day, the second section
+starts with the first one's fatigue, recovered over a ``REST_S`` rest. Every section is written to
 ``<out>/<patient>/<controller>/section_NNN.json`` (atomically) with everything needed to
 resume, so an interrupted run continues after the last finished section.
 """
@@ -38,6 +39,8 @@ CYCLES = 15
 SECTIONS_PER_DAY = 2
 MAX_TESTS = 10
 FIRST_FRACTION = 0.6
+REST_S = 180.0
+"""Rest between a day's two sections (2-3 min between sets: ACSM position stand 2009)."""
 
 
 def training_days(weeks: int) -> list[int]:
@@ -93,6 +96,16 @@ def _first_resistance(preset, arm, fmu_dir: str, count: int) -> dict:
             "f_first_N": first_section_resistance(tests, FIRST_FRACTION)}
 
 
+def _recovery_rate(fmu_dir: str) -> float:
+    """The VirtualPatient's fatigue recovery rate (1/s), from its FMU."""
+    from fmpy import read_model_description
+
+    from cosim.export import build
+
+    md = read_model_description(str(build("VirtualPatient", 2, fmu_dir).path))
+    return float(next(v.start for v in md.modelVariables if v.name == "recovery_rate"))
+
+
 def _section_means(summary: dict) -> tuple[float, float]:
     """Mean speed (cm/s) and mean overcome resistance (N) over all reaches of the section."""
     reaches = [r for c in summary["cycles"] for r in c["reaches"]]
@@ -111,13 +124,14 @@ def run_programme(config: ProgrammeConfig, calibration, progress=None) -> dict:
     first = _cached(directory / "first_section.json", lambda: _first_resistance(state.pre, arm, config.fmu_dir, config.max_tests))
     upper = ProgressiveResistance(upper_supervisor(), first["f_first_N"])
     u_v, fatigue, records = 0.0, 0.0, []
+    recovery = np.exp(-_recovery_rate(config.fmu_dir) * REST_S)
     for index, (day, k) in enumerate(config.sections()):
         path = directory / f"section_{index + 1:03d}.json"
         if path.exists():
             record = json.loads(path.read_text())
         else:
             record = _run_section(config, state, upper, first["f_first_N"], (day, k), u_v,
-                                  fatigue if k else 0.0, arm)
+                                  fatigue * recovery if k else 0.0, arm)
             record.update(index=index + 1, day=day, section_of_day=k + 1)
             write_atomic(path, json.dumps(record, indent=1))
         state.restore(record["training_state"])
