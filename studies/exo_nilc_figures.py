@@ -2,33 +2,19 @@
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import numpy as np
 
-from cosim.atomic import write_atomic
+from .figures import FigureWriter
 
 JOINTS = ["shoulder abd.", "shoulder flex.", "elbow flex.", "forearm sup.", "wrist flex."]
 LABEL = {"nilc": "NILC", "ilc": "PID-type ILC"}
 
 
 def write_figures(runs: dict, out_dir: Path, config) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    names = []
-
-    def save(fig, name):
-        fig.tight_layout(rect=(0, 0, 1, 0.96))
-        buffer = io.BytesIO()
-        fig.savefig(buffer, dpi=110, format="png")
-        write_atomic(out_dir / name, buffer.getvalue())
-        plt.close(fig)
-        names.append(name)
+    writer = FigureWriter(out_dir, rect=(0, 0, 1, 0.96))
+    plt, save, names = writer.plt, writer.save, writer.names
 
     done = {k: r for k, r in runs.items() if r["rms_error"]}
     if not done:

@@ -4,7 +4,6 @@ per-section files, so a resumed run reports the same)."""
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +11,8 @@ import numpy as np
 from controllers.fuzzy import trigger_controller, upper_supervisor
 from controllers.progressive import B_BAND, K_BAND
 from cosim.atomic import write_atomic
+
+from .figures import FigureWriter
 
 from .wam_calibration import TABLE3
 
@@ -56,7 +57,6 @@ def _markdown(rows: list[dict]) -> str:
 
 
 def write_report(results: list[dict], out_dir: Path) -> dict:
-    out_dir.mkdir(parents=True, exist_ok=True)
     rows = outcome_table(results)
     write_atomic(out_dir / "table3.md", _markdown(rows))
     comparison = _compare_controllers(rows)
@@ -92,20 +92,8 @@ def _compare_controllers(rows: list[dict]) -> list[dict]:
 
 
 def write_figures(results: list[dict], out_dir: Path) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    names = []
-
-    def save(fig, name):
-        fig.tight_layout()
-        buffer = io.BytesIO()
-        fig.savefig(buffer, dpi=110, format="png")
-        write_atomic(out_dir / name, buffer.getvalue())
-        plt.close(fig)
-        names.append(name)
+    writer = FigureWriter(out_dir)
+    plt, save, names = writer.plt, writer.save, writer.names
 
     hier = [r for r in results if r["controller"] == "hierarchical"]
     if hier:

@@ -2,33 +2,19 @@
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import numpy as np
 
-from cosim.atomic import write_atomic
+from .figures import FigureWriter
 
 
 def write_figures(run: dict, cycles: list[dict], out_dir: Path, config) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    out_dir.mkdir(parents=True, exist_ok=True)
+    writer = FigureWriter(out_dir)
+    plt, save, names = writer.plt, writer.save, writer.names
     tr, setup = run["traces"], run["setup"]
     tag = f"{config.patient}_{config.gravity}"
     title = f"{config.patient}, {config.resistance:g} N resistance, {config.gravity} gravity compensation"
-    names = []
-
-    def save(fig, name):
-        fig.tight_layout()
-        buffer = io.BytesIO()
-        fig.savefig(buffer, dpi=110, format="png")
-        write_atomic(out_dir / name, buffer.getvalue())
-        plt.close(fig)
-        names.append(name)
 
     # Hand path in the reach plane (y sideways, z up), one line per cycle.
     fig, ax = plt.subplots(figsize=(6, 4.5))
