@@ -121,7 +121,8 @@ def run_programme(config: ProgrammeConfig, calibration, progress=None) -> dict:
     arm = _arm()
     state = TrainingState(*calibration)
     pre = _cached(directory / "pre.json", lambda: assess(state.pre, arm, config.fmu_dir, keep_traces=True))
-    first = _cached(directory / "first_section.json", lambda: _first_resistance(state.pre, arm, config.fmu_dir, config.max_tests))
+    first = _cached(directory / "first_section.json",
+                    lambda: _first_resistance(state.pre, arm, config.fmu_dir, config.max_tests))
     upper = ProgressiveResistance(upper_supervisor(), first["f_first_N"])
     u_v, fatigue, records = 0.0, 0.0, []
     recovery = np.exp(-_recovery_rate(config.fmu_dir) * REST_S)
@@ -153,9 +154,10 @@ def _run_section(config, state, upper, f_first, when, u_v, fatigue, arm) -> dict
     day, _ = when
     preset = state.preset(day)
     resistance = upper.f_ini if config.controller == "hierarchical" else f_first
+    controller = "triggered" if config.controller == "hierarchical" else "constant"
     section = SectionConfig(patient=config.patient, preset=preset, resistance=round(resistance, 3),
-                            cycles=CYCLES, controller="triggered" if config.controller == "hierarchical" else "constant",
-                            u_v=u_v, fatigue_start=fatigue, fmu_dir=config.fmu_dir)
+                            cycles=CYCLES, controller=controller, u_v=u_v, fatigue_start=fatigue,
+                            fmu_dir=config.fmu_dir)
     summary = run_section(section, arm=arm)
     reaches = [r for c in summary["cycles"] for r in c["reaches"]]
     state.record(day, [(r["mean_resistance_N"] / preset.F_max, r["completed"]) for r in reaches])
@@ -165,11 +167,12 @@ def _run_section(config, state, upper, f_first, when, u_v, fatigue, arm) -> dict
     else:
         upper.history.append({"f_ini": resistance, "vbar_cm_s": vbar, "fbar_res_N": fbar})
     trigger = summary.get("trigger", {"events": [], "u_v": u_v, "f_trig": 0.0})
+    scores = [r["S_m"] for r in reaches if r["S_m"] is not None]
     return {"patient_state": preset.describe(), "resistance_N": resistance,
             "completed_cycles": summary["completed_cycles"], "vbar_cm_s": vbar, "fbar_res_N": fbar,
             "mean_impedance": summary["mean_impedance_while_moving"], "fatigue_end": summary["fatigue_end"],
             "trigger_events": trigger["events"], "u_v": trigger["u_v"], "f_trig_end": trigger["f_trig"],
-            "S_m_mean": float(np.mean(scores)) if (scores := [r["S_m"] for r in reaches if r["S_m"] is not None]) else None,
+            "S_m_mean": float(np.mean(scores)) if scores else None,
             "training_state": state.to_dict(),
             "upper": {"f_ini": upper.f_ini, "u_f": upper.u_f, "history": list(upper.history)}}
 

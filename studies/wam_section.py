@@ -135,6 +135,7 @@ def _wiring(config: SectionConfig, arm: ArmModel):
     w.add("gravity", GravityCompensation(arm, GRAVITY[config.gravity], h))
     resistance = w.add("resistance", ResistanceController(arm, h, config.v_smooth, _torque_share(arm, config, q_a)))
     cycle = 2 * (T_move + config.pause)
+    command = "f_cmd" if config.controller == "triggered" else "y"  # the resistance block's output
     if config.controller == "triggered":
         w.add("f_cmd", ImpedanceTrigger(trigger_controller(), config.resistance, cycle, config.rls_step,
                                         u_v=config.u_v))
@@ -148,7 +149,7 @@ def _wiring(config: SectionConfig, arm: ArmModel):
     safety = w.add("safety", SafetySupervisor(*_joint_limits(paths["WAM4DOF"]), TAU_MAX, h))
     for src, dst in (("wam.p", "patient.x"), ("wam.v", "patient.v"), ("patient.F", "wam.F_ext"),
                      ("wam.q", "gravity.q"), ("wam.q", "resistance.q"), ("wam.v", "resistance.v"),
-                     (f"f_cmd.{'f_cmd' if config.controller == 'triggered' else 'y'}", "resistance.f_cmd"), ("resistance.f_res", "wam.f_res"),
+                     (f"f_cmd.{command}", "resistance.f_cmd"), ("resistance.f_res", "wam.f_res"),
                      ("wam.q", "posture.q"), ("wam.qd", "posture.qd"), ("gravity.u", "torque.a"),
                      ("posture.u", "torque.b"), ("torque.y", "safety.u"), ("wam.q", "safety.q"),
                      ("safety.u", "wam.u"), ("cue.x", "deflection.a"), ("wam.p", "deflection.b"),
