@@ -34,6 +34,9 @@ examples:
   rehab-cosim inspect models/fmu/fmi3/ExoPatient.fmu      # any FMU file
   rehab-cosim simulate models/fmu/fmi2/ExoPatient.fmu --stop-time 20 --step 0.001 \
       --input torques.csv --output result.csv --set patient.spasm.sigma[1]=50
+  rehab-cosim study exo-nilc             # study A: NILC vs PID-type ILC (about 2 minutes)
+  rehab-cosim study wam-section --patient R3 --resistance 5
+  rehab-cosim study wam-programme --weeks 1 --patients R1,R3
 """
 
 
@@ -102,7 +105,7 @@ def _parser() -> argparse.ArgumentParser:
                      help="set a parameter or start value before initialisation (repeatable)")
     sim.set_defaults(run=_simulate)
 
-    study = sub.add_parser("study", help="run a study (exo-nilc: study A; wam-section: study B, one section)",
+    study = sub.add_parser("study", help="run a study (exo-nilc, wam-section, wam-programme)",
                            description="Run a study end to end through the FMUs and the master; "
                                        "writes figures and summary.json.")
     studies = study.add_subparsers(dest="name", required=True, metavar="STUDY")
