@@ -5,6 +5,11 @@ duration ``T_move``, then a pause ``T_pause`` at the target, repeated. It is the
 intended path as the VirtualPatient's (which is told the same timing), written separately
 here because on the real rig the robot side generates the cue; the bio-impedance estimator
 measures the limb's deflection from it.
+
+``F_load`` is the voluntary push the cued motion takes against an anticipated resistance
+``load``: ``load v / sqrt(|v|^2 + v_fade^2)`` along the cued velocity (the patient's
+feedforward). The estimator removes it from the sensor force, leaving the limb's
+impedance response to its deflection.
 """
 
 from __future__ import annotations
@@ -17,10 +22,13 @@ __all__ = ["ReachingCue"]
 
 
 class ReachingCue(Block):
-    """Outputs ``x`` and ``v``: the cued hand position and velocity at time t."""
+    """Outputs ``x``, ``v``: the cued hand position and velocity at time t; ``F_load``."""
 
-    def __init__(self, x_a, x_b, T_move: float, T_pause: float, sample_time: float):
-        super().__init__(inputs={}, outputs={"x": 3, "v": 3}, sample_time=sample_time, feedthrough=False)
+    def __init__(self, x_a, x_b, T_move: float, T_pause: float, sample_time: float,
+                 load: float = 0.0, v_fade: float = 0.01):
+        super().__init__(inputs={}, outputs={"x": 3, "v": 3, "F_load": 3}, sample_time=sample_time,
+                         feedthrough=False)
+        self.load, self.v_fade = float(load), float(v_fade)
         if not (T_move > 0 and T_pause >= 0):
             raise ValueError(f"T_move must be positive and T_pause non-negative, not {T_move}, {T_pause}")
         self.x_a, self.x_b = np.asarray(x_a, float), np.asarray(x_b, float)
@@ -44,7 +52,9 @@ class ReachingCue(Block):
 
     def update(self, t, inputs):
         s, rate = self.progress(t)
-        return {"x": self.x_a + (self.x_b - self.x_a) * s, "v": (self.x_b - self.x_a) * rate}
+        v = (self.x_b - self.x_a) * rate
+        return {"x": self.x_a + (self.x_b - self.x_a) * s, "v": v,
+                "F_load": self.load * v / np.sqrt(v @ v + self.v_fade ** 2)}
 
     def initial_outputs(self):
-        return {"x": self.x_a.copy(), "v": np.zeros(3)}
+        return {"x": self.x_a.copy(), "v": np.zeros(3), "F_load": np.zeros(3)}

@@ -7,11 +7,12 @@ The loop (split FMUs coupled by the master at 2 ms, the WAM's 500 Hz servo rate)
     VirtualPatient.F -> WAM4DOF.F_ext           the hand pushes on the force sensor
     GravityCompensation + NullSpaceHold -> SafetySupervisor -> WAM.u
     ResistanceController.f_res -> WAM.f_res     the WAM renders the resistance (servo loop)
-    ReachingCue.x - WAM.p = dx,  VirtualPatient.F = f  -> ImpedanceRLS -> b_e, k_e
+    ReachingCue.x - WAM.p = dx,  VirtualPatient.F - ReachingCue.F_load = f  -> ImpedanceRLS -> b_e, k_e
 
 The displacement the estimator sees is the hand's deflection from the cued path on the
 training screen (the patient reaches along the cue), on all three axes with one isotropic
-impedance. The patient cannot push harder than F_max; a reach that does not get within
+impedance; the force is the sensor's less the push the cue asks against the anticipated
+resistance (the patient's feedforward), i.e. the limb's impedance response. The patient cannot push harder than F_max; a reach that does not get within
 ``TARGET_TOLERANCE`` of its target before the next one is cued is reported as incomplete.
 
     rehab-cosim study wam-section [--patient R1..R4] [--resistance N] [--gravity full|zero]
@@ -125,13 +126,14 @@ def _wiring(config: SectionConfig, arm: ArmModel):
     patient_ports.parameters.update({f"x_A[{k + 1}]": float(x_a[k]) for k in range(3)})
     patient_ports.parameters.update({f"x_B[{k + 1}]": float(x_b[k]) for k in range(3)})
     patient_ports.parameters.update({"T_move": T_move, "T_pause": config.pause,
+                                     "F_anticipated": config.resistance,  # felt from the first cycle on
                                      **patient.parameters(), **config.patient_overrides})
     patient_ports.start["fatigue"] = config.fatigue_start
     patient_ports.outputs["fatigue"] = ["fatigue"]
     w = Wiring()
     w.add("wam", Plant(paths["WAM4DOF"], wam_ports, name="wam", tolerance=1e-8))
     w.add("patient", Plant(paths["VirtualPatient"], patient_ports, name="patient", tolerance=1e-8))
-    w.add("cue", ReachingCue(x_a, x_b, T_move, config.pause, h))
+    w.add("cue", ReachingCue(x_a, x_b, T_move, config.pause, h, load=config.resistance))
     w.add("gravity", GravityCompensation(arm, GRAVITY[config.gravity], h))
     resistance = w.add("resistance", ResistanceController(arm, h, config.v_smooth, _torque_share(arm, config, q_a)))
     cycle = 2 * (T_move + config.pause)
@@ -144,6 +146,7 @@ def _wiring(config: SectionConfig, arm: ArmModel):
     w.add("posture", NullSpaceHold(arm, q_a, kp=20.0, kd=2.0, sample_time=h))
     w.add("torque", Sum(4, h))
     w.add("deflection", Sum(3, h, signs=(1, -1)))
+    w.add("impedance_force", Sum(3, h, signs=(1, -1)))
     w.add("rls", ImpedanceRLS(config.rls_step, sigma0=config.rls_sigma0, lambda_min=config.rls_lambda_min,
                               p0=config.rls_p0, axes=3))
     safety = w.add("safety", SafetySupervisor(*_joint_limits(paths["WAM4DOF"]), TAU_MAX, h))
@@ -153,7 +156,8 @@ def _wiring(config: SectionConfig, arm: ArmModel):
                      ("wam.q", "posture.q"), ("wam.qd", "posture.qd"), ("gravity.u", "torque.a"),
                      ("posture.u", "torque.b"), ("torque.y", "safety.u"), ("wam.q", "safety.q"),
                      ("safety.u", "wam.u"), ("cue.x", "deflection.a"), ("wam.p", "deflection.b"),
-                     ("deflection.y", "rls.dx"), ("patient.F", "rls.f")):
+                     ("deflection.y", "rls.dx"), ("patient.F", "impedance_force.a"),
+                     ("cue.F_load", "impedance_force.b"), ("impedance_force.y", "rls.f")):
         w.connect(src, dst)
     w.add("zero", Constant(np.zeros(4), h))
     w.connect("zero.y", "wam.tau_ext")

@@ -80,3 +80,15 @@ def test_noise_is_signal_dependent_and_scales_with_quality(patient):
         p = patient.parameters(quality=quality, **still)
         ratio = np.array([outputs(patient, tk, [0.5, 0.0], x, v, p)[1][1] / clean - 1 for tk in t])
         assert np.std(ratio) == pytest.approx(0.3 * (1 - quality), rel=0.05, abs=1e-12)
+
+
+def test_feedforward_pushes_the_anticipated_load_along_the_intended_motion(patient):
+    p = patient.parameters(quality=1.0, F_anticipated=12.0, F_max=100.0)
+    T = 1.5
+    value, _ = outputs(patient, T / 2, [0, 0], A, np.zeros(3), p)
+    on_path = np.array([value(f"x_int[{k}]") for k in (1, 2, 3)])
+    v_int = np.array([value(f"v_int[{k}]") for k in (1, 2, 3)])
+    _, force = outputs(patient, T / 2, [0.3, 0], on_path, v_int, p)  # hand exactly on the plan
+    np.testing.assert_allclose(force, 12.0 * v_int / np.sqrt(v_int @ v_int + 0.01 ** 2), rtol=1e-12)
+    _, at_rest = outputs(patient, 0.0, [0.3, 0], A, np.zeros(3), p)  # no intended motion, no push
+    np.testing.assert_allclose(at_rest, 0.0, atol=1e-12)

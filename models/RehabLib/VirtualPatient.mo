@@ -9,6 +9,8 @@ model VirtualPatient "Virtual patient holding the WAM's end effector (study B): 
   parameter Real B_rest(unit="N.s/m") = 5 "Endpoint damping of the relaxed arm (5-20 N s/m: Tsuji et al. 1995)";
   parameter Real B_active(unit="N.s/m") = 25 "Endpoint damping added at full activation (Tsuji et al. 1995)";
   parameter Real F_max(unit="N") = 40 "Strength capacity: the largest force the patient can produce";
+  parameter Real F_anticipated(unit="N") = 0 "Resistance the patient has learnt to expect: feedforward force along the intended motion (internal model: Shadmehr and Mussa-Ivaldi 1994)";
+  parameter Real v_ff(unit="m/s") = 0.01 "Intended speed over which the feedforward fades in";
   parameter Real tau_act(unit="s") = 0.05 "Activation time constant (excitation to activation, 30-60 ms)";
   parameter Real fatigue_rate(unit="1/s") = 0.01 "Fatigue build-up rate at full effort";
   parameter Real recovery_rate(unit="1/s") = 0.002 "Fatigue recovery rate";
@@ -28,7 +30,8 @@ model VirtualPatient "Virtual patient holding the WAM's end effector (study B): 
   Real s_rate(unit="1/s") "Rate of s";
   Real x_int[3](each unit="m") "Intended hand position";
   Real v_int[3](each unit="m/s") "Intended hand velocity";
-  Real F_demand[3](each unit="N") "Force the limb impedance asks for";
+  Real F_ff[3](each unit="N") "Feedforward force against the expected resistance";
+  Real F_demand[3](each unit="N") "Force the patient asks of the muscles: feedforward plus impedance";
   Real demand(unit="N") "Magnitude of the demanded force";
   Real effort(unit="N") "Magnitude of the demanded force with motor noise";
   Real F_avail(unit="N") "Force available: the strength less fatigue";
@@ -43,7 +46,8 @@ equation
   for k in 1:3 loop
     x_int[k] = x_A[k] + (x_B[k] - x_A[k])*s;
     v_int[k] = (x_B[k] - x_A[k])*s_rate;
-    F_demand[k] = (K_rest + K_active*activation)*(x_int[k] - x[k]) + (B_rest + B_active*activation)*(v_int[k] - v[k]);
+    F_ff[k] = F_anticipated*v_int[k]/sqrt(v_int[1]^2 + v_int[2]^2 + v_int[3]^2 + v_ff^2);
+    F_demand[k] = F_ff[k] + (K_rest + K_active*activation)*(x_int[k] - x[k]) + (B_rest + B_active*activation)*(v_int[k] - v[k]);
     F[k] = F_demand[k]*(1 + noise)*limit;
   end for;
   demand = sqrt(F_demand[1]^2 + F_demand[2]^2 + F_demand[3]^2);
@@ -57,10 +61,13 @@ equation
   annotation(Documentation(info="<html>
 <p>The patient of study B holds the WAM's end effector through the force sensor and reaches
 back and forth between targets A and B. The intended hand path is a minimum-jerk profile
-(Flash and Hogan 1985) of duration T_move with a pause T_pause at each target. The limb
-acts as an endpoint impedance about the intended motion,
-<code>F = K (x_int - x) + B (v_int - v)</code>, whose stiffness and damping rise with the
-muscle activation (Perreault et al. 2001; Tsuji et al. 1995). Activation follows the
+(Flash and Hogan 1985) of duration T_move with a pause T_pause at each target. The force
+is a learnt feedforward against the expected resistance (an internal model of the load,
+Shadmehr and Mussa-Ivaldi 1994) plus an endpoint impedance about the intended motion,
+<code>F = F_ff + K (x_int - x) + B (v_int - v)</code>, whose stiffness and damping rise with
+the muscle activation (Perreault et al. 2001; Tsuji et al. 1995). Without the feedforward a
+stronger patient (lower activation, so lower stiffness) would lag further behind the
+intended path under the same load. Activation follows the
 normalised effort with a first-order lag. The force cannot exceed the strength capacity
 less fatigue, <code>F_max (1 - fatigue)</code>; fatigue builds up with the force produced and
 recovers slowly. Motor noise is signal-dependent (Harris and Wolpert 1998): a relative
