@@ -22,8 +22,9 @@ MEASURES = {"S_m": ("S_m", "lower"), "speed_cm_s": ("speed cm/s", "higher"), "ma
 
 
 def _value(assessment: dict, key: str):
-    if key == "max_force_N":
-        return assessment["max_force_N"]["max_resistance_N"]
+    if key == "max_force_N":  # what the patient overcame: the WAM's applied force when it capped it
+        test = assessment["max_force_N"]
+        return test["applied_N"] if test["robot_limited"] else test["max_resistance_N"]
     return assessment[key]["mean"]
 
 
