@@ -207,7 +207,7 @@ def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | 
     configs = [ProgrammeConfig(p, c, weeks, str(out_dir), fmu_dir, **options) for p in patients for c in controllers]
     wall = time.perf_counter()
     cluster = None if scheduler else LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                  dashboard_address=None)
+                                                  dashboard_address=":0")
     client = Client(scheduler or cluster)
     bars = [tqdm(total=len(c.sections()), desc=f"{c.patient} {c.controller:12s}", unit="section",
                  position=i, disable=None) for i, c in enumerate(configs)]
