@@ -14,7 +14,7 @@ import numpy as np
 
 from cosim.blocks import Block
 
-__all__ = ["ArmModel", "GravityCompensation", "NullSpaceHold", "ResistanceController"]
+__all__ = ["ArmModel", "ForcePerturbation", "GravityCompensation", "NullSpaceHold", "ResistanceController"]
 
 
 class ArmModel:
@@ -155,3 +155,27 @@ class NullSpaceHold(Block):
     def update(self, t, inputs):
         projection = self.arm.null_space_projection(inputs["q"])
         return {"u": projection @ (self.kp * (self.q0 - inputs["q"]) - self.kd * inputs["qd"])}
+
+
+class ForcePerturbation(Block):
+    """A small multisine hand force, u = J(q)' F_p(t), that excites the limb so that its
+    impedance is identifiable (stochastic-perturbation identification: Perreault et al. 2001).
+    Each axis sums sines at 2-8 Hz with seeded phases, RMS ``amplitude`` N. Input ``q``;
+    outputs ``u`` and ``F``."""
+
+    FREQUENCIES = np.array([2.1, 3.3, 4.7, 6.1, 7.9])
+
+    def __init__(self, arm: ArmModel, amplitude: float, sample_time: float, seed: int = 0):
+        super().__init__(inputs={"q": arm.n}, outputs={"u": arm.n, "F": 3}, sample_time=sample_time)
+        if amplitude < 0:
+            raise ValueError(f"amplitude must be >= 0, not {amplitude}")
+        self.arm, self.amplitude = arm, float(amplitude)
+        self.phases = np.random.default_rng(seed).uniform(0, 2 * np.pi, (3, self.FREQUENCIES.size))
+
+    def force(self, t: float) -> np.ndarray:
+        waves = np.sin(2 * np.pi * self.FREQUENCIES * t + self.phases).sum(axis=1)
+        return self.amplitude * waves / np.sqrt(self.FREQUENCIES.size / 2)
+
+    def update(self, t, inputs):
+        force = self.force(t)
+        return {"u": self.arm.jacobian_transpose(inputs["q"]) @ force, "F": force}

@@ -137,6 +137,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="gravity compensation of the WAM (default full); both runs one section "
                           "each and compares the estimated impedance (SPEC Fig. 7)")
     wam.add_argument("--cycles", type=int, default=15, help="repetition cycles (default 15)")
+    wam.add_argument("--perturbation", type=float, default=0.0, metavar="N",
+                     help="RMS of a 2-8 Hz multisine force that excites the limb for the impedance "
+                          "estimator (default 0, as the paper; 4 N makes the damping identifiable)")
     wam.add_argument("--out", type=Path, default=Path("out/wam-section"), help="output directory")
     wam.set_defaults(run=_wam_section)
     prog = studies.add_parser("wam-programme", help="study B: the 16-week programme, hierarchical vs constant",
@@ -251,7 +254,8 @@ def _study(args) -> int:
 def _wam_section(args) -> int:
     from studies.wam_section import SectionConfig, main as run
 
-    config = SectionConfig(patient=args.patient, resistance=args.resistance, cycles=args.cycles)
+    config = SectionConfig(patient=args.patient, resistance=args.resistance, cycles=args.cycles,
+                           perturbation=args.perturbation)
     gravities = ["full", "zero"] if args.gravity == "both" else [args.gravity]
     summary = run(config, gravities, args.out)
     sections = summary.get("sections", {gravities[0]: summary})
@@ -260,8 +264,11 @@ def _wam_section(args) -> int:
     for gravity, s in sections.items():
         z = s["mean_impedance_while_moving"]
         speed = "n/a" if s["mean_speed_cm_s"] is None else f"{s['mean_speed_cm_s']:.1f} cm/s"
+        m = s["model_impedance_while_moving"]
+        model = "" if m["K_N_m"] is None else f" (model: {m['B_N_s_m']:.1f}, {m['K_N_m']:.0f})"
+        estimate = "" if z["k_e_N_m"] is None else f", b_e {z['b_e_N_s_m']:.1f} N s/m, k_e {z['k_e_N_m']:.0f} N/m"
         print(f"  {gravity:4s} gravity: {s['completed_cycles']}/{config.cycles} cycles completed, "
-              f"mean speed {speed}, b_e {z['b_e_N_s_m']:.1f} N s/m, k_e {z['k_e_N_m']:.0f} N/m")
+              f"mean speed {speed}{estimate}{model}")
         if "warning" in s:
             print(f"  warning: {s['warning']}")
     if "gravity_comparison" in summary:

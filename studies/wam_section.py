@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers import ImpedanceRLS, SafetySupervisor
-from controllers.arm import ArmModel, GravityCompensation, NullSpaceHold, ResistanceController
+from controllers.arm import ArmModel, ForcePerturbation, GravityCompensation, NullSpaceHold, ResistanceController
 from controllers.cue import ReachingCue
 from controllers.fuzzy import trigger_controller
 from controllers.progressive import ImpedanceTrigger
@@ -82,6 +82,8 @@ class SectionConfig:
     preset: PatientPreset | None = None
     """The patient as they are today (default: PATIENTS[patient], pre-training)."""
     fatigue_start: float = 0.0
+    perturbation: float = 0.0
+    """RMS of a multisine force the WAM adds to excite the limb for the estimator, N (0: off)."""
     patient_overrides: dict = field(default_factory=dict)
     fmi_version: int = 2
     fmu_dir: str = str(DEFAULT_OUT)
@@ -129,7 +131,7 @@ def _wiring(config: SectionConfig, arm: ArmModel):
                                      "F_anticipated": config.resistance,  # felt from the first cycle on
                                      **patient.parameters(), **config.patient_overrides})
     patient_ports.start["fatigue"] = config.fatigue_start
-    patient_ports.outputs["fatigue"] = ["fatigue"]
+    patient_ports.outputs.update(fatigue=["fatigue"], activation=["activation"])
     w = Wiring()
     w.add("wam", Plant(paths["WAM4DOF"], wam_ports, name="wam", tolerance=1e-8))
     w.add("patient", Plant(paths["VirtualPatient"], patient_ports, name="patient", tolerance=1e-8))
@@ -159,12 +161,22 @@ def _wiring(config: SectionConfig, arm: ArmModel):
                      ("deflection.y", "rls.dx"), ("patient.F", "impedance_force.a"),
                      ("cue.F_load", "impedance_force.b"), ("impedance_force.y", "rls.f")):
         w.connect(src, dst)
-    w.add("zero", Constant(np.zeros(4), h))
-    w.connect("zero.y", "wam.tau_ext")
+    w.add("perturbation", ForcePerturbation(arm, config.perturbation, h))
+    for src, dst in (("wam.q", "perturbation.q"), ("perturbation.u", "wam.tau_ext")):
+        w.connect(src, dst)
     if config.controller == "triggered":
         for src, dst in (("rls.b_e", "f_cmd.b_e"), ("rls.k_e", "f_cmd.k_e"), ("wam.v", "f_cmd.v")):
             w.connect(src, dst)
-    return w, (safety, resistance), {"x_A": x_a, "x_B": x_b, "q_A": q_a, "T_move": T_move}
+    impedance = {name: patient_ports.parameters.get(name, _start(paths["VirtualPatient"], name))
+                 for name in ("K_rest", "K_active", "B_rest", "B_active")}
+    return w, (safety, resistance), {"x_A": x_a, "x_B": x_b, "q_A": q_a, "T_move": T_move,
+                                     "impedance": impedance}
+
+
+def _start(fmu: Path, name: str) -> float:
+    from fmpy import read_model_description
+
+    return float(next(v.start for v in read_model_description(str(fmu)).modelVariables if v.name == name))
 
 
 def _torque_share(arm: ArmModel, config: SectionConfig, q_a) -> np.ndarray:
@@ -180,7 +192,7 @@ def _joint_limits(fmu: Path):
     return tuple(np.array([float(start[f"q_{side}[{i + 1}]"]) for i in range(4)]) for side in ("min", "max"))
 
 
-RECORD = ["wam.p", "wam.v", "patient.F", "patient.fatigue", "resistance.F", "rls.b_e", "rls.k_e",
+RECORD = ["wam.p", "wam.v", "patient.F", "patient.fatigue", "patient.activation", "resistance.F", "rls.b_e", "rls.k_e",
           "rls.lambda", "safety.u", "cue.x"]
 
 
@@ -276,6 +288,7 @@ def run_section(config: SectionConfig, out_dir: str | Path | None = None, progre
         "mean_impedance_while_moving": {
             "b_e_N_s_m": float(np.mean(tr["rls.b_e"][moving])) if moving.any() else None,
             "k_e_N_m": float(np.mean(tr["rls.k_e"][moving])) if moving.any() else None},
+        "model_impedance_while_moving": _model_impedance(run["setup"]["impedance"], tr["patient.activation"][moving]),
         "limit_events": run["limit_events"],
         "saturated_samples": run["saturated_samples"],
         "resistance_limited_samples": run["resistance_limited_samples"],
@@ -296,6 +309,14 @@ def run_section(config: SectionConfig, out_dir: str | Path | None = None, progre
         summary["figures"] = write_figures(run, cycles, Path(out_dir), config)
         summary["traces"] = _save_traces(run["traces"], Path(out_dir) / f"traces_{config.patient}_{config.gravity}.npz")
     return summary
+
+
+def _model_impedance(p: dict, activation) -> dict:
+    """The patient model's own mean damping and stiffness over the samples (for comparison)."""
+    if len(activation) == 0:
+        return {"B_N_s_m": None, "K_N_m": None}
+    a = float(np.mean(activation))
+    return {"B_N_s_m": p["B_rest"] + p["B_active"] * a, "K_N_m": p["K_rest"] + p["K_active"] * a}
 
 
 def _save_traces(traces: dict, path: Path) -> str:
@@ -340,7 +361,8 @@ def _comparison(sections: dict) -> dict:
     """Full against zero gravity compensation (SPEC Fig. 7): the mean estimated impedance."""
     full, zero = (sections[g]["mean_impedance_while_moving"] for g in ("full", "zero"))
     comparable = all(sections[g]["completed"] for g in ("full", "zero"))
-    return {"full": full, "zero": zero, "comparable": comparable,
+    model = {g: sections[g]["model_impedance_while_moving"] for g in ("full", "zero")}
+    return {"full": full, "zero": zero, "model": model, "comparable": comparable,
             **({} if comparable else {"why_not": "a section was not completed: its estimate describes "
                                                 "a failed movement, not the trained limb"}),
             "higher_with_zero": {k: bool(zero[k] > full[k]) for k in full if full[k] is not None

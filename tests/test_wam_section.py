@@ -121,20 +121,23 @@ def test_motor_noise_degrades_the_estimate_gracefully(fmus):
 @pytest.fixture(scope="module")
 def both_gravities(fmus, tmp_path_factory):
     out = tmp_path_factory.mktemp("wam-section")
-    config = SectionConfig(patient="R1", resistance=5.0, cycles=2,
+    config = SectionConfig(patient="R1", resistance=5.0, cycles=2, perturbation=4.0,
                            fmu_dir=str(fmus[("WAM4DOF", 2)].path.parent.parent))
     return main(config, ["full", "zero"], out), out
 
 
-def test_zero_gravity_compensation_raises_the_estimated_stiffness(both_gravities):
+def test_zero_gravity_compensation_raises_the_estimated_impedance(both_gravities):
+    """SPEC Fig. 7's direction, with the limb excited by a 4 N RMS multisine; the estimates
+    against the patient model's own mean impedance (measured: k_e 244 / 528 vs K 223 / 529 N/m,
+    b_e 10.2 / 16.4 vs B 10.1 / 22.9 N s/m, full / zero)."""
     summary, out = both_gravities
     comparison = summary["gravity_comparison"]
     assert comparison["comparable"]
-    # Stiffness: higher with zero compensation, the direction of SPEC Fig. 7 (measured 236 ->
-    # 492 N/m). Damping: not (5.8 -> -4.8 N s/m), see docs/study_b.md; the summary says which.
-    assert comparison["higher_with_zero"]["k_e_N_m"] is True
-    assert comparison["zero"]["k_e_N_m"] > 1.5 * comparison["full"]["k_e_N_m"]
-    assert set(comparison["higher_with_zero"]) == {"b_e_N_s_m", "k_e_N_m"}
+    assert comparison["higher_with_zero"] == {"b_e_N_s_m": True, "k_e_N_m": True}
+    for gravity in ("full", "zero"):
+        estimate, model = comparison[gravity], comparison["model"][gravity]
+        assert estimate["k_e_N_m"] == pytest.approx(model["K_N_m"], rel=0.15)
+        assert estimate["b_e_N_s_m"] == pytest.approx(model["B_N_s_m"], rel=0.35)
     for gravity, section in summary["sections"].items():
         assert section["completed"] and section["completed_cycles"] == 2
         assert 4.5 < section["mean_resistance_N"] <= 5.0
@@ -148,7 +151,7 @@ def test_section_measures_are_consistent(both_gravities):
     for cycle in section["cycles"]:
         for reach in cycle["reaches"]:
             assert reach["completed"] and reach["closest_to_target_m"] < 0.03
-            assert 0.25 < reach["path_m"] < 0.4  # a 0.3 m reach less the slow ends, roughly straight
+            assert 0.25 < reach["path_m"] < 0.5  # a 0.3 m reach less the slow ends, jiggled by the perturbation
             assert reach["mean_speed_m_s"] == pytest.approx(reach["path_m"] / reach["movement_time_s"])
             assert reach["sparc"] < 0 and reach["ldlj"] < 0 and reach["S_m"] > 0
 
