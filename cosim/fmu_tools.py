@@ -19,7 +19,8 @@ from .blocks import Table
 from .master import Master, Wiring
 from .plant import Plant, PlantError, PortMap
 
-__all__ = ["fmu_summary", "format_fmu_summary", "SimulationSettings", "simulate", "read_csv", "write_csv"]
+__all__ = ["fmu_summary", "format_fmu_summary", "start_values", "joint_limits", "SimulationSettings", "simulate",
+           "read_csv", "write_csv"]
 
 
 def fmu_summary(path: str | Path) -> dict:
@@ -48,6 +49,17 @@ def fmu_summary(path: str | Path) -> dict:
                        "initial": v.initial, "start": v.start, "unit": v.unit or "",
                        "description": v.description or ""} for v in md.modelVariables],
     }
+
+
+def start_values(path: str | Path) -> dict[str, float]:
+    """The numeric start values of an FMU's variables (parameters included), by name."""
+    return {v.name: float(v.start) for v in read_model_description(str(path)).modelVariables
+            if v.start is not None and v.type in ("Real", "Float64", "Integer", "Int32")}
+
+
+def joint_limits(start: dict[str, float], n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(q_min, q_max) of an n-joint SerialChain FMU from its :func:`start_values`."""
+    return tuple(np.array([start[f"q_{side}[{i + 1}]"] for i in range(n)]) for side in ("min", "max"))
 
 
 def format_fmu_summary(s: dict) -> str:

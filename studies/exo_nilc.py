@@ -15,7 +15,6 @@ differentiator) and drives the arm through a safety supervisor (torque limits, l
 
 from __future__ import annotations
 
-import io
 import json
 import time
 from dataclasses import asdict, dataclass, field
@@ -24,9 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from controllers import NILC, PIDILC, SafetySupervisor, Saturation, VelocityEstimator
-from cosim.atomic import write_atomic
+from cosim.atomic import write_atomic, write_npz
 from cosim.blocks import Table
 from cosim.export import DEFAULT_OUT, build
+from cosim.fmu_tools import joint_limits, start_values
 from cosim.master import Master, Wiring
 from cosim.plant import Plant, PortMap
 
@@ -117,15 +117,6 @@ def _wiring(config: StudyConfig, controller, arm: Plant, patient: Plant, q_min, 
     return w, supervisor, q_d
 
 
-def _joint_limits(paths) -> tuple[np.ndarray, np.ndarray]:
-    from fmpy import read_model_description
-
-    start = {v.name: v.start for v in read_model_description(str(paths["Exoskeleton5DOF"])).modelVariables}
-    q_min = np.array([float(start[f"q_min[{i + 1}]"]) for i in range(N)])
-    q_max = np.array([float(start[f"q_max[{i + 1}]"]) for i in range(N)])
-    return q_min, q_max
-
-
 def run_controller(config: StudyConfig, kind: str, progress=None) -> dict:
     """All iterations of one controller ('nilc' or 'ilc'): metrics and selected traces."""
     sat = Saturation(config.alpha, config.beta, config.delta)
@@ -133,7 +124,7 @@ def run_controller(config: StudyConfig, kind: str, progress=None) -> dict:
     options = {"form": config.form, "q_filter_hz": config.q_filter_hz}
     controller = NILC(*args, saturation=sat, **options) if kind == "nilc" else PIDILC(*args, **options)
     arm, patient, paths = _plants(config)
-    q_min, q_max = _joint_limits(paths)
+    q_min, q_max = joint_limits(start_values(paths["Exoskeleton5DOF"]), N)
     wiring, supervisor, q_d = _wiring(config, controller, arm, patient, q_min, q_max)
     master = Master(wiring, config.step, record=["arm.q", "safety.u"], progress=False)
     out = {"rms_error": [], "max_error": [], "limit_events": [], "saturated_samples": [],
@@ -202,9 +193,7 @@ def _save_traces(runs: dict, out_dir: Path, config: StudyConfig) -> str:
         for iteration, trace in run["traces"].items():
             arrays[f"{kind}/error/{iteration}"] = trace["error"]
     name = f"traces_{config.start}.npz"
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, **arrays)
-    write_atomic(out_dir / name, buffer.getvalue())
+    write_npz(out_dir / name, arrays)
     return name
 
 

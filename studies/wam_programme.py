@@ -98,12 +98,10 @@ def _first_resistance(preset, arm, fmu_dir: str, count: int) -> dict:
 
 def _recovery_rate(fmu_dir: str) -> float:
     """The VirtualPatient's fatigue recovery rate (1/s), from its FMU."""
-    from fmpy import read_model_description
-
     from cosim.export import build
+    from cosim.fmu_tools import start_values
 
-    md = read_model_description(str(build("VirtualPatient", 2, fmu_dir).path))
-    return float(next(v.start for v in md.modelVariables if v.name == "recovery_rate"))
+    return start_values(build("VirtualPatient", 2, fmu_dir).path)["recovery_rate"]
 
 
 def _section_means(summary: dict) -> tuple[float, float]:

@@ -33,10 +33,11 @@ from controllers.cue import ReachingCue
 from controllers.fuzzy import trigger_controller
 from controllers.progressive import ImpedanceTrigger
 from cosim.analysis.movement import ldlj, smoothness_sm, sparc
-from cosim.atomic import write_atomic
+from cosim.atomic import write_atomic, write_npz
 from cosim.blocks import Constant, Sum
 from cosim.causalize import causalize
 from cosim.export import DEFAULT_OUT, build
+from cosim.fmu_tools import joint_limits, start_values
 from cosim.master import Master, Wiring
 from cosim.modelica import library_path, load
 from cosim.plant import Plant, PortMap
@@ -151,7 +152,7 @@ def _wiring(config: SectionConfig, arm: ArmModel):
     w.add("impedance_force", Sum(3, h, signs=(1, -1)))
     w.add("rls", ImpedanceRLS(config.rls_step, sigma0=config.rls_sigma0, lambda_min=config.rls_lambda_min,
                               p0=config.rls_p0, axes=3))
-    safety = w.add("safety", SafetySupervisor(*_joint_limits(paths["WAM4DOF"]), TAU_MAX, h))
+    safety = w.add("safety", SafetySupervisor(*joint_limits(start_values(paths["WAM4DOF"]), 4), TAU_MAX, h))
     for src, dst in (("wam.p", "patient.x"), ("wam.v", "patient.v"), ("patient.F", "wam.F_ext"),
                      ("wam.q", "gravity.q"), ("wam.q", "resistance.q"), ("wam.v", "resistance.v"),
                      (f"f_cmd.{command}", "resistance.f_cmd"), ("resistance.f_res", "wam.f_res"),
@@ -167,29 +168,17 @@ def _wiring(config: SectionConfig, arm: ArmModel):
     if config.controller == "triggered":
         for src, dst in (("rls.b_e", "f_cmd.b_e"), ("rls.k_e", "f_cmd.k_e"), ("wam.v", "f_cmd.v")):
             w.connect(src, dst)
-    impedance = {name: patient_ports.parameters.get(name, _start(paths["VirtualPatient"], name))
+    patient_start = start_values(paths["VirtualPatient"])
+    impedance = {name: patient_ports.parameters.get(name, patient_start[name])
                  for name in ("K_rest", "K_active", "B_rest", "B_active")}
     return w, (safety, resistance), {"x_A": x_a, "x_B": x_b, "q_A": q_a, "T_move": T_move,
-                                     "impedance": impedance}
-
-
-def _start(fmu: Path, name: str) -> float:
-    from fmpy import read_model_description
-
-    return float(next(v.start for v in read_model_description(str(fmu)).modelVariables if v.name == name))
+                                     "cycle": cycle, "impedance": impedance}
 
 
 def _torque_share(arm: ArmModel, config: SectionConfig, q_a) -> np.ndarray:
     """Torque left for the resistance: the limits less the gravity compensation (at the
     reach's start) and a 1 N m reserve for the posture hold."""
     return TAU_MAX - GRAVITY[config.gravity] * np.abs(arm.gravity(q_a)) - 1.0
-
-
-def _joint_limits(fmu: Path):
-    from fmpy import read_model_description
-
-    start = {v.name: v.start for v in read_model_description(str(fmu)).modelVariables}
-    return tuple(np.array([float(start[f"q_{side}[{i + 1}]"]) for i in range(4)]) for side in ("min", "max"))
 
 
 RECORD = ["wam.p", "wam.v", "patient.F", "patient.fatigue", "patient.activation", "resistance.F", "rls.b_e", "rls.k_e",
@@ -201,7 +190,7 @@ def simulate_section(config: SectionConfig, arm: ArmModel | None = None, progres
     """Co-simulate the section (or its first ``reaches`` reaches); the recorded traces and
     the setup. ``progress(t, duration)`` is called as the simulation advances."""
     wiring, (safety, resistance), setup = _wiring(config, arm or _arm())
-    cycle = 2 * (setup["T_move"] + config.pause)
+    cycle = setup["cycle"]
     master = Master(wiring, config.step, record=RECORD, progress=False)
     try:
         duration = round((reaches or 2 * config.cycles) * cycle / 2 / config.step) * config.step
@@ -307,7 +296,8 @@ def run_section(config: SectionConfig, out_dir: str | Path | None = None, progre
         from .wam_section_figures import write_figures
 
         summary["figures"] = write_figures(run, cycles, Path(out_dir), config)
-        summary["traces"] = _save_traces(run["traces"], Path(out_dir) / f"traces_{config.patient}_{config.gravity}.npz")
+        summary["traces"] = write_npz(Path(out_dir) / f"traces_{config.patient}_{config.gravity}.npz",
+                                      run["traces"]).name
     return summary
 
 
@@ -317,15 +307,6 @@ def _model_impedance(p: dict, activation) -> dict:
         return {"B_N_s_m": None, "K_N_m": None}
     a = float(np.mean(activation))
     return {"B_N_s_m": p["B_rest"] + p["B_active"] * a, "K_N_m": p["K_rest"] + p["K_active"] * a}
-
-
-def _save_traces(traces: dict, path: Path) -> str:
-    import io
-
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, **traces)
-    write_atomic(path, buffer.getvalue())
-    return path.name
 
 
 def maximal_resistance(config: SectionConfig, tolerance: float = 0.5, arm: ArmModel | None = None) -> dict:
