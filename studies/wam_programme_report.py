@@ -98,17 +98,8 @@ def write_figures(results: list[dict], out_dir: Path) -> list[str]:
 
     hier = [r for r in results if r["controller"] == "hierarchical"]
     if hier:
-        fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)  # Fig. 6
-        for r in hier:
-            axes[0].plot([s["resistance_N"] for s in r["sections"]], label=r["patient"])
-            axes[1].plot([s["upper"]["u_f"] for s in r["sections"]], label=r["patient"])
-        axes[0].set_ylabel("base resistance f_ini / N")
-        axes[1].set_ylabel("coefficient u_f")
-        axes[1].set_xlabel("training section")
-        for ax in axes:
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
-        save(fig, "fig6_base_resistance.png")
+        save(_per_section(plt, hier, ("base resistance f_ini / N", lambda s: s["resistance_N"]),
+                          ("coefficient u_f", lambda s: s["upper"]["u_f"])), "fig6_base_resistance.png")
 
         fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)  # Fig. 8
         for r in hier:
@@ -129,17 +120,8 @@ def write_figures(results: list[dict], out_dir: Path) -> list[str]:
         axes[1].set_xlabel("training section")
         save(fig, "fig8_impedance_triggers.png")
 
-        fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)  # Fig. 9
-        for r in hier:
-            axes[0].plot([s["f_trig_end"] for s in r["sections"]], label=r["patient"])
-            axes[1].plot([s["u_v"] for s in r["sections"]], label=r["patient"])
-        axes[0].set_ylabel("triggered resistance f_trig / N")
-        axes[1].set_ylabel("coefficient u_v")
-        axes[1].set_xlabel("training section")
-        for ax in axes:
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
-        save(fig, "fig9_triggered_resistance.png")
+        save(_per_section(plt, hier, ("triggered resistance f_trig / N", lambda s: s["f_trig_end"]),
+                          ("coefficient u_v", lambda s: s["u_v"])), "fig9_triggered_resistance.png")
 
     patients = sorted({r["patient"] for r in results})
     fig, axes = plt.subplots(2, len(patients), figsize=(3.2 * len(patients), 6), squeeze=False)  # Figs. 10-11
@@ -163,6 +145,19 @@ def write_figures(results: list[dict], out_dir: Path) -> list[str]:
     save(fig, "fig10_11_paths_and_speed.png")
     write_surfaces(save, plt)
     return names
+
+
+def _per_section(plt, results: list[dict], *panels):
+    """One panel per (label, value of a section record), a line per patient (Figs. 6 and 9)."""
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 6), sharex=True)
+    for ax, (label, value) in zip(axes, panels):
+        for r in results:
+            ax.plot([value(s) for s in r["sections"]], label=r["patient"])
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    axes[-1].set_xlabel("training section")
+    return fig
 
 
 def write_surfaces(save, plt) -> str:
