@@ -122,7 +122,7 @@ def run_programme(config: ProgrammeConfig, calibration, progress=None) -> dict:
     first = _cached(directory / "first_section.json",
                     lambda: _first_resistance(state.pre, arm, config.fmu_dir, config.max_tests))
     upper = ProgressiveResistance(upper_supervisor(), first["f_first_N"])
-    u_v, fatigue, records = 0.0, 0.0, []
+    u_v, fatigue, records, run_here = 0.0, 0.0, [], 0
     recovery = np.exp(-_recovery_rate(config.fmu_dir) * REST_S)
     for index, (day, k) in enumerate(config.sections()):
         path = directory / f"section_{index + 1:03d}.json"
@@ -133,6 +133,7 @@ def run_programme(config: ProgrammeConfig, calibration, progress=None) -> dict:
                                   fatigue * recovery if k else 0.0, arm)
             record.update(index=index + 1, day=day, section_of_day=k + 1)
             write_atomic(path, json.dumps(record, indent=1))
+            run_here += 1
         state.restore(record["training_state"])
         upper.f_ini, upper.u_f = record["upper"]["f_ini"], record["upper"]["u_f"]
         upper.history = list(record["upper"]["history"])
@@ -145,7 +146,7 @@ def run_programme(config: ProgrammeConfig, calibration, progress=None) -> dict:
                    lambda: assess(state.preset(post_day), arm, config.fmu_dir, keep_traces=True))
     return {"patient": config.patient, "controller": config.controller, "weeks": config.weeks,
             "pre": pre, "first_section": first, "post": post, "sections": records,
-            "strength_post_model_N": state.strength(post_day)}
+            "sections_run": run_here, "strength_post_model_N": state.strength(post_day)}
 
 
 def _run_section(config, state, upper, f_first, when, u_v, fatigue, arm) -> dict:
@@ -215,7 +216,10 @@ def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | 
         pending = set(futures)
         while pending:
             for i, c in enumerate(configs):  # progress from the section files on disk
-                bars[i].n = min(len(list(c.directory.glob("section_*.json"))), bars[i].total)
+                done_sections = min(len(list(c.directory.glob("section_*.json"))), bars[i].total)
+                if bars[i].disable and done_sections != bars[i].n:  # not a terminal: one line per section
+                    print(f"{c.patient} {c.controller}: {done_sections}/{bars[i].total} sections", flush=True)
+                bars[i].n = done_sections
                 bars[i].refresh()
             done = {f for f in pending if f.done()}
             for future in done:
@@ -232,6 +236,7 @@ def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | 
     results.sort(key=lambda r: order[(r["patient"], r["controller"])])
     summary = write_report(results, Path(out_dir))
     summary["wall_time_s"] = {"total": time.perf_counter() - wall, "workers": workers if not scheduler else None,
-                              "per_programme": {f"{r['patient']} {r['controller']}": r["wall_time_s"] for r in results}}
+                              "per_programme": {f"{r['patient']} {r['controller']}": r["wall_time_s"] for r in results},
+                              "sections_run": {f"{r['patient']} {r['controller']}": r["sections_run"] for r in results}}
     write_atomic(Path(out_dir) / "summary.json", json.dumps(summary, indent=1))
     return summary
