@@ -1,6 +1,7 @@
 """The report of study B's programme: Table 3 beside the paper, figures like Figs. 6, 8-11,
-the fuzzy control surfaces; built from the programme results (which come from the
-per-section files, so a resumed run reports the same)."""
+the fuzzy control surfaces and the training course (strength, resistance and speed per
+section); built from the programme results (which come from the per-section files, so a
+resumed run reports the same)."""
 
 from __future__ import annotations
 
@@ -124,6 +125,7 @@ def write_figures(results: list[dict], out_dir: Path) -> list[str]:
                           ("coefficient u_v", lambda s: s["u_v"])), "fig9_triggered_resistance.png")
 
     patients = sorted({r["patient"] for r in results})
+    save(_training_course(plt, results, patients), "training_course.png")
     fig, axes = plt.subplots(2, len(patients), figsize=(3.2 * len(patients), 6), squeeze=False)  # Figs. 10-11
     for j, patient in enumerate(patients):
         r = next(x for x in results if x["patient"] == patient)
@@ -145,6 +147,29 @@ def write_figures(results: list[dict], out_dir: Path) -> list[str]:
     save(fig, "fig10_11_paths_and_speed.png")
     write_surfaces(save, plt)
     return names
+
+
+def _training_course(plt, results: list[dict], patients: list[str]):
+    """Per patient, both controllers: the model's strength against the base resistance, and the
+    section's mean speed, section by section (why the outcomes differ)."""
+    fig, axes = plt.subplots(2, len(patients), figsize=(3.2 * len(patients), 6), squeeze=False, sharex=True)
+    for j, patient in enumerate(patients):
+        for k, r in enumerate(x for x in results if x["patient"] == patient):
+            colour = f"C{k}"
+            sections = r["sections"]
+            axes[0, j].plot([s["patient_state"]["F_max"] for s in sections], color=colour,
+                            label=f"strength ({r['controller']})")
+            axes[0, j].plot([s["resistance_N"] for s in sections], "--", color=colour,
+                            label=f"base resistance ({r['controller']})")
+            axes[1, j].plot([s["vbar_cm_s"] for s in sections], color=colour, label=r["controller"])
+        axes[0, j].set_title(patient, fontsize=9)
+        axes[0, j].set_ylabel("force / N")
+        axes[1, j].set_ylabel("section mean speed / (cm/s)")
+        axes[1, j].set_xlabel("training section")
+        for ax in axes[:, j]:
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=6)
+    return fig
 
 
 def _per_section(plt, results: list[dict], *panels):
