@@ -307,9 +307,11 @@ def _wam_programme(args) -> int:
         print(f"{c['patient']} {c['measure']}: hierarchical {c['hierarchical']:.1f} vs constant {c['constant']:.1f} "
               f"-> hierarchical {'better' if c['hierarchical_better'] else 'not better'}")
     wall = summary["wall_time_s"]
+    for name, seconds in wall["baseline_per_patient"].items():
+        print(f"wall time {name} pre assessment and maximal tests (shared by its programmes): {seconds:.0f} s")
     for name, seconds in wall["per_programme"].items():
-        print(f"wall time {name}: {seconds:.0f} s ({wall['sections_run'][name]} sections run now, "
-              f"the rest resumed from {args.out})")
+        print(f"wall time {name}: {seconds:.0f} s ({wall['sections_run'][name]} sections run now; "
+              f"any others were resumed from {args.out})")
     print(f"wall time, all {len(wall['per_programme'])} programmes: {wall['total']:.0f} s")
     print(f"wrote {args.out / 'summary.json'}, table3.md and figures in {args.out}")
     return 0

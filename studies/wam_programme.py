@@ -10,9 +10,10 @@ is 60 % of the best of 10 maximal tests (10 noise seeds). Then either
 - ``constant``: the first section's resistance throughout (the practice the paper improves on).
 
 Between days the patient adapts (studies.wam_training); within a day, the second section
-starts with the first one's fatigue, recovered over a ``REST_S`` rest. Every section is written to
-``<out>/<patient>/<controller>/section_NNN.json`` (atomically) with everything needed to
-resume, so an interrupted run continues after the last finished section.
+starts with the first one's fatigue, recovered over a ``REST_S`` rest. The pre assessment and
+the maximal tests are the patient's, shared by both controllers (``<out>/<patient>/``); every
+section is written to ``<out>/<patient>/<controller>/section_NNN.json`` (atomically) with
+everything needed to resume, so an interrupted run continues after the last finished section.
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ from .wam_assessment import assess
 from .wam_section import SectionConfig, _arm, maximal_resistance, run_section
 from .wam_training import TrainingState
 
-__all__ = ["CONTROLLERS", "CYCLES", "SECTIONS_PER_DAY", "ProgrammeConfig", "training_days", "run_programme"]
+__all__ = ["CONTROLLERS", "CYCLES", "SECTIONS_PER_DAY", "ProgrammeConfig", "training_days", "patient_baseline",
+           "run_programme"]
 
 CONTROLLERS = ("hierarchical", "constant")
 CYCLES = 15
@@ -111,16 +113,28 @@ def _section_means(summary: dict) -> tuple[float, float]:
             float(np.mean([r["mean_resistance_N"] for r in reaches])))
 
 
-def run_programme(config: ProgrammeConfig, calibration, progress=None) -> dict:
+def patient_baseline(config: ProgrammeConfig, calibration) -> dict:
+    """The pre assessment and the maximal tests before the first section: one patient's,
+    shared by its programmes under every controller, cached in ``<out>/<patient>/``."""
+    directory = Path(config.out_dir) / config.patient
+    directory.mkdir(parents=True, exist_ok=True)
+    pre_state, arm = calibration[0], _arm()
+    pre = _cached(directory / "pre.json", lambda: assess(pre_state, arm, config.fmu_dir, keep_traces=True))
+    first = _cached(directory / "first_section.json",
+                    lambda: _first_resistance(pre_state, arm, config.fmu_dir, config.max_tests))
+    return {"pre": pre, "first_section": first}
+
+
+def run_programme(config: ProgrammeConfig, calibration, baseline: dict | None = None, progress=None) -> dict:
     """Run (or resume) the programme; returns pre, first-section and post results and the
-    per-section records. ``calibration`` = (pre-training preset, Adaptation)."""
+    per-section records. ``calibration`` = (pre-training preset, Adaptation); ``baseline``
+    from :func:`patient_baseline` (computed here if not given)."""
     directory = config.directory
     directory.mkdir(parents=True, exist_ok=True)
     arm = _arm()
     state = TrainingState(*calibration)
-    pre = _cached(directory / "pre.json", lambda: assess(state.pre, arm, config.fmu_dir, keep_traces=True))
-    first = _cached(directory / "first_section.json",
-                    lambda: _first_resistance(state.pre, arm, config.fmu_dir, config.max_tests))
+    baseline = baseline or patient_baseline(config, calibration)
+    pre, first = baseline["pre"], baseline["first_section"]
     upper = ProgressiveResistance(upper_supervisor(), first["f_first_N"])
     u_v, fatigue, records, run_here = 0.0, 0.0, [], 0
     recovery = np.exp(-_recovery_rate(config.fmu_dir) * REST_S)
@@ -176,12 +190,12 @@ def _run_section(config, state, upper, f_first, when, u_v, fatigue, arm) -> dict
             "upper": {"f_ini": upper.f_ini, "u_f": upper.u_f, "history": list(upper.history)}}
 
 
-def _task(config: ProgrammeConfig, calibration) -> dict:
-    """One (patient, controller) programme on a Dask worker: loads the FMUs itself."""
+def _timed(function, *args) -> dict:
+    """``function(*args)`` on a Dask worker (which loads the FMUs itself), with its wall time."""
     import time
 
     wall = time.perf_counter()
-    result = run_programme(config, calibration)
+    result = function(*args)
     result["wall_time_s"] = time.perf_counter() - wall
     return result
 
@@ -212,7 +226,11 @@ def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | 
                  position=i, disable=None) for i, c in enumerate(configs)]
     results = []
     try:
-        futures = {client.submit(_task, c, calibration[c.patient], pure=False): i for i, c in enumerate(configs)}
+        any_config = {c.patient: c for c in configs}  # they differ only in the controller
+        baselines = {p: client.submit(_timed, patient_baseline, any_config[p], calibration[p], pure=False)
+                     for p in patients}  # both controllers of a patient wait for its one baseline
+        futures = {client.submit(_timed, run_programme, c, calibration[c.patient], baselines[c.patient], pure=False): i
+                   for i, c in enumerate(configs)}
         pending = set(futures)
         while pending:
             for i, c in enumerate(configs):  # progress from the section files on disk
@@ -226,6 +244,7 @@ def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | 
                 results.append(future.result())
             pending -= done
             time.sleep(1.0)
+        baseline_wall = {p: f.result()["wall_time_s"] for p, f in baselines.items()}
     finally:
         for bar in bars:
             bar.close()
@@ -237,6 +256,7 @@ def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | 
     summary = write_report(results, Path(out_dir))
     summary["wall_time_s"] = {"total": time.perf_counter() - wall, "workers": workers if not scheduler else None,
                               "per_programme": {f"{r['patient']} {r['controller']}": r["wall_time_s"] for r in results},
-                              "sections_run": {f"{r['patient']} {r['controller']}": r["sections_run"] for r in results}}
+                              "sections_run": {f"{r['patient']} {r['controller']}": r["sections_run"] for r in results},
+                              "baseline_per_patient": baseline_wall}
     write_atomic(Path(out_dir) / "summary.json", json.dumps(summary, indent=1))
     return summary

@@ -81,6 +81,8 @@ def test_programme_runs_on_dask_and_resumes(fmus, tmp_path, monkeypatch):
     assert len(summary["controller_comparison"]) == 3
     assert set(summary["wall_time_s"]["per_programme"]) == {"R3 hierarchical", "R3 constant"}
     assert summary["wall_time_s"]["sections_run"] == {"R3 hierarchical": 1, "R3 constant": 1}
+    assert set(summary["wall_time_s"]["baseline_per_patient"]) == {"R3"}
+    assert (out / "R3" / "pre.json").exists() and not (out / "R3" / "constant" / "pre.json").exists()
     for name in ("table3.md", "fig6_base_resistance.png", "fuzzy_surfaces.png", "fig10_11_paths_and_speed.png",
                  "training_course.png"):
         assert (out / name).stat().st_size > 0
