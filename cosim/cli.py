@@ -48,12 +48,23 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return args.run(args)
-    except (ModelicaError, ExportError, PlantError, WiringError, CosimulationError, FileNotFoundError) as exc:
+    except (ModelicaError, ExportError, PlantError, WiringError, CosimulationError, FileNotFoundError,
+            ConnectionError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("interrupted: finished results are kept (wam-programme resumes where it stopped)", file=sys.stderr)
         return 130
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, not {text!r}")
+    return value
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -112,7 +123,7 @@ def _parser() -> argparse.ArgumentParser:
     exo = studies.add_parser("exo-nilc", help="study A: NILC vs PID-type ILC on the exoskeleton",
                              description="Study A: nonlinear ILC versus PID-type ILC on the 5-DOF "
                                          "exoskeleton under patient spasm.")
-    exo.add_argument("--iterations", type=int, default=20, help="ILC iterations (default 20)")
+    exo.add_argument("--iterations", type=_positive_int, default=20, help="ILC iterations (default 20)")
     exo.add_argument("--start", choices=["paper", "aligned", "both"], default="both",
                      help="initial state: the paper's q0 = 0, q0' = 2 pi, or on the trajectory "
                           "(Assumption 1); default both")
@@ -136,7 +147,7 @@ def _parser() -> argparse.ArgumentParser:
     wam.add_argument("--gravity", choices=["full", "zero", "both"], default="full",
                      help="gravity compensation of the WAM (default full); both runs one section "
                           "each and compares the estimated impedance (SPEC Fig. 7)")
-    wam.add_argument("--cycles", type=int, default=15, help="repetition cycles (default 15)")
+    wam.add_argument("--cycles", type=_positive_int, default=15, help="repetition cycles (default 15)")
     wam.add_argument("--perturbation", type=float, default=0.0, metavar="N",
                      help="RMS of a 2-8 Hz multisine force that excites the limb for the impedance "
                           "estimator (default 0, as the paper; 4 N makes the damping identifiable)")
@@ -150,10 +161,10 @@ def _parser() -> argparse.ArgumentParser:
     prog.add_argument("--patients", default="R1,R2,R3,R4", help="comma-separated (default R1,R2,R3,R4)")
     prog.add_argument("--controllers", default="hierarchical,constant",
                       help="comma-separated: hierarchical, constant (default both)")
-    prog.add_argument("--weeks", type=int, default=16, help="programme length (default 16)")
+    prog.add_argument("--weeks", type=_positive_int, default=16, help="programme length (default 16)")
     prog.add_argument("--scheduler", default=None, metavar="ADDRESS",
                       help="Dask scheduler (tcp://host:8786); default: a local cluster")
-    prog.add_argument("--workers", type=int, default=2, help="local cluster workers (default 2)")
+    prog.add_argument("--workers", type=_positive_int, default=2, help="local cluster workers (default 2)")
     prog.add_argument("--out", type=Path, default=Path("out/wam-programme"), help="output directory")
     prog.set_defaults(run=_wam_programme)
 

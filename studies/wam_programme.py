@@ -221,7 +221,14 @@ def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | 
     wall = time.perf_counter()
     cluster = None if scheduler else LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                                   dashboard_address=":0")
-    client = Client(scheduler or cluster)
+    try:
+        client = Client(scheduler or cluster)
+    except OSError as exc:  # distributed raises OSError on a connect time-out
+        if cluster is not None:
+            cluster.close()
+        raise ConnectionError(f"no Dask scheduler answered at {scheduler}: {exc}; start one with "
+                              "`dask scheduler` (and `dask worker ADDRESS` on each machine), or leave "
+                              "out --scheduler for a local cluster") from exc
     bars = [tqdm(total=len(c.sections()), desc=f"{c.patient} {c.controller:12s}", unit="section",
                  position=i, disable=None) for i, c in enumerate(configs)]
     results = []

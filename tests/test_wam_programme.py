@@ -89,3 +89,20 @@ def test_programme_runs_on_dask_and_resumes(fmus, tmp_path, monkeypatch):
     json.loads((out / "summary.json").read_text())
     with pytest.raises(ValueError, match="controller"):
         ProgrammeConfig("R3", "pid")
+
+
+def test_programme_command_rejects_bad_input_with_a_clear_message(tmp_path, capsys):
+    import dask
+
+    from cosim.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["study", "wam-programme", "--weeks", "0", "--out", str(tmp_path)])
+    assert "--weeks: must be a whole number >= 1" in capsys.readouterr().err
+    assert main(["study", "wam-programme", "--patients", "R9", "--out", str(tmp_path)]) == 1
+    assert "unknown patient R9" in capsys.readouterr().err
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        code = main(["study", "wam-programme", "--patients", "R1", "--weeks", "1", "--out", str(tmp_path),
+                     "--scheduler", "tcp://127.0.0.1:9"])
+    assert code == 1 and "no Dask scheduler answered at tcp://127.0.0.1:9" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())  # nothing written
