@@ -1,13 +1,29 @@
-"""Result files are written whole or not at all: a temporary file beside the target, then a rename."""
+"""Result files are written whole or not at all (a temporary file beside the target, then a
+rename), and one that cannot be read back says which file it is."""
 
 from __future__ import annotations
 
 import io
+import json
 import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["write_atomic", "write_npz"]
+__all__ = ["ResultFileError", "read_json", "write_atomic", "write_npz"]
+
+
+class ResultFileError(ValueError):
+    """A result file on disk that is not what it should be (hand-edited, from another tool)."""
+
+
+def read_json(path: str | Path):
+    """The JSON in ``path``; a file that does not parse raises :class:`ResultFileError` naming it."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ResultFileError(f"{path}: not a readable result file ({exc}); delete it to have it "
+                              "computed again") from exc
 
 
 def write_atomic(path: str | Path, data: bytes | str) -> Path:

@@ -8,7 +8,7 @@ import sys
 from itertools import groupby
 from pathlib import Path
 
-from .atomic import write_atomic
+from .atomic import ResultFileError, write_atomic
 from .causalize import ExplicitODE, causalize
 from .export import DEFAULT_MODELS, DEFAULT_OUT, ExportError, build
 from .fmu_tools import SimulationSettings, fmu_summary, format_fmu_summary, simulate, write_csv
@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.run(args)
     except (ModelicaError, ExportError, PlantError, WiringError, CosimulationError, FileNotFoundError,
-            ConnectionError) as exc:
+            ConnectionError, ResultFileError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -26,7 +26,7 @@ import numpy as np
 
 from controllers.fuzzy import upper_supervisor
 from controllers.progressive import ProgressiveResistance, first_section_resistance
-from cosim.atomic import write_atomic
+from cosim.atomic import read_json, write_atomic
 from cosim.export import DEFAULT_OUT
 
 from .wam_assessment import assess
@@ -80,7 +80,7 @@ class ProgrammeConfig:
 
 def _cached(path: Path, compute):
     if path.exists():
-        return json.loads(path.read_text())
+        return read_json(path)
     value = compute()
     write_atomic(path, json.dumps(value, indent=1))
     return value
@@ -141,7 +141,7 @@ def run_programme(config: ProgrammeConfig, calibration, baseline: dict | None = 
     for index, (day, k) in enumerate(config.sections()):
         path = directory / f"section_{index + 1:03d}.json"
         if path.exists():
-            record = json.loads(path.read_text())
+            record = read_json(path)
         else:
             record = _run_section(config, state, upper, first["f_first_N"], (day, k), u_v,
                                   fatigue * recovery if k else 0.0, arm)

@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+from cosim.atomic import ResultFileError
 from studies import wam_calibration
 from studies.wam_patients import PATIENTS
 from studies.wam_programme import CYCLES, SECTIONS_PER_DAY, training_days
@@ -87,6 +88,10 @@ def test_programme_runs_on_dask_and_resumes(fmus, tmp_path, monkeypatch):
                  "training_course.png"):
         assert (out / name).stat().st_size > 0
     json.loads((out / "summary.json").read_text())
+    broken = out / "R3" / "constant" / "section_002.json"
+    broken.write_text('{"patient_state": ')  # e.g. hand-edited
+    with pytest.raises(ResultFileError, match="section_002.json: not a readable result file"):
+        main(["R3"], 1, out, workers=1, max_sections=2, **options)
     with pytest.raises(ValueError, match="controller"):
         ProgrammeConfig("R3", "pid")
 
