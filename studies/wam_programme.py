@@ -200,14 +200,60 @@ def _timed(function, *args) -> dict:
     return result
 
 
+def _connect(scheduler: str | None, workers: int):
+    """A Dask client to ``scheduler``, or to a new local cluster (returned too, to close)."""
+    from dask.distributed import Client, LocalCluster
+
+    cluster = None if scheduler else LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                                  dashboard_address=":0")
+    try:
+        return Client(scheduler or cluster), cluster
+    except OSError as exc:  # distributed raises OSError on a connect time-out
+        if cluster is not None:
+            cluster.close()
+        raise ConnectionError(f"no Dask scheduler answered at {scheduler}: {exc}; start one with "
+                              "`dask scheduler` (and `dask worker ADDRESS` on each machine), or leave "
+                              "out --scheduler for a local cluster") from exc
+
+
+def _run_on_dask(client, configs: list[ProgrammeConfig], calibration: dict) -> tuple[list[dict], dict]:
+    """Submit one baseline task per patient and one programme task per config (waiting for
+    its patient's baseline); follow them with a progress bar each. Returns the programme
+    results in ``configs`` order and the baselines' wall times."""
+    import time
+
+    from tqdm import tqdm
+
+    any_config = {c.patient: c for c in configs}  # they differ only in the controller
+    baselines = {p: client.submit(_timed, patient_baseline, c, calibration[p], pure=False)
+                 for p, c in any_config.items()}
+    futures = [client.submit(_timed, run_programme, c, calibration[c.patient], baselines[c.patient], pure=False)
+               for c in configs]
+    bars = [tqdm(total=len(c.sections()), desc=f"{c.patient} {c.controller:12s}", unit="section",
+                 position=i, disable=None) for i, c in enumerate(configs)]
+    try:
+        while not all(f.done() for f in futures):
+            for bar, c in zip(bars, configs):  # progress from the section files on disk
+                finished = min(len(list(c.directory.glob("section_*.json"))), bar.total)
+                if bar.disable and finished != bar.n:  # not a terminal: one line per section
+                    print(f"{c.patient} {c.controller}: {finished}/{bar.total} sections", flush=True)
+                bar.n = finished
+                bar.refresh()
+            for f in futures:
+                if f.status == "error":
+                    f.result()  # raises the worker's exception here
+            time.sleep(1.0)
+    finally:
+        for bar in bars:
+            bar.close()
+    return [f.result() for f in futures], {p: f.result()["wall_time_s"] for p, f in baselines.items()}
+
+
 def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | None = None,
          workers: int = 2, controllers=CONTROLLERS, fmu_dir: str = str(DEFAULT_OUT), **options) -> dict:
     """Fan the programmes out over Dask (a local cluster unless ``scheduler`` is given), with
     a progress bar per patient and controller; write the report and summary.json."""
     import time
-
-    from dask.distributed import Client, LocalCluster
-    from tqdm import tqdm
 
     from cosim.export import build
 
@@ -219,51 +265,18 @@ def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | 
         build(model, 2, fmu_dir)  # once here; the workers find them up to date
     configs = [ProgrammeConfig(p, c, weeks, str(out_dir), fmu_dir, **options) for p in patients for c in controllers]
     wall = time.perf_counter()
-    cluster = None if scheduler else LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                  dashboard_address=":0")
+    client, cluster = _connect(scheduler, workers)
     try:
-        client = Client(scheduler or cluster)
-    except OSError as exc:  # distributed raises OSError on a connect time-out
-        if cluster is not None:
-            cluster.close()
-        raise ConnectionError(f"no Dask scheduler answered at {scheduler}: {exc}; start one with "
-                              "`dask scheduler` (and `dask worker ADDRESS` on each machine), or leave "
-                              "out --scheduler for a local cluster") from exc
-    bars = [tqdm(total=len(c.sections()), desc=f"{c.patient} {c.controller:12s}", unit="section",
-                 position=i, disable=None) for i, c in enumerate(configs)]
-    results = []
-    try:
-        any_config = {c.patient: c for c in configs}  # they differ only in the controller
-        baselines = {p: client.submit(_timed, patient_baseline, any_config[p], calibration[p], pure=False)
-                     for p in patients}  # both controllers of a patient wait for its one baseline
-        futures = {client.submit(_timed, run_programme, c, calibration[c.patient], baselines[c.patient], pure=False): i
-                   for i, c in enumerate(configs)}
-        pending = set(futures)
-        while pending:
-            for i, c in enumerate(configs):  # progress from the section files on disk
-                done_sections = min(len(list(c.directory.glob("section_*.json"))), bars[i].total)
-                if bars[i].disable and done_sections != bars[i].n:  # not a terminal: one line per section
-                    print(f"{c.patient} {c.controller}: {done_sections}/{bars[i].total} sections", flush=True)
-                bars[i].n = done_sections
-                bars[i].refresh()
-            done = {f for f in pending if f.done()}
-            for future in done:
-                results.append(future.result())
-            pending -= done
-            time.sleep(1.0)
-        baseline_wall = {p: f.result()["wall_time_s"] for p, f in baselines.items()}
+        results, baseline_wall = _run_on_dask(client, configs, calibration)
     finally:
-        for bar in bars:
-            bar.close()
         client.close()
         if cluster is not None:
             cluster.close()
-    order = {(c.patient, c.controller): i for i, c in enumerate(configs)}
-    results.sort(key=lambda r: order[(r["patient"], r["controller"])])
     summary = write_report(results, Path(out_dir))
+    names = [f"{r['patient']} {r['controller']}" for r in results]
     summary["wall_time_s"] = {"total": time.perf_counter() - wall, "workers": workers if not scheduler else None,
-                              "per_programme": {f"{r['patient']} {r['controller']}": r["wall_time_s"] for r in results},
-                              "sections_run": {f"{r['patient']} {r['controller']}": r["sections_run"] for r in results},
+                              "per_programme": {n: r["wall_time_s"] for n, r in zip(names, results)},
+                              "sections_run": {n: r["sections_run"] for n, r in zip(names, results)},
                               "baseline_per_patient": baseline_wall}
     write_atomic(Path(out_dir) / "summary.json", json.dumps(summary, indent=1))
     return summary
