@@ -231,18 +231,22 @@ def _run_on_dask(client, configs: list[ProgrammeConfig], calibration: dict) -> t
                for c in configs]
     bars = [tqdm(total=len(c.sections()), desc=f"{c.patient} {c.controller:12s}", unit="section",
                  position=i, disable=None) for i, c in enumerate(configs)]
+    def show_progress():  # from the section files on disk
+        for bar, c in zip(bars, configs):
+            finished = min(len(list(c.directory.glob("section_*.json"))), bar.total)
+            if bar.disable and finished != bar.n:  # not a terminal: one line per section
+                print(f"{c.patient} {c.controller}: {finished}/{bar.total} sections", flush=True)
+            bar.n = finished
+            bar.refresh()
+
     try:
         while not all(f.done() for f in futures):
-            for bar, c in zip(bars, configs):  # progress from the section files on disk
-                finished = min(len(list(c.directory.glob("section_*.json"))), bar.total)
-                if bar.disable and finished != bar.n:  # not a terminal: one line per section
-                    print(f"{c.patient} {c.controller}: {finished}/{bar.total} sections", flush=True)
-                bar.n = finished
-                bar.refresh()
+            show_progress()
             for f in futures:
                 if f.status == "error":
                     f.result()  # raises the worker's exception here
             time.sleep(1.0)
+        show_progress()
     finally:
         for bar in bars:
             bar.close()

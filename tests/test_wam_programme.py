@@ -56,7 +56,7 @@ def test_the_reference_dose_reaches_the_calibrated_strength():
     assert state.strength(7 * 16) == pytest.approx(target, rel=1e-12)
 
 
-def test_programme_runs_on_dask_and_resumes(fmus, tmp_path, monkeypatch):
+def test_programme_runs_on_dask_and_resumes(fmus, tmp_path, monkeypatch, capsys):
     from studies.wam_programme import ProgrammeConfig, main
 
     calibration = tmp_path / "patients.json"
@@ -70,8 +70,10 @@ def test_programme_runs_on_dask_and_resumes(fmus, tmp_path, monkeypatch):
     main(["R3"], 1, out, workers=2, max_sections=1, **options)
     first = out / "R3" / "hierarchical" / "section_001.json"
     stamp = first.stat().st_mtime_ns
+    capsys.readouterr()
     summary = main(["R3"], 1, out, workers=2, max_sections=2, **options)
     assert first.stat().st_mtime_ns == stamp  # the finished section was not redone
+    assert "R3 constant: 2/2 sections" in capsys.readouterr().out  # progress, not on a terminal
     for controller in ("hierarchical", "constant"):
         sections = sorted((out / "R3" / controller).glob("section_*.json"))
         assert [s.name for s in sections] == ["section_001.json", "section_002.json"]
