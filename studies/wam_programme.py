@@ -160,7 +160,9 @@ def run_programme(config: ProgrammeConfig, calibration, baseline: dict | None = 
                    lambda: assess(state.preset(post_day), arm, config.fmu_dir, keep_traces=True))
     return {"patient": config.patient, "controller": config.controller, "weeks": config.weeks,
             "pre": pre, "first_section": first, "post": post, "sections": records,
-            "sections_run": run_here, "strength_post_model_N": state.strength(post_day)}
+            "sections_run": run_here, "strength_post_model_N": state.strength(post_day),
+            "strength_gain_post_N": {"weeks 1-2": state.contribution(post_day, until=13),
+                                     "after week 2": state.contribution(post_day, since=14)}}
 
 
 def _run_section(config, state, upper, f_first, when, u_v, fatigue, arm) -> dict:

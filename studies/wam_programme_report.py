@@ -67,6 +67,7 @@ def write_report(results: list[dict], out_dir: Path) -> dict:
             "figures": write_figures(results, out_dir),
             "programmes": [{k: r[k] for k in ("patient", "controller", "weeks", "first_section")}
                            | {"strength_post_model_N": r["strength_post_model_N"],
+                              "strength_gain_post_N": r["strength_gain_post_N"],
                               "trigger_decisions": _decisions(r)} for r in results]}
 
 

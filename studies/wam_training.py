@@ -76,12 +76,17 @@ class TrainingState:
 
     def strength(self, day: float) -> float:
         """F_max on ``day`` (impulses of earlier days only)."""
+        return max(self.pre.F_max + self.contribution(day), 0.2 * self.pre.F_max)
+
+    def contribution(self, day: float, since: float = 0.0, until: float = np.inf) -> float:
+        """What the impulses of the training days in [since, until] add to F_max on ``day``
+        (the model is linear, so the contributions of disjoint periods add up)."""
         k1 = self.adaptation.k1
         total = 0.0
         for d, w in self.impulses.items():
-            if d < day:
+            if since <= d <= until and d < day:
                 total += w * (k1 * np.exp(-(day - d) / TAU_FITNESS) - K2_OVER_K1 * k1 * np.exp(-(day - d) / TAU_FATIGUE))
-        return max(self.pre.F_max + total, 0.2 * self.pre.F_max)
+        return total
 
     @staticmethod
     def _practice(n: float) -> float:

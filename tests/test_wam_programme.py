@@ -34,6 +34,16 @@ def test_strength_dips_after_a_hard_day_then_rises():
     assert easy.strength(28) == R1.F_max
 
 
+def test_strength_gain_splits_into_the_contributions_of_periods():
+    state = TrainingState(R1, ADAPT)
+    for day in training_days(4):
+        state.record(day, [(0.7, True)] * 20 if day < 14 else [(0.5, True)] * 20)
+    early, late = state.contribution(40, until=13), state.contribution(40, since=14)
+    assert early > 0 and late > 0
+    assert early + late == pytest.approx(state.strength(40) - R1.F_max, rel=1e-12)
+    assert state.contribution(10, since=14) == 0.0  # later days do not act earlier
+
+
 def test_practice_makes_smoother_and_faster_up_to_the_calibrated_values():
     state = TrainingState(R1, ADAPT)
     qualities, speeds = [], []
