@@ -125,7 +125,7 @@ def patient_baseline(config: ProgrammeConfig, calibration) -> dict:
     return {"pre": pre, "first_section": first}
 
 
-def run_programme(config: ProgrammeConfig, calibration, baseline: dict | None = None, progress=None) -> dict:
+def run_programme(config: ProgrammeConfig, calibration, baseline: dict | None = None) -> dict:
     """Run (or resume) the programme; returns pre, first-section and post results and the
     per-section records. ``calibration`` = (pre-training preset, Adaptation); ``baseline``
     from :func:`patient_baseline` (computed here if not given)."""
@@ -153,8 +153,6 @@ def run_programme(config: ProgrammeConfig, calibration, baseline: dict | None = 
         upper.history = list(record["upper"]["history"])
         u_v, fatigue = record["u_v"], record["fatigue_end"]
         records.append(record)
-        if progress:
-            progress(index + 1)
     post_day = 7 * config.weeks
     post = _cached(directory / f"post_after_{len(records):03d}_sections.json",
                    lambda: assess(state.preset(post_day), arm, config.fmu_dir, keep_traces=True))
@@ -233,6 +231,7 @@ def _run_on_dask(client, configs: list[ProgrammeConfig], calibration: dict) -> t
                for c in configs]
     bars = [tqdm(total=len(c.sections()), desc=f"{c.patient} {c.controller:12s}", unit="section",
                  position=i, disable=None) for i, c in enumerate(configs)]
+
     def show_progress():  # from the section files on disk
         for bar, c in zip(bars, configs):
             finished = min(len(list(c.directory.glob("section_*.json"))), bar.total)
