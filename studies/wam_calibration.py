@@ -28,7 +28,7 @@ from cosim.atomic import write_atomic
 
 from .wam_assessment import assess_movement
 from .wam_patients import PATIENTS, PatientPreset
-from .wam_training import K2_OVER_K1, N0, R_MIN, TAU_FATIGUE, TAU_FITNESS
+from .wam_training import N0, R_MIN, impulse_response
 
 __all__ = ["TABLE3", "CALIBRATION", "REFERENCE_LOAD", "calibrate", "load_calibration"]
 
@@ -74,8 +74,7 @@ def reference_impulse_factor(weeks: int = 16) -> tuple[float, int]:
     reaches = 2 * CYCLES * SECTIONS_PER_DAY
     w = reaches * (REFERENCE_LOAD - R_MIN) / (1 - R_MIN)
     post_day = 7 * weeks
-    factor = sum(w * (np.exp(-(post_day - d) / TAU_FITNESS) - K2_OVER_K1 * np.exp(-(post_day - d) / TAU_FATIGUE))
-                 for d in days)
+    factor = sum(w * impulse_response(post_day - d) for d in days)
     return float(factor), reaches * len(days)
 
 

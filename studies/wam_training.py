@@ -30,7 +30,7 @@ import numpy as np
 from .wam_patients import PatientPreset
 
 __all__ = ["TAU_FITNESS", "TAU_FATIGUE", "K2_OVER_K1", "R_MIN", "N0", "Adaptation",
-           "TrainingState", "reach_impulse"]
+           "TrainingState", "impulse_response", "reach_impulse"]
 
 TAU_FITNESS = 42.0
 TAU_FATIGUE = 7.0
@@ -53,6 +53,11 @@ class Adaptation:
     """Unresisted speed after n_ref practised reaches, m/s."""
     n_ref: float
     """Reaches of the calibration's reference programme."""
+
+
+def impulse_response(days_since) -> float:
+    """Strength change per unit k1 and unit impulse, ``days_since`` days after the impulse."""
+    return np.exp(-days_since / TAU_FITNESS) - K2_OVER_K1 * np.exp(-days_since / TAU_FATIGUE)
 
 
 def reach_impulse(relative_load: float, completed: bool) -> float:
@@ -81,12 +86,8 @@ class TrainingState:
     def contribution(self, day: float, since: float = 0.0, until: float = np.inf) -> float:
         """What the impulses of the training days in [since, until] add to F_max on ``day``
         (the model is linear, so the contributions of disjoint periods add up)."""
-        k1 = self.adaptation.k1
-        total = 0.0
-        for d, w in self.impulses.items():
-            if since <= d <= until and d < day:
-                total += w * (k1 * np.exp(-(day - d) / TAU_FITNESS) - K2_OVER_K1 * k1 * np.exp(-(day - d) / TAU_FATIGUE))
-        return total
+        return self.adaptation.k1 * sum(w * impulse_response(day - d) for d, w in self.impulses.items()
+                                        if since <= d <= until and d < day)
 
     @staticmethod
     def _practice(n: float) -> float:
