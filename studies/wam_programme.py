@@ -106,9 +106,8 @@ def _recovery_rate(fmu_dir: str) -> float:
     return start_values(build("VirtualPatient", 2, fmu_dir).path)["recovery_rate"]
 
 
-def _section_means(summary: dict) -> tuple[float, float]:
+def _section_means(reaches: list[dict]) -> tuple[float, float]:
     """Mean speed (cm/s) and mean overcome resistance (N) over all reaches of the section."""
-    reaches = [r for c in summary["cycles"] for r in c["reaches"]]
     return (100 * float(np.mean([r["mean_speed_m_s"] for r in reaches])),
             float(np.mean([r["mean_resistance_N"] for r in reaches])))
 
@@ -174,7 +173,7 @@ def _run_section(config, state, upper, f_first, when, u_v, fatigue, arm) -> dict
     summary = run_section(section, arm=arm)
     reaches = [r for c in summary["cycles"] for r in c["reaches"]]
     state.record(day, [(r["mean_resistance_N"] / preset.F_max, r["completed"]) for r in reaches])
-    vbar, fbar = _section_means(summary)
+    vbar, fbar = _section_means(reaches)
     if config.controller == "hierarchical":
         upper.end_of_section(vbar, fbar)
     else:

@@ -243,7 +243,7 @@ def all_reaches(run: dict) -> list[dict]:
             for r in range(int(round(tr["time"][-1] / half)))]
 
 
-def cycle_measures(run: dict, config: SectionConfig) -> list[dict]:
+def cycle_measures(run: dict) -> list[dict]:
     """Per cycle: both reaches (A to B, B to A) and their means."""
     every = all_reaches(run)
     cycles = []
@@ -260,7 +260,7 @@ def run_section(config: SectionConfig, out_dir: str | Path | None = None, progre
     """Simulate, measure, and (with ``out_dir``) write figures; the section summary."""
     wall = time.perf_counter()
     run = simulate_section(config, arm, progress=progress)
-    cycles = cycle_measures(run, config)
+    cycles = cycle_measures(run)
     tr = run["traces"]
     moving = np.linalg.norm(tr["wam.v"], axis=1) > ONSET
     done = [c for c in cycles if c["completed"]]
