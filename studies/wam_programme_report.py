@@ -116,8 +116,7 @@ def write_figures(results: list[dict], out_dir: Path) -> list[str]:
             for sign in (1, -1):
                 ax.axhspan(sign * band[0], sign * band[1], color="orange", alpha=0.2)
             ax.set_ylabel(label)
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
+        _grid_and_legend(axes)
         axes[0].set_title("Window-to-window impedance changes; bands shaded, fired triggers circled", fontsize=9)
         axes[1].set_xlabel("training section")
         save(fig, "fig8_impedance_triggers.png")
@@ -142,9 +141,7 @@ def write_figures(results: list[dict], out_dir: Path) -> list[str]:
         axes[0, j].set_ylabel("z / m")
         axes[1, j].set_xlabel("time / s")
         axes[1, j].set_ylabel("speed / (cm/s)")
-        for ax in axes[:, j]:
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
+    _grid_and_legend(axes)
     save(fig, "fig10_11_paths_and_speed.png")
     write_surfaces(save, plt)
     return names
@@ -167,9 +164,7 @@ def _training_course(plt, results: list[dict], patients: list[str]):
         axes[0, j].set_ylabel("force / N")
         axes[1, j].set_ylabel("section mean speed / (cm/s)")
         axes[1, j].set_xlabel("training section")
-        for ax in axes[:, j]:
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=6)
+    _grid_and_legend(axes, fontsize=6)
     return fig
 
 
@@ -180,10 +175,15 @@ def _per_section(plt, results: list[dict], *panels):
         for r in results:
             ax.plot([value(s) for s in r["sections"]], label=r["patient"])
         ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+    _grid_and_legend(axes)
     axes[-1].set_xlabel("training section")
     return fig
+
+
+def _grid_and_legend(axes, fontsize: int = 7) -> None:
+    for ax in np.ravel(axes):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=fontsize)
 
 
 def write_surfaces(save, plt) -> str:
