@@ -8,18 +8,21 @@ import sys
 from itertools import groupby
 from pathlib import Path
 
+from . import __version__
 from .atomic import ResultFileError, write_atomic
 from .causalize import ExplicitODE, causalize
-from .export import DEFAULT_MODELS, DEFAULT_OUT, ExportError, build
+from .export import DEFAULT_MODELS, ExportError, build
 from .fmu_tools import SimulationSettings, fmu_summary, format_fmu_summary, simulate, write_csv
 from .master import CosimulationError, WiringError
-from .modelica import ModelicaError, library_path, load
+from .modelica import ModelicaError, load
+from .paths import cache_dir, library_path
 from .plant import PlantError
 
 DESCRIPTION = """\
 rehab-cosim: Modelica/FMU co-simulation for rehabilitation-robot control research.
 
-The arm and patient models live in models/RehabLib (Modelica). rehab-cosim compiles them
+The arm and patient models are the RehabLib Modelica package shipped with rehab-cosim
+(`rehab-cosim inspect ExoPatient` shows one; --source takes your own). rehab-cosim compiles them
 (pymoca front end -> CasADi -> explicit ODE) for analysis, and exports them as FMI 2.0 and
 3.0 Co-Simulation FMUs (generated C + embedded integrator, compiled with gcc).
 """
@@ -27,12 +30,12 @@ The arm and patient models live in models/RehabLib (Modelica). rehab-cosim compi
 EPILOG = """\
 examples:
   rehab-cosim inspect Exoskeleton5DOF
-  rehab-cosim build                      # the default FMUs, FMI 2.0 and 3.0, into models/fmu
-  rehab-cosim build ExoPatient --fmi 3
+  rehab-cosim build --out fmus           # the default FMUs, FMI 2.0 and 3.0, into fmus/fmi2, fmus/fmi3
+  rehab-cosim build ExoPatient --fmi 3   # into the per-user cache; prints the path
   rehab-cosim inspect ExoPatient --json > exopatient.json
   rehab-cosim inspect MyArm --source path/to/MyArm.mo
-  rehab-cosim inspect models/fmu/fmi3/ExoPatient.fmu      # any FMU file
-  rehab-cosim simulate models/fmu/fmi2/ExoPatient.fmu --stop-time 20 --step 0.001 \
+  rehab-cosim inspect fmus/fmi3/ExoPatient.fmu            # any FMU file
+  rehab-cosim simulate fmus/fmi2/ExoPatient.fmu --stop-time 20 --step 0.001 \
       --input torques.csv --output result.csv --set patient.spasm.sigma[1]=50
   rehab-cosim study exo-nilc             # study A: NILC vs PID-type ILC (about 2 minutes)
   rehab-cosim study wam-section --patient R3 --resistance 5
@@ -71,6 +74,7 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rehab-cosim", description=DESCRIPTION, epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     inspect = sub.add_parser(
         "inspect", help="show a model's or an FMU's interface, parameters and structure",
@@ -80,7 +84,7 @@ def _parser() -> argparse.ArgumentParser:
                     "capabilities, default experiment and variables (causality, units).")
     inspect.add_argument("model", help="class name (Exoskeleton5DOF, RehabLib.ExoPatient) or an .fmu file")
     inspect.add_argument("--source", type=Path, default=None,
-                         help="Modelica file or package directory (default: models/RehabLib)")
+                         help="Modelica file or package directory (default: the shipped RehabLib)")
     inspect.add_argument("--json", action="store_true", help="print the summary as JSON")
     inspect.set_defaults(run=_inspect)
 
@@ -93,10 +97,11 @@ def _parser() -> argparse.ArgumentParser:
                            help=f"class names (default: {' '.join(DEFAULT_MODELS)})")
     build_cmd.add_argument("--fmi", type=int, choices=(2, 3), action="append",
                            help="FMI version; repeat for both (default: 2 and 3)")
-    build_cmd.add_argument("--out", type=Path, default=DEFAULT_OUT,
-                           help="output directory (default: models/fmu); FMUs go to OUT/fmi2, OUT/fmi3")
+    build_cmd.add_argument("--out", type=Path, default=None,
+                           help="output directory; FMUs go to OUT/fmi2, OUT/fmi3 (default: the "
+                                f"per-user cache, {cache_dir() / 'fmu'}/<content hash>)")
     build_cmd.add_argument("--source", type=Path, default=None,
-                           help="Modelica file or package directory (default: models/RehabLib)")
+                           help="Modelica file or package directory (default: the shipped RehabLib)")
     build_cmd.add_argument("--force", action="store_true", help="rebuild even if up to date")
     build_cmd.set_defaults(run=_build)
 
@@ -165,13 +170,19 @@ def _parser() -> argparse.ArgumentParser:
     prog.add_argument("--scheduler", default=None, metavar="ADDRESS",
                       help="Dask scheduler (tcp://host:8786); default: a local cluster")
     prog.add_argument("--workers", type=_positive_int, default=2, help="local cluster workers (default 2)")
+    prog.add_argument("--calibration", type=Path, default=None, metavar="FILE",
+                      help="patients' calibration (default: the shipped one; see calibrate)")
     prog.add_argument("--out", type=Path, default=Path("out/wam-programme"), help="output directory")
     prog.set_defaults(run=_wam_programme)
 
     calib = sub.add_parser("calibrate", help="calibrate study B's virtual patients to Table 3",
                            description="Fit the virtual patients' pre-training state and adaptation rates "
-                                       "(studies/wam_calibration.py) and write studies/data/wam_patients.json.")
+                                       "(studies/wam_calibration.py) and write them to --out; "
+                                       "wam-programme --calibration FILE uses them.")
     calib.add_argument("--patients", default="R1,R2,R3,R4", help="comma-separated (default all)")
+    calib.add_argument("--out", type=Path, default=Path("out/calibration/wam_patients.json"),
+                       help="calibration file to write (default out/calibration/wam_patients.json); "
+                            "patients not refitted keep their entries")
     calib.set_defaults(run=_calibrate)
 
     gains = sub.add_parser("check-gains", help="check Theorem 1's gain conditions (study A)",
@@ -308,7 +319,8 @@ def _wam_programme(args) -> int:
 
     patients = _names(args.patients, PATIENTS, "patient")
     controllers = _names(args.controllers, CONTROLLERS, "controller")
-    summary = run(patients, args.weeks, args.out, args.scheduler, args.workers, controllers)
+    summary = run(patients, args.weeks, args.out, args.scheduler, args.workers, controllers,
+                  calibration_file=args.calibration)
     print(f"\n{'patient':8s}{'controller':14s}{'measure':14s}{'pre':>8s}{'post':>8s}{'paper post':>12s}  improved")
     for r in summary["table3"]:
         fmt = lambda v: "n/a" if v is None else f"{v:.1f}"
@@ -329,14 +341,14 @@ def _wam_programme(args) -> int:
 
 
 def _calibrate(args) -> int:
-    from studies.wam_calibration import CALIBRATION, calibrate
+    from studies.wam_calibration import calibrate
     from studies.wam_patients import PATIENTS
     from studies.wam_section import _arm
 
-    result = calibrate(_arm(), str(DEFAULT_OUT), _names(args.patients, PATIENTS, "patient"))
+    result = calibrate(_arm(), None, args.out, _names(args.patients, PATIENTS, "patient"))
     for name, entry in result["patients"].items():
         print(f"{name}: pre {entry['pre']}, adaptation {entry['adaptation']}")
-    print(f"wrote {CALIBRATION}")
+    print(f"wrote {args.out}; use it with: rehab-cosim study wam-programme --calibration {args.out}")
     return 0
 
 

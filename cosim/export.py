@@ -11,9 +11,9 @@ another platform.
 Example
 -------
 >>> from cosim.export import build
->>> result = build("Exoskeleton5DOF", fmi_version=3)   # doctest: +SKIP
->>> result.path                                        # doctest: +SKIP
-PosixPath('models/fmu/fmi3/Exoskeleton5DOF.fmu')
+>>> result = build("Exoskeleton5DOF", fmi_version=3, out_dir="fmus")   # doctest: +SKIP
+>>> result.path                                                        # doctest: +SKIP
+PosixPath('fmus/fmi3/Exoskeleton5DOF.fmu')
 """
 
 from __future__ import annotations
@@ -35,14 +35,14 @@ import casadi as ca
 from .atomic import write_atomic
 from .causalize import ExplicitODE, causalize
 from .model_description import FmuInterface, fmu_interface, model_description_xml
-from .modelica import library_path, load
+from .modelica import load
+from .paths import c_sources_path, cache_dir, library_path
 
-__all__ = ["ExportError", "BuildResult", "DEFAULT_MODELS", "DEFAULT_OUT", "build", "export_fmu",
+__all__ = ["ExportError", "BuildResult", "DEFAULT_MODELS", "build", "export_fmu",
            "default_port_map"]
 
 DEFAULT_MODELS = ("Exoskeleton5DOF", "PatientLimb5", "ExoPatient", "WAM4DOF", "VirtualPatient")
-DEFAULT_OUT = Path(__file__).resolve().parent.parent / "models" / "fmu"
-C_DIR = Path(__file__).resolve().parent / "fmi_c"
+C_DIR = c_sources_path()
 GENERIC_SOURCES = ("fmu_core.c", "fmu_core.h", "integrators.c")
 FMI_HEADERS = {
     2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
@@ -65,18 +65,21 @@ class BuildResult:
     seconds: float
 
 
-def build(model: str, fmi_version: int = 2, out_dir: str | Path = DEFAULT_OUT,
+def build(model: str, fmi_version: int = 2, out_dir: str | Path | None = None,
           source: str | Path | None = None, force: bool = False) -> BuildResult:
     """Build ``out_dir/fmi<version>/<model>.fmu`` unless an up-to-date one is there.
 
     Up to date means: built from the same Modelica sources, the same exporter code and
     the same CasADi, pymoca and gcc versions (a content hash, stored beside the FMU).
+    Without ``out_dir`` the FMU goes to the per-user cache, in a folder named by that
+    hash (:func:`default_fmu_dir`), so installs of different versions never share one.
     """
     start = time.perf_counter()
     source = Path(source) if source else library_path()
     identifier = model.split(".")[-1]
-    path = Path(out_dir) / f"fmi{fmi_version}" / f"{identifier}.fmu"
     digest = _content_hash(model, fmi_version, source)
+    out_dir = Path(out_dir) if out_dir is not None else default_fmu_dir(digest)
+    path = out_dir / f"fmi{fmi_version}" / f"{identifier}.fmu"
     stamp = path.with_name(path.name + ".hash")
     fresh = path.exists() and path.with_suffix(".toml").exists() and stamp.exists()
     if not force and fresh and stamp.read_text().strip() == digest:
@@ -87,6 +90,11 @@ def build(model: str, fmi_version: int = 2, out_dir: str | Path = DEFAULT_OUT,
     write_atomic(path.with_suffix(".toml"), default_port_map(ode))
     write_atomic(stamp, digest + "\n")
     return BuildResult(model, fmi_version, path, True, time.perf_counter() - start)
+
+
+def default_fmu_dir(digest: str) -> Path:
+    """Where :func:`build` puts an FMU of this content hash when no ``out_dir`` is given."""
+    return cache_dir() / "fmu" / digest[:16]
 
 
 def export_fmu(ode: ExplicitODE, path: str | Path, fmi_version: int = 2,

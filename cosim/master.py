@@ -21,7 +21,7 @@ with the recorded signals.
 Example
 -------
 >>> wiring = Wiring()                                        # doctest: +SKIP
->>> arm = wiring.add("arm", Plant("models/fmu/fmi2/Exoskeleton5DOF.fmu", ports))
+>>> arm = wiring.add("arm", Plant("fmus/fmi2/Exoskeleton5DOF.fmu", ports))
 >>> pd = wiring.add("pd", PDController(kp=50, kd=5, sample_time=0.001, n=5))
 >>> wiring.connect("arm.q", "pd.y"); wiring.connect("pd.u", "arm.u")  # ...
 >>> master = Master(wiring, step=0.001, record=["arm.q", "pd.u"])

@@ -24,6 +24,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .paths import library_path
+
 __all__ = ["ModelicaError", "Variable", "Parameter", "DAE", "load", "library_path"]
 
 
@@ -103,11 +105,6 @@ class DAE:
 
     def parameter_vector(self) -> ca.SX:
         return ca.vertcat(*[p.symbol for p in self.parameters])
-
-
-def library_path() -> Path:
-    """The RehabLib Modelica package shipped with rehab-cosim."""
-    return Path(__file__).resolve().parent.parent / "models" / "RehabLib"
 
 
 def load(source: str | Path, class_name: str) -> DAE:

@@ -25,7 +25,7 @@ import numpy as np
 from controllers import NILC, PIDILC, SafetySupervisor, Saturation, VelocityEstimator
 from cosim.atomic import write_atomic, write_npz
 from cosim.blocks import Table
-from cosim.export import DEFAULT_OUT, build
+from cosim.export import build
 from cosim.fmu_tools import joint_limits, start_values
 from cosim.master import Master, Wiring
 from cosim.plant import Plant, PortMap
@@ -58,7 +58,7 @@ class StudyConfig:
     q_filter_hz: float | None = None
     form: str = "current"
     fmi_version: int = 2
-    fmu_dir: str = str(DEFAULT_OUT)
+    fmu_dir: str | None = None
 
 
 def desired_trajectory(t, omega: float = 1.0):

@@ -27,7 +27,7 @@ def _mean_se(values) -> dict:
     return {"mean": float(values.mean()), "se": se, "n": int(values.size)}
 
 
-def assess_movement(preset: PatientPreset, arm, fmu_dir: str, keep_traces: bool = False) -> dict:
+def assess_movement(preset: PatientPreset, arm, fmu_dir: str | None, keep_traces: bool = False) -> dict:
     """S_m and mean speed (cm/s) over the assessment trials."""
     config = SectionConfig(patient=preset.name, preset=preset, resistance=RESISTANCE, cycles=3, fmu_dir=fmu_dir)
     run = simulate_section(config, arm, reaches=TRIALS)
@@ -44,7 +44,7 @@ def assess_movement(preset: PatientPreset, arm, fmu_dir: str, keep_traces: bool 
     return out
 
 
-def assess(preset: PatientPreset, arm, fmu_dir: str, keep_traces: bool = False) -> dict:
+def assess(preset: PatientPreset, arm, fmu_dir: str | None, keep_traces: bool = False) -> dict:
     """Table 3's three measures for the patient as they are."""
     out = assess_movement(preset, arm, fmu_dir, keep_traces)
     test = maximal_resistance(SectionConfig(patient=preset.name, preset=preset, fmu_dir=fmu_dir), arm=arm)

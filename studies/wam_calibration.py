@@ -1,6 +1,7 @@
 """One-off calibration of the virtual patients R1-R4 to Table 3, kept apart from the
-controllers (``rehab-cosim calibrate`` writes studies/data/wam_patients.json; the programme
-only reads it).
+controllers (``rehab-cosim calibrate`` writes a calibration file, by default
+``out/calibration/wam_patients.json``; the programme only reads one, by default the
+calibration shipped in ``studies/data/wam_patients.json``).
 
 Pre-training state, per patient, through the same assessment the programme uses:
 F_max = Table 3's pre max force; the unresisted speed and the movement quality are solved
@@ -25,6 +26,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from cosim.atomic import write_atomic
+from cosim.paths import package_path
 
 from .wam_assessment import assess_movement
 from .wam_patients import PATIENTS, PatientPreset
@@ -32,7 +34,8 @@ from .wam_training import N0, R_MIN, impulse_response
 
 __all__ = ["TABLE3", "CALIBRATION", "REFERENCE_LOAD", "calibrate", "load_calibration"]
 
-CALIBRATION = Path(__file__).parent / "data" / "wam_patients.json"
+#: The shipped calibration (package data; never written: ``calibrate`` writes elsewhere).
+CALIBRATION = package_path("studies", "data", "wam_patients.json")
 REFERENCE_LOAD = 0.65
 
 TABLE3 = {  # (mean, s.e.): S_m, speed cm/s, max force N; pre and post (SPEC study B)
@@ -47,7 +50,7 @@ TABLE3 = {  # (mean, s.e.): S_m, speed cm/s, max force N; pre and post (SPEC stu
 }
 
 
-def _fit_state(preset: PatientPreset, target: dict, arm, fmu_dir: str, log) -> tuple[PatientPreset, dict]:
+def _fit_state(preset: PatientPreset, target: dict, arm, fmu_dir: str | None, log) -> tuple[PatientPreset, dict]:
     """Unresisted speed and quality so that the assessment hits the target speed and S_m."""
     def measured(p):
         m = assess_movement(p, arm, fmu_dir)
@@ -78,10 +81,12 @@ def reference_impulse_factor(weeks: int = 16) -> tuple[float, int]:
     return float(factor), reaches * len(days)
 
 
-def calibrate(arm, fmu_dir: str, patients=tuple(PATIENTS), log=print) -> dict:
-    """Calibrate the patients and write studies/data/wam_patients.json."""
+def calibrate(arm, fmu_dir: str | None, path: str | Path, patients=tuple(PATIENTS), log=print) -> dict:
+    """Calibrate the patients and write the calibration to ``path``; patients not refitted
+    keep their entries from ``path`` if it exists, else from the shipped calibration."""
+    path = Path(path)
     factor, n_ref = reference_impulse_factor()
-    previous = json.loads(CALIBRATION.read_text())["patients"] if CALIBRATION.exists() else {}
+    previous = json.loads((path if path.exists() else CALIBRATION).read_text())["patients"]
     result = {"reference": {"load": REFERENCE_LOAD, "reaches": n_ref, "impulse_factor": factor},
               "patients": previous}
     for name in patients:
@@ -98,18 +103,20 @@ def calibrate(arm, fmu_dir: str, patients=tuple(PATIENTS), log=print) -> dict:
             "adaptation": {"k1": k1, "alpha": alpha, "v_post": post.free_speed, "n_ref": n_ref},
             "post_state": {"F_max": post.F_max, "free_speed": post.free_speed, "quality": post.quality},
             "assessment_at_fit": {"pre": pre_fit, "post": post_fit}, "table3": table}
-    write_atomic(CALIBRATION, json.dumps(result, indent=1))
+    write_atomic(path, json.dumps(result, indent=1))
     return result
 
 
-def load_calibration(name: str):
-    """(pre-training preset, Adaptation) of a calibrated patient."""
+def load_calibration(name: str, path: str | Path | None = None):
+    """(pre-training preset, Adaptation) of a calibrated patient, from ``path`` (default:
+    the shipped calibration)."""
     from .wam_training import Adaptation
 
-    if not CALIBRATION.exists():
-        raise FileNotFoundError(f"{CALIBRATION} is missing: run `rehab-cosim calibrate` first")
-    data = json.loads(CALIBRATION.read_text())["patients"]
+    path = Path(path) if path is not None else CALIBRATION
+    if not path.exists():
+        raise FileNotFoundError(f"{path} is missing: run `rehab-cosim calibrate --out {path}` first")
+    data = json.loads(path.read_text())["patients"]
     if name not in data:
-        raise KeyError(f"patient {name!r} is not calibrated (have {', '.join(data)})")
+        raise KeyError(f"patient {name!r} is not calibrated in {path} (have {', '.join(data)})")
     entry = data[name]
     return replace(PATIENTS[name], **entry["pre"]), Adaptation(**entry["adaptation"])

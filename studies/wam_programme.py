@@ -27,7 +27,6 @@ import numpy as np
 from controllers.fuzzy import upper_supervisor
 from controllers.progressive import ProgressiveResistance, first_section_resistance
 from cosim.atomic import read_json, write_atomic
-from cosim.export import DEFAULT_OUT
 
 from .wam_assessment import assess
 from .wam_section import SectionConfig, _arm, maximal_resistance, run_section
@@ -56,7 +55,7 @@ class ProgrammeConfig:
     controller: str = "hierarchical"
     weeks: int = 16
     out_dir: str = "out/wam-programme"
-    fmu_dir: str = str(DEFAULT_OUT)
+    fmu_dir: str | None = None
     max_tests: int = MAX_TESTS
     """Maximal tests before the first section (the paper's 10)."""
     max_sections: int | None = None
@@ -86,7 +85,7 @@ def _cached(path: Path, compute):
     return value
 
 
-def _first_resistance(preset, arm, fmu_dir: str, count: int) -> dict:
+def _first_resistance(preset, arm, fmu_dir: str | None, count: int) -> dict:
     """60 % of the best of ``count`` maximal tests; the tests differ by the motor-noise seed."""
     rng = np.random.default_rng(7)
     tests = []
@@ -98,7 +97,7 @@ def _first_resistance(preset, arm, fmu_dir: str, count: int) -> dict:
             "f_first_N": first_section_resistance(tests, FIRST_FRACTION)}
 
 
-def _recovery_rate(fmu_dir: str) -> float:
+def _recovery_rate(fmu_dir: str | None) -> float:
     """The VirtualPatient's fatigue recovery rate (1/s), from its FMU."""
     from cosim.export import build
     from cosim.fmu_tools import start_values
@@ -254,9 +253,11 @@ def _run_on_dask(client, configs: list[ProgrammeConfig], calibration: dict) -> t
 
 
 def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | None = None,
-         workers: int = 2, controllers=CONTROLLERS, fmu_dir: str = str(DEFAULT_OUT), **options) -> dict:
+         workers: int = 2, controllers=CONTROLLERS, fmu_dir: str | None = None,
+         calibration_file: str | Path | None = None, **options) -> dict:
     """Fan the programmes out over Dask (a local cluster unless ``scheduler`` is given), with
-    a progress bar per patient and controller; write the report and summary.json."""
+    a progress bar per patient and controller; write the report and summary.json. The
+    patients come from ``calibration_file`` (default: the shipped calibration)."""
     import time
 
     from cosim.export import build
@@ -264,7 +265,7 @@ def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | 
     from .wam_calibration import load_calibration
     from .wam_programme_report import write_report
 
-    calibration = {name: load_calibration(name) for name in patients}  # fails before any cluster starts
+    calibration = {name: load_calibration(name, calibration_file) for name in patients}  # fails before any cluster starts
     for model in ("WAM4DOF", "VirtualPatient"):
         build(model, 2, fmu_dir)  # once here; the workers find them up to date
     configs = [ProgrammeConfig(p, c, weeks, str(out_dir), fmu_dir, **options) for p in patients for c in controllers]

@@ -36,7 +36,7 @@ from cosim.analysis.movement import ldlj, smoothness_sm, sparc
 from cosim.atomic import write_atomic, write_npz
 from cosim.blocks import Constant, Sum
 from cosim.causalize import causalize
-from cosim.export import DEFAULT_OUT, build
+from cosim.export import build
 from cosim.fmu_tools import joint_limits, start_values
 from cosim.master import Master, Wiring
 from cosim.modelica import library_path, load
@@ -87,7 +87,7 @@ class SectionConfig:
     """RMS of a multisine force the WAM adds to excite the limb for the estimator, N (0: off)."""
     patient_overrides: dict = field(default_factory=dict)
     fmi_version: int = 2
-    fmu_dir: str = str(DEFAULT_OUT)
+    fmu_dir: str | None = None
 
     def __post_init__(self):
         if self.patient not in PATIENTS:

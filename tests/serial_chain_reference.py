@@ -1,6 +1,6 @@
 """An independent derivation of a DH serial chain's dynamics, for checking the compiler.
 
-Written apart from models/RehabLib/SerialChain.mo and deliberately in another form: every
+Written apart from cosim/models/RehabLib/SerialChain.mo and deliberately in another form: every
 quantity in the base frame (homogeneous transforms, world-frame Newton-Euler with centre-of-
 mass accelerations taken from the joint points) for the bias torques, and the Lagrangian
 mass matrix from geometric Jacobians, M = sum m Jv'Jv + Jw' R I R' Jw.

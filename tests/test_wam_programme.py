@@ -66,17 +66,16 @@ def test_the_reference_dose_reaches_the_calibrated_strength():
     assert state.strength(7 * 16) == pytest.approx(target, rel=1e-12)
 
 
-def test_programme_runs_on_dask_and_resumes(fmus, tmp_path, monkeypatch, capsys):
+def test_programme_runs_on_dask_and_resumes(fmus, tmp_path, capsys):
     from studies.wam_programme import ProgrammeConfig, main
 
     calibration = tmp_path / "patients.json"
     calibration.write_text(json.dumps({"patients": {"R3": {
         "pre": {"F_max": 9.0, "free_speed": 0.2, "quality": 0.3},
         "adaptation": {"k1": 0.05, "alpha": 0.3, "v_post": 0.3, "n_ref": 3360}}}}))
-    monkeypatch.setattr(wam_calibration, "CALIBRATION", calibration)
     fmu_dir = str(fmus[("WAM4DOF", 2)].path.parent.parent)
     out = tmp_path / "programme"
-    options = dict(fmu_dir=fmu_dir, max_tests=1)
+    options = dict(fmu_dir=fmu_dir, max_tests=1, calibration_file=calibration)
     main(["R3"], 1, out, workers=2, max_sections=1, **options)
     first = out / "R3" / "hierarchical" / "section_001.json"
     stamp = first.stat().st_mtime_ns
