@@ -57,6 +57,30 @@ def test_lifted_operator_equals_the_dense_matrix():
     assert max(expected) > 3 * expected[0]
 
 
+def test_lifted_sigma_max_of_a_coupled_non_symmetric_mimo_law_equals_the_dense_svd():
+    """A 2x2 plant with cross-coupling in A, B and C and a non-symmetric learning gain: the
+    lifted operator's blocks T_0 = I - L C B, T_k = -L C A^k B (shift 1) written out densely,
+    against the power iteration (which applies T and its adjoint without forming them)."""
+    A = np.array([[0.8, 0.3], [-0.1, 0.6]])
+    B = np.array([[1.0, 0.5], [0.0, 1.0]])
+    C = np.array([[1.0, 0.0], [0.4, 1.0]])
+    gain = np.array([[0.3, 0.1], [0.0, 0.2]])
+    n = 40
+    result = analyze(control.ss(A, B, C, np.zeros((2, 2)), 1.0), control.ss([], [], [], gain, 1.0),
+                     horizon=n)
+    assert result.shift == 1
+    blocks = [np.eye(2) - gain @ C @ B] + [-gain @ C @ np.linalg.matrix_power(A, k) @ B
+                                           for k in range(1, n)]
+    dense = np.zeros((2 * n, 2 * n))
+    for i in range(n):
+        for j in range(i + 1):
+            dense[2 * i:2 * i + 2, 2 * j:2 * j + 2] = blocks[i - j]
+    assert not np.allclose(dense, dense.T)
+    assert result.lifted_sigma_max == pytest.approx(np.linalg.svd(dense, compute_uv=False)[0], rel=1e-6)
+    e = np.random.default_rng(1).normal(size=(n, 2))
+    np.testing.assert_allclose(result.apply(e).ravel(), dense @ e.ravel(), rtol=1e-10, atol=1e-12)
+
+
 def test_failing_band_and_restoring_q_filter():
     # T(1) = 1 - 1.2 / 1.5 = 0.2, T(-1) = 1 - 1.2 / 0.5 = -1.4: fails at high frequency only.
     P = first_order(-0.5, 1.0)

@@ -127,6 +127,34 @@ def test_ilc_terms_of_eq10_by_hand():
         integral += e[k] * h
 
 
+def test_nilc_terms_of_eq10_by_hand_in_every_region_of_f():
+    """Eq. 10 with K_i != 0, worked by hand with alpha = 1/2, delta = 0.04, beta = 1, so that
+    f(x) = 5 x (|x| <= 0.04), sqrt|x| sgn x (0.04 < |x| < 1), sgn x (|x| >= 1):
+
+        terms_k = K_p f(x1_k) + K_i x1_k + K_i h sum_{j<k} f(x1_j) + K_d x2_k
+
+    The linear, the power and the saturated region each appear once; the integral term
+    (accumulating f(x1), not x1) shows from the second sample on."""
+    kp, ki, kd, h = 2.0, 3.0, 0.5, 0.1
+    ctrl = NILC([kp], [ki], [kd], h, 0.3, saturation=Saturation(alpha=0.5, beta=1.0, delta=0.04))
+    ctrl.reset()
+    x1 = [0.02, 0.25, -4.0, 0.0]         # f(x1) = 0.1, 0.5, -1, 0
+    x2 = [0.1, -0.2, 0.0, 0.0]
+    by_hand = [2 * 0.1 + 3 * 0.02 + 0.5 * 0.1,                   # 0.31
+               2 * 0.5 + 3 * 0.25 + 3 * 0.1 * 0.1 + 0.5 * -0.2,  # 1.68
+               2 * -1 + 3 * -4 + 3 * 0.1 * (0.1 + 0.5),          # -13.82
+               3 * 0.1 * (0.1 + 0.5 - 1)]                         # -0.12
+    applied = []
+    for k in range(4):
+        u = ctrl.update(k * h, {"q_d": np.array([x1[k]]), "qd_d": np.array([x2[k]]),
+                                "q": np.zeros(1), "qd": np.zeros(1)})["u"][0]
+        assert u == pytest.approx(by_hand[k], rel=1e-12), k
+        applied.append(u)
+    ctrl.reset()  # current form: the next trial starts from the input just applied
+    u = ctrl.update(0.0, {"q_d": np.zeros(1), "qd_d": np.zeros(1), "q": np.zeros(1), "qd": np.zeros(1)})["u"][0]
+    assert u == pytest.approx(applied[0], rel=1e-12)
+
+
 def test_ilc_previous_form_and_nilc_saturation():
     h = 0.01
     ctrl = NILC([2.0], [0.0], [0.0], h, 1.0, saturation=SAT, form="previous")

@@ -1,9 +1,12 @@
 """rehab-cosim inspect FMU and rehab-cosim simulate on FMUs of ours and of another exporter."""
 
 import numpy as np
+from scipy.integrate import solve_ivp
 
+from cosim.causalize import causalize
 from cosim.cli import main
 from cosim.fmu_tools import read_csv
+from cosim.modelica import library_path, load
 
 
 def test_inspect_any_fmu(python_plant, fmus, capsys):
@@ -41,7 +44,9 @@ def test_simulate_holds_csv_inputs_between_rows(python_plant, tmp_path, capsys):
     np.testing.assert_allclose(data[:, 1 + names.index("angle_1")], expected, rtol=1e-10, atol=1e-13)
 
 
-def test_simulate_our_fmu_matches_the_master(fmus, tmp_path):
+def test_simulate_our_fmu_matches_a_reference_integration(fmus, tmp_path):
+    """`simulate` of the ExoPatient FMU (no inputs: the limb falls under gravity) against its
+    CasADi model integrated by SciPy's DOP853 at 1e-12."""
     out = tmp_path / "exo.csv"
     path = fmus[("ExoPatient", 2)].path
     assert main(["simulate", str(path), "--stop-time", "0.5", "--step", "0.001",
@@ -49,7 +54,16 @@ def test_simulate_our_fmu_matches_the_master(fmus, tmp_path):
     names, data = read_csv(out)
     assert names == [f"q[{i}]" for i in range(1, 6)] + [f"qd[{i}]" for i in range(1, 6)]
     assert data.shape == (501, 11)
-    assert data[-1, 3] < -0.5  # the unactuated forearm falls under gravity (elbow extends)
+    ode = causalize(load(library_path(), "ExoPatient"))
+    p, u = ode.parameters(), np.zeros(len(ode.input_names))
+    reference = solve_ivp(lambda t, x: np.asarray(ode.rhs(t, x, u, p)).ravel(), (0.0, 0.5),
+                          np.asarray(ode.x0(p)).ravel(), method="DOP853", rtol=1e-12, atol=1e-12,
+                          t_eval=data[:, 0])
+    expected = np.array([np.asarray(ode.g(t, x, u, p)).ravel() for t, x in zip(reference.t, reference.y.T)])
+    assert np.ptp(expected[:, :5]) > 1.0  # the limb really moves (rad)
+    # 1e-8: ten times the relative tolerance asked of the FMU's error control, on signals of
+    # order 1-10; a wrong input, parameter or output mapping shows at 1e-3 or more.
+    np.testing.assert_allclose(data[:, 1:], expected, rtol=0, atol=1e-8)
 
 
 def test_simulate_reports_bad_input_clearly(python_plant, tmp_path, capsys):

@@ -25,6 +25,19 @@ def test_sparc_reference_value():
     assert sparc(np.exp(-5 * t ** 2), 100.0) == pytest.approx(-1.41403, abs=1e-5)
 
 
+@pytest.mark.parametrize("T, D", [(1.2, 0.3), (0.6, 0.1), (2.5, 0.45)])
+def test_ldlj_of_minimum_jerk_is_its_closed_form(T, D):
+    """v = (D/T) 30 tau^2 (1 - tau)^2 peaks at 1.875 D/T and int v''^2 dt = 720 D^2 / T^5, so
+    LDLJ = -ln(T^3 / v_peak^2 int v''^2 dt) = -ln(720 / 1.875^2) = -5.3220 for every T and D."""
+    fs = 1000.0
+    t = np.arange(0, T + 0.5 / fs, 1 / fs)
+    tau = t / T
+    speed = D / T * 30 * tau ** 2 * (1 - tau) ** 2
+    # numpy.gradient's one-sided differences where v'' jumps from 0 (the ends) lose up to
+    # 0.25 % at 1 kHz (first order in 1/fs); a wrong power of T would move it by 2 |ln T|.
+    assert ldlj(t, speed) == pytest.approx(-np.log(720 / 1.875 ** 2), rel=3e-3)
+
+
 def test_mean_speed():
     t, x = minimum_jerk(1.2, 0.3)
     assert mean_speed(t, x) == pytest.approx(0.3 / 1.2, rel=1e-9)

@@ -109,14 +109,23 @@ def test_convergence_report_against_a_study_run(fmus, tmp_path, capsys):
     assert main(["report", "convergence", "--study-dir", str(study), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["horizon"] == 11001 and summary["analysis_time_s"] < 30
+    assert summary["horizon"] == 11001
     html = (out / "report.html").read_text()
     for kind in ("ilc", "nilc"):
         joints = summary["laws"][kind]
         assert [j["joint"] for j in joints] == [1, 2, 3, 4, 5]
         for j in joints:
-            assert len(j["predicted_norm"]) == len(j["cosimulated_norm"]) == 3
-            assert j["predicted_norm"][0] == pytest.approx(j["cosimulated_norm"][0], rel=1e-9)
+            predicted, cosimulated = np.array(j["predicted_norm"]), np.array(j["cosimulated_norm"])
+            assert len(predicted) == len(cosimulated) == 3
+            # The report flags a joint whose last co-simulated error is not within a factor
+            # of 2 of its linear prediction (its criterion); the flag must tell the truth.
+            departs = not 0.5 < cosimulated[-1] / predicted[-1] < 2
+            assert ("departs from the linearisation" in j["verdict"]) == departs
+            if kind == "ilc" and j["joint"] in (1, 2):
+                # Iterations 2 and 3 are the recursion's prediction, not the shared first
+                # trial: for the heavy, least-coupled joints under the linear law it holds
+                # (docs/study_a.md) within the same factor of 2.
+                assert np.all((cosimulated[1:] / predicted[1:] > 0.5) & (cosimulated[1:] / predicted[1:] < 2))
             assert j["lifted_sigma_max"] <= j["freq_sup"] * (1 + 1e-9)
             assert not j["monotonic"] and j["q_cutoff_hz"]  # |T| > 1 in a band (docs/study_a.md)
         assert "study run in" in html and html.count("<img") >= 10

@@ -65,7 +65,12 @@ def test_fatigue_builds_under_effort_and_recovers(patient):
                      rtol=1e-9, atol=1e-12)
     fatigue = work.y[1, -1]
     assert work.y[0, -1] == pytest.approx(1.0, abs=1e-6)  # full activation
-    assert 0.5 < fatigue < 0.9  # d f / dt = 0.05 (1 - f) - 0.01 f -> f* = 5/6
+    # The force is capped at the available F_max (1 - f) from the first milliseconds on (the
+    # demand, 30 N + 180 N x activation, exceeds F_max = 40 N once activation > 0.06), so
+    # df/dt = 0.05 (1 - f)^2 - 0.01 f; integrated here apart from the model it gives
+    # f(60 s) = 0.61695 (the fixed point, 5 f^2 - 11 f + 5 = 0 -> 0.642, is not reached yet).
+    alone = solve_ivp(lambda t, f: 0.05 * (1 - f) ** 2 - 0.01 * f, (0, 60), [0.0], rtol=1e-12, atol=1e-14)
+    assert fatigue == pytest.approx(alone.y[0, -1], rel=1e-5)  # the uncapped first ms: 1e-6
     rest = solve_ivp(lambda t, s: patient.rhs(t, s, np.r_[A, np.zeros(3)], p), (0, 0.5),
                      work.y[:, -1], rtol=1e-9, atol=1e-12)
     assert rest.y[1, -1] < fatigue  # at the target, effort vanishes and fatigue recovers

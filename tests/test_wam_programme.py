@@ -34,13 +34,35 @@ def test_strength_dips_after_a_hard_day_then_rises():
     assert easy.strength(28) == R1.F_max
 
 
-def test_strength_gain_splits_into_the_contributions_of_periods():
+def banister(F_pre, k1, daily_impulse: dict, days: int) -> np.ndarray:
+    """F_max on days 0..days-1, written apart from studies.wam_training as the two first-order
+    filters of Banister et al. (1975): fitness g and fatigue h, each day decaying by
+    exp(-1/tau) after that day's impulse, g(d+1) = exp(-1/42) (g(d) + w(d)), h likewise with
+    tau = 7 d; F = F_pre + k1 g - 2 k1 h (k2 = 2 k1)."""
+    g = h = 0.0
+    out = []
+    for d in range(days):
+        out.append(F_pre + k1 * g - 2 * k1 * h)
+        w = daily_impulse.get(d, 0.0)
+        g, h = np.exp(-1 / 42) * (g + w), np.exp(-1 / 7) * (h + w)
+    return np.array(out)
+
+
+def test_strength_is_banisters_fitness_fatigue_filter():
+    """An irregular schedule: loads below the 30 % threshold (no impulse), above it, and failed
+    reaches (a maximal effort, impulse 1)."""
     state = TrainingState(R1, ADAPT)
-    for day in training_days(4):
-        state.record(day, [(0.7, True)] * 20 if day < 14 else [(0.5, True)] * 20)
-    early, late = state.contribution(40, until=13), state.contribution(40, since=14)
-    assert early > 0 and late > 0
-    assert early + late == pytest.approx(state.strength(40) - R1.F_max, rel=1e-12)
+    sessions = {0: [(0.65, True)] * 20, 2: [(0.2, True)] * 30, 3: [(0.9, True)] * 5 + [(0.9, False)] * 5,
+                9: [(0.5, True)] * 12, 30: [(1.1, False)] * 8}
+    impulses = {0: 20 * 0.35 / 0.7, 2: 0.0, 3: 5 * 0.6 / 0.7 + 5, 9: 12 * 0.2 / 0.7, 30: 8.0}
+    for day, reaches in sessions.items():
+        state.record(day, reaches)
+    expected = banister(R1.F_max, ADAPT.k1, impulses, 80)
+    np.testing.assert_allclose([state.strength(d) for d in range(80)], expected, rtol=1e-12)
+    # A period's contribution is the same filter fed with that period's impulses only.
+    early = {d: w for d, w in impulses.items() if d <= 13}
+    np.testing.assert_allclose([state.contribution(d, until=13) for d in range(80)],
+                               banister(0.0, ADAPT.k1, early, 80), rtol=1e-12, atol=1e-15)
     assert state.contribution(10, since=14) == 0.0  # later days do not act earlier
 
 
@@ -56,10 +78,15 @@ def test_practice_makes_smoother_and_faster_up_to_the_calibrated_values():
 
 
 def test_the_reference_dose_reaches_the_calibrated_strength():
-    """k1 from the closed form, then the reference programme day by day: F_max(post) = target."""
+    """The calibration's closed-form factor (sum of the kernel over the reference programme)
+    against Banister's filter run day by day; then k1 from it gives the target strength."""
     factor, reaches = wam_calibration.reference_impulse_factor(16)
+    assert reaches == 2 * CYCLES * SECTIONS_PER_DAY * 56  # 56 training days, every other day
+    per_day = 2 * CYCLES * SECTIONS_PER_DAY * (wam_calibration.REFERENCE_LOAD - 0.3) / 0.7
+    filtered = banister(0.0, 1.0, {d: per_day for d in range(0, 112, 2)}, 113)[112]
+    assert factor == pytest.approx(filtered, rel=1e-12)
     target = 67.6
-    adaptation = Adaptation(k1=(target - R1.F_max) / factor, alpha=0.3, v_post=0.6, n_ref=reaches)
+    adaptation = Adaptation(k1=(target - R1.F_max) / filtered, alpha=0.3, v_post=0.6, n_ref=reaches)
     state = TrainingState(R1, adaptation)
     for day in training_days(16):
         state.record(day, [(wam_calibration.REFERENCE_LOAD, True)] * (2 * CYCLES * SECTIONS_PER_DAY))

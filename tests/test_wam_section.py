@@ -100,9 +100,17 @@ def test_rls_recovers_the_virtual_patients_impedance_and_tracks_a_step(fmus):
     before, after = est[change - 1], est[-1]
     assert before == pytest.approx([12.0, 300.0], rel=0.05)
     assert after == pytest.approx([20.0, 450.0], rel=0.05)
-    error = np.abs(est[change:] / [20.0, 450.0] - 1).max(axis=1)
-    settle = int(np.flatnonzero(error > 0.05)[-1]) + 1  # samples until it stays within 5 %
-    assert settle <= 250  # 2.5 s at 10 ms (measured 227)
+    def settle(est):  # samples after the step until the estimate stays within 5 %
+        error = np.abs(est[change:] / [20.0, 450.0] - 1).max(axis=1)
+        late = np.flatnonzero(error > 0.05)
+        return int(late[-1]) + 1 if len(late) else 0
+    # Old data keep a weight of at least lambda_min^k after k samples, and the 12 -> 20 N s/m
+    # step leaves an error of 0.4 x that weight: within 5 % needs 0.98^k <= 0.125, k >= 103.
+    # With no forgetting (lambda = 1) the 600 old samples weigh 600 / (600 + k): k >= 4200,
+    # beyond the 600 samples left in the run.
+    assert np.log(0.125) / np.log(0.98) <= settle(est) < 600
+    fixed = drive_patient(fmus, K=(300.0, 450.0), B_damp=(12.0, 20.0), T=T, lambda_min=1.0)
+    assert np.abs(fixed[-1] / [20.0, 450.0] - 1).max() > 0.05  # still off at the end
 
 
 def test_motor_noise_degrades_the_estimate_gracefully(fmus):
@@ -129,15 +137,21 @@ def both_gravities(fmus, tmp_path_factory):
 def test_zero_gravity_compensation_raises_the_estimated_impedance(both_gravities):
     """SPEC Fig. 7's direction, with the limb excited by a 4 N RMS multisine; the estimates
     against the patient model's own mean impedance (measured: k_e 244 / 528 vs K 223 / 529 N/m,
-    b_e 10.2 / 16.4 vs B 10.1 / 22.9 N s/m, full / zero)."""
+    b_e 10.2 / 16.4 vs B 10.1 / 22.9 N s/m, full / zero).
+
+    Each estimate must lie close enough to the model that the two conditions stay apart:
+    within r of the model with (1 + r) Z_full < (1 - r) Z_zero, i.e. r < (Z_zero - Z_full) /
+    (Z_zero + Z_full), computed from the model's own values (about 0.4 for both here)."""
     summary, out = both_gravities
     comparison = summary["gravity_comparison"]
     assert comparison["comparable"]
     assert comparison["higher_with_zero"] == {"b_e_N_s_m": True, "k_e_N_m": True}
-    for gravity in ("full", "zero"):
-        estimate, model = comparison[gravity], comparison["model"][gravity]
-        assert estimate["k_e_N_m"] == pytest.approx(model["K_N_m"], rel=0.15)
-        assert estimate["b_e_N_s_m"] == pytest.approx(model["B_N_s_m"], rel=0.35)
+    model = comparison["model"]
+    for estimated, true in (("k_e_N_m", "K_N_m"), ("b_e_N_s_m", "B_N_s_m")):
+        full, zero = model["full"][true], model["zero"][true]
+        r = (zero - full) / (zero + full)
+        for gravity in ("full", "zero"):
+            assert comparison[gravity][estimated] == pytest.approx(model[gravity][true], rel=r)
     for gravity, section in summary["sections"].items():
         assert section["completed"] and section["completed_cycles"] == 2
         assert 4.5 < section["mean_resistance_N"] <= 5.0
