@@ -56,9 +56,18 @@ def test_lemma1_kappa1():
     assert SAT.kappa1 == pytest.approx(0.01 ** 0.3)
 
 
-def test_saturation_rejects_bad_parameters():
+@pytest.mark.parametrize("alpha, delta, beta", [(0.0, 0.01, 1.0), (1.01, 0.01, 1.0), (2.0, 0.01, 1.0),
+                                                (0.7, 0.0, 1.0), (0.7, 1.01, 2.0), (0.7, 2.0, 3.0),
+                                                (0.7, 0.01, 0.005), (0.7, 0.01, 0.01)])
+def test_saturation_rejects_parameters_outside_eq9s_ranges(alpha, delta, beta):
+    """Eq. 9 needs alpha, delta in (0, 1] and beta > delta."""
     with pytest.raises(ValueError, match="beta > delta"):
-        Saturation(alpha=0.7, beta=0.005, delta=0.01)
+        Saturation(alpha=alpha, beta=beta, delta=delta)
+
+
+def test_saturation_accepts_the_closed_ends_of_its_ranges():
+    linear = Saturation(alpha=1.0, beta=2.0, delta=1.0)  # alpha = delta = 1: f is the identity up to beta
+    np.testing.assert_allclose(linear.f([-3.0, -0.5, 0.5, 1.5]), [-2.0, -0.5, 0.5, 1.5])
 
 
 def test_velocity_estimator_differentiates_a_sinusoid():

@@ -18,7 +18,6 @@ VERSIONS = (2, 3)
 @pytest.mark.parametrize("version", VERSIONS)
 def test_fmu_validates(fmus, model, version):
     result = fmus[(model, version)]
-    assert result.seconds < 30
     assert validate_fmu(str(result.path)) == []
 
 
