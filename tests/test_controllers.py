@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
-from controllers import NILC, PIDILC, SafetySupervisor, Saturation, VelocityEstimator
+from scipy.signal import butter, filtfilt
+
+from controllers import ILC, NILC, PIDILC, SafetySupervisor, Saturation, VelocityEstimator
 
 SAT = Saturation(alpha=0.7, beta=1.0, delta=0.01)
 
@@ -154,9 +156,9 @@ def test_nilc_terms_of_eq10_by_hand_in_every_region_of_f():
                2 * -1 + 3 * -4 + 3 * 0.1 * (0.1 + 0.5),          # -13.82
                3 * 0.1 * (0.1 + 0.5 - 1)]                         # -0.12
     applied = []
+    q, qd = np.array([0.3]), np.array([-0.7])  # x1 = q_d - q, x2 = qd_d - qd
     for k in range(4):
-        u = ctrl.update(k * h, {"q_d": np.array([x1[k]]), "qd_d": np.array([x2[k]]),
-                                "q": np.zeros(1), "qd": np.zeros(1)})["u"][0]
+        u = ctrl.update(k * h, {"q_d": q + x1[k], "qd_d": qd + x2[k], "q": q, "qd": qd})["u"][0]
         assert u == pytest.approx(by_hand[k], rel=1e-12), k
         applied.append(u)
     ctrl.reset()  # current form: the next trial starts from the input just applied
@@ -187,3 +189,77 @@ def test_q_filter_removes_high_frequency_learning():
     spectrum = np.abs(np.fft.rfft(learnt))
     freqs = np.fft.rfftfreq(len(learnt), h)
     assert spectrum[np.argmin(np.abs(freqs - 100))] < 0.01 * spectrum[np.argmin(np.abs(freqs - 1))]
+
+
+def _trial(ctrl, errors, h):
+    """One trial: the error sequence as q_d with q = 0 (x2 = 0); returns the applied inputs."""
+    ctrl.reset()
+    return np.array([ctrl.update(k * h, {"q_d": np.atleast_1d(e), "qd_d": np.zeros(np.size(e)),
+                                         "q": np.zeros(np.size(e)), "qd": np.zeros(np.size(e))})["u"]
+                     for k, e in enumerate(errors)])
+
+
+def test_ilc_defaults_are_eq10s_current_trial_form_without_shift():
+    ctrl = ILC([1.0], [0.0], [0.0], 0.1, 1.0)
+    assert ctrl.form == "current" and ctrl.shift == 0 and ctrl.saturation is None
+    assert ctrl.feedforward.shape == (11, 1) and ctrl.trials == 0
+    _trial(ctrl, [0.5], 0.1)
+    _trial(ctrl, [0.0], 0.1)
+    assert ctrl.trials == 2 and ctrl.feedforward[0, 0] == pytest.approx(0.5)
+
+
+def test_ilc_rejects_inconsistent_settings_by_name():
+    with pytest.raises(ValueError, match="kp, ki and kd need the same number of joints"):
+        ILC([1.0, 2.0], [0.0], [0.0], 0.1, 1.0)
+    with pytest.raises(ValueError, match="form must be 'current' or 'previous', not 'next'"):
+        ILC([1.0], [0.0], [0.0], 0.1, 1.0, form="next")
+    with pytest.raises(ValueError, match="a time shift is defined for the previous-trial form only"):
+        ILC([1.0], [0.0], [0.0], 0.1, 1.0, shift=1)
+    for cutoff in (0.0, 500.0, 700.0):  # the Nyquist frequency at 1 ms is 500 Hz
+        with pytest.raises(ValueError, match=f"Q-filter cut-off {cutoff} Hz must lie below 500 Hz"):
+            PIDILC([1.0], [0.0], [0.0], 1e-3, 1.0, q_filter_hz=cutoff)
+    assert PIDILC([1.0], [0.0], [0.0], 1e-3, 1.0, q_filter_hz=0.5).q_filter_hz == 0.5
+
+
+def test_q_filter_is_a_zero_phase_second_order_butterworth():
+    """Forward-backward, |Q|^2 = 1 / (1 + (f / fc)^4): at twice the cut-off 1/17."""
+    h, fc = 1e-3, 5.0
+    ctrl = NILC([1.0], [0.0], [0.0], h, 4.0, saturation=Saturation(1.0, 2.0, 1.0), q_filter_hz=fc)
+    assert ctrl.q_filter_hz == fc
+    t = np.arange(0, 4.0 + h / 2, h)
+    e = 0.1 * np.sin(2 * np.pi * 2 * fc * t)
+    _trial(ctrl, e, h)
+    ctrl.reset()
+    np.testing.assert_allclose(ctrl.feedforward[:, 0], filtfilt(*butter(2, fc, fs=1 / h), e), atol=1e-12)
+    middle = slice(1000, 3000)  # away from the filter's start-up at the trial's ends
+    assert np.abs(ctrl.feedforward[middle, 0]).max() == pytest.approx(0.1 / 17, rel=0.01)
+
+
+def test_previous_form_shift_learns_from_later_samples_and_holds_the_last():
+    h = 0.1
+    ctrl = NILC([1.0, 2.0], [0.0, 0.0], [0.0, 0.0], h, 0.5, saturation=Saturation(1.0, 2.0, 1.0),
+                form="previous", shift=2)
+    assert ctrl.shift == 2
+    errors = [[0.1, 0.2], [0.2, 0.1], [0.3, 0.0], [0.4, -0.1], [0.5, -0.2], [0.6, -0.3]]
+    _trial(ctrl, errors, h)
+    ctrl.reset()
+    terms = np.array(errors) * [1.0, 2.0]
+    expected = np.concatenate([terms[2:], terms[-1:], terms[-1:]])  # e_k(t + 2h), held at the end
+    np.testing.assert_allclose(ctrl.feedforward, expected, rtol=1e-12)
+
+
+def test_a_short_trial_learns_nothing_where_it_did_not_run_and_a_long_one_holds():
+    h = 0.1
+    ctrl = PIDILC([1.0], [0.0], [0.0], h, 1.0, form="previous")
+    _trial(ctrl, [0.4, 0.4, 0.4], h)  # 3 of 11 samples
+    ctrl.reset()
+    np.testing.assert_array_equal(ctrl.feedforward[3:, 0], 0.0)
+    assert ctrl.update(2.5, {"q_d": np.zeros(1), "qd_d": np.zeros(1), "q": np.zeros(1),
+                             "qd": np.zeros(1)})["u"][0] == ctrl.feedforward[-1, 0]  # past the end
+
+
+def test_a_feedforward_set_before_the_first_trial_is_applied_in_it():
+    """A warm start: the learnt input of an earlier run, given before the master's first reset."""
+    ctrl = PIDILC([1.0], [0.0], [0.0], 0.1, 0.2)
+    ctrl.feedforward[:] = 0.7
+    assert _trial(ctrl, [0.0], 0.1)[0, 0] == 0.7

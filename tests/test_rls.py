@@ -54,3 +54,58 @@ def test_reset_forgets_everything():
     est.update(0.001, {"f": np.array([2.0]), "dx": np.array([0.02])})
     est.reset()
     assert est.impedance == (0.0, 0.0) and est.lam == 1.0
+
+
+def test_interface_and_defaults():
+    rls = ImpedanceRLS(0.01)
+    assert rls.inputs == {"f": 1, "dx": 1} and rls.outputs == {"b_e": 1, "k_e": 1, "lambda": 1}
+    assert (rls.sigma0, rls.lambda_min, rls.p0) == (1.0, 0.95, 1e8)
+    assert ImpedanceRLS(0.01, axes=3).inputs == {"f": 3, "dx": 3}
+    assert ImpedanceRLS(0.01, lambda_min=1.0).lambda_min == 1.0  # no forgetting is allowed
+    for bad in (0.0, -0.5, 1.5):
+        with pytest.raises(ValueError, match=f"lambda_min must lie in \\(0, 1\\], not {bad}"):
+            ImpedanceRLS(0.01, lambda_min=bad)
+
+
+def test_one_update_by_hand():
+    """The scalar RLS step with forgetting (Fortescue et al. 1981), written out:
+    phi = (dx, dx_prev), S = lambda + phi P phi', K = P phi' / S, e = f + f_prev - phi theta,
+    theta += K e, P = (P - K phi P) / lambda, lambda' = clip(1 - lambda e^2 / S / sigma0)."""
+    p0, sigma0 = 10.0, 500.0
+    rls = ImpedanceRLS(0.1, sigma0=sigma0, lambda_min=0.5, p0=p0, theta0=(1.0, -2.0))
+    rls.update(0.0, {"f": np.array([3.0]), "dx": np.array([0.5])})  # only remembered
+    out = rls.update(0.1, {"f": np.array([4.0]), "dx": np.array([0.2])})
+    phi, theta, P = np.array([0.2, 0.5]), np.array([1.0, -2.0]), p0 * np.eye(2)
+    S = 1.0 + phi @ P @ phi
+    K = P @ phi / S
+    e = 4.0 + 3.0 - phi @ theta
+    theta = theta + K * e
+    lam = np.clip(1 - e ** 2 / S / sigma0, 0.5, 1.0)
+    assert lam < 1  # the forgetting acts
+    a1, a2 = theta
+    assert out["b_e"][0] == pytest.approx(0.1 * (a1 - a2) / 4, rel=1e-12)
+    assert out["k_e"][0] == pytest.approx((a1 + a2) / 2, rel=1e-12)
+    assert out["lambda"][0] == pytest.approx(lam, rel=1e-12)
+    np.testing.assert_allclose(rls.P, P - np.outer(K, phi @ P), rtol=1e-12)
+
+
+def test_three_axes_identify_one_isotropic_impedance():
+    T = 1e-3
+    t = np.arange(0, 3, T)
+    dx = np.column_stack([0.03 * np.sin(2 * np.pi * f * t) for f in (0.7, 1.3, 2.9)])
+    f = np.column_stack([limb_force(15.0, 400.0, dx[:, i], T) for i in range(3)])
+    rls = ImpedanceRLS(T, sigma0=np.inf, lambda_min=1.0, axes=3)
+    for k in range(len(t)):
+        out = rls.update(k * T, {"f": f[k], "dx": dx[k]})
+    # As for one axis (rel 1e-4): the prior theta0 = 0 of weight 1/p0 is not forgotten, and
+    # b_e = T (a1 - a2) / 4 is a small difference of a1, a2 ~ 2 b_e / T = 3e4, which magnifies it.
+    assert (out["b_e"][0], out["k_e"][0]) == pytest.approx((15.0, 400.0), rel=1e-4)
+
+
+def test_at_rest_the_covariance_is_bounded_at_twice_p0():
+    """No excitation: P would grow as lambda^-k; covariance limiting caps its trace at 2 p0."""
+    rls = ImpedanceRLS(0.01, sigma0=1e-6, lambda_min=0.9, p0=100.0)
+    for k in range(300):
+        rls.update(k * 0.01, {"f": np.zeros(1), "dx": np.zeros(1)})
+    assert np.trace(rls.P) == pytest.approx(200.0, rel=1e-12)
+    assert np.all(np.linalg.eigvalsh(rls.P) > 0)
