@@ -7,7 +7,7 @@ import control
 import numpy as np
 import pytest
 
-from cosim.analysis.ilc import analyze, markov, relative_degree
+from cosim.analysis.ilc import analyze, markov, q_filter, relative_degree, shifted
 from cosim.analysis.linearize import Linearizer, discretize, joint
 from cosim.blocks import Table
 from cosim.causalize import causalize
@@ -78,6 +78,8 @@ def test_lifted_sigma_max_of_a_coupled_non_symmetric_mimo_law_equals_the_dense_s
     assert result.lifted_sigma_max == pytest.approx(np.linalg.svd(dense, compute_uv=False)[0], rel=1e-6)
     e = np.random.default_rng(1).normal(size=(n, 2))
     np.testing.assert_allclose(result.apply(e).ravel(), dense @ e.ravel(), rtol=1e-10, atol=1e-12)
+    expected = [np.linalg.norm(np.linalg.matrix_power(dense, k) @ e.ravel()) for k in range(4)]
+    np.testing.assert_allclose(result.predict(e, 4), expected, rtol=1e-9)
 
 
 def test_failing_band_and_restoring_q_filter():
@@ -96,6 +98,31 @@ def test_relative_degree_and_markov():
     P = control.tf([1.0], [1, -1.5, 0.56], 0.01)  # two poles: relative degree 2
     assert relative_degree(P) == 2
     assert markov(P, 3)[2, 0, 0] == pytest.approx(1.0)
+    # The test for zero is relative to the system's own scale, not absolute.
+    tiny = control.ss(P) * 1e-20
+    assert relative_degree(tiny) == 2 and shifted(tiny, 2).dt == 0.01
+    with pytest.raises(ValueError, match="cannot shift by 3: the system's relative degree is lower"):
+        shifted(tiny, 3)
+    with pytest.raises(ValueError, match="the system's first Markov parameters are all zero"):
+        relative_degree(control.ss([[0.5]], [[0.0]], [[1.0]], [[0.0]], 0.01))
+
+
+def test_shifted_system_has_the_markov_parameters_moved_forward():
+    P = control.tf([1.0, 0.3], [1, -1.2, 0.5, -0.1], 0.01)  # relative degree 2
+    np.testing.assert_allclose(markov(shifted(P, 2), 6)[:, 0, 0], markov(P, 8)[2:, 0, 0], rtol=1e-12)
+
+
+def test_apply_keeps_a_single_channel_one_dimensional():
+    result = analyze(first_order(0.5, 1.0), control.tf([0.5], [1], 1.0), horizon=20)
+    assert result.apply(np.ones(20)).shape == (20,)
+
+
+def test_q_filter_is_a_second_order_butterworth():
+    """|Q(e^{jw})|^2 = 1 / (1 + (f / fc)^4): 1/2 at the cut-off, 1/17 at twice it."""
+    Q = q_filter(5.0, 1e-3)
+    assert Q.dt == 1e-3 and len(Q.den[0][0]) == 3
+    for f, power in ((5.0, 0.5), (10.0, 1 / 17), (0.0, 1.0)):
+        assert abs(Q(np.exp(2j * np.pi * f * 1e-3))) ** 2 == pytest.approx(power, rel=1e-2 if f else 1e-12)
 
 
 def test_mimo_and_large_horizon():
