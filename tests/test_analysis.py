@@ -6,6 +6,7 @@ from pathlib import Path
 import control
 import numpy as np
 import pytest
+from scipy.signal import butter, freqz
 
 from cosim.analysis.ilc import analyze, markov, q_filter, relative_degree, shifted
 from cosim.analysis.linearize import Linearizer, discretize, joint
@@ -92,6 +93,44 @@ def test_failing_band_and_restoring_q_filter():
     assert result.q_cutoff_hz is not None and result.q_cutoff_hz <= low
     # A law failing at zero frequency cannot be rescued by a low-pass Q.
     assert analyze(first_order(0.9, 1.0), control.tf([0.5], [1], 1.0), horizon=100).q_cutoff_hz is None
+
+
+def test_restoring_cutoff_is_the_largest_on_its_grid_that_brings_qt_below_one():
+    """Checked with scipy.signal.freqz apart from the analysis: the zero-phase Q of that cut-off
+    (|Q|^2) times |T| stays below 1 everywhere, and the next cut-off up (x 1.25) does not."""
+    P = first_order(-0.5, 1.0)
+    result = analyze(P, control.tf([1.2], [1], 1.0), horizon=500)
+    fc, f = result.q_cutoff_hz, result.frequencies_hz
+
+    def worst(cutoff):
+        w, H = freqz(*butter(2, min(cutoff, 0.49), fs=1.0), worN=f, fs=1.0)
+        return np.max(np.abs(H) ** 2 * result.gain)
+
+    assert worst(fc) < 1.0 <= worst(1.25 * fc)
+
+
+def test_q_filter_enters_the_error_operator_as_q_times_t():
+    P, L = first_order(0.9, 1.0), control.tf([0.5], [1], 1.0)
+    plain, Q = analyze(P, L, horizon=200), q_filter(0.05, 1.0)
+    filtered = analyze(P, L, Q=Q, horizon=200)
+    z = np.exp(2j * np.pi * filtered.frequencies_hz)
+    T = 1 - 0.5 * z / (z - 0.9)  # 1 - L z P, by hand
+    np.testing.assert_allclose(filtered.gain, np.abs(Q(z) * T), rtol=1e-9, atol=1e-12)
+    # The law fails at zero frequency (|T(1)| = 4), which a low-pass Q passes unchanged.
+    assert filtered.freq_sup == pytest.approx(plain.freq_sup, rel=1e-12) == 4.0
+    assert filtered.dt == 1.0 and filtered.shift == 1
+    b, a = butter(2, 0.05, fs=1.0)
+    assert filtered.spectral_radius == pytest.approx(b[0] / a[0] * (1 - 0.5), rel=1e-12)  # Q_0 T_0
+
+
+def test_analysis_refuses_mismatched_or_continuous_systems_by_name():
+    P = first_order(0.5, 1.0)
+    with pytest.raises(ValueError, match="P must be a discrete-time system with a numeric sample time"):
+        analyze(control.tf([1.0], [1.0, 1.0]), control.tf([1.0], [1]))
+    with pytest.raises(ValueError, match="L has sample time 0.5, P has 1.0"):
+        analyze(P, control.tf([1.0], [1], 0.5))
+    with pytest.raises(ValueError, match="Q has sample time 0.5, P has 1.0"):
+        analyze(P, control.tf([1.0], [1], 1.0), Q=control.tf([1.0], [1], 0.5))
 
 
 def test_relative_degree_and_markov():
