@@ -65,8 +65,8 @@ def test_lifted_sigma_max_of_a_coupled_non_symmetric_mimo_law_equals_the_dense_s
     B = np.array([[1.0, 0.5], [0.0, 1.0]])
     C = np.array([[1.0, 0.0], [0.4, 1.0]])
     gain = np.array([[0.3, 0.1], [0.0, 0.2]])
-    n = 40
-    result = analyze(control.ss(A, B, C, np.zeros((2, 2)), 1.0), control.ss([], [], [], gain, 1.0),
+    n, dt = 40, 0.01
+    result = analyze(control.ss(A, B, C, np.zeros((2, 2)), dt), control.ss([], [], [], gain, dt),
                      horizon=n)
     assert result.shift == 1
     blocks = [np.eye(2) - gain @ C @ B] + [-gain @ C @ np.linalg.matrix_power(A, k) @ B
@@ -81,6 +81,12 @@ def test_lifted_sigma_max_of_a_coupled_non_symmetric_mimo_law_equals_the_dense_s
     np.testing.assert_allclose(result.apply(e).ravel(), dense @ e.ravel(), rtol=1e-10, atol=1e-12)
     expected = [np.linalg.norm(np.linalg.matrix_power(dense, k) @ e.ravel()) for k in range(4)]
     np.testing.assert_allclose(result.predict(e, 4), expected, rtol=1e-9)
+    # Frequency response by hand: T(z) = I - L z C (zI - A)^-1 B, its largest singular value.
+    z = np.exp(2j * np.pi * result.frequencies_hz * dt)
+    by_hand = [np.linalg.svd(np.eye(2) - gain @ (zk * C @ np.linalg.solve(zk * np.eye(2) - A, B)),
+                             compute_uv=False)[0] for zk in z]
+    np.testing.assert_allclose(result.gain, by_hand, rtol=1e-9)
+    assert result.frequencies_hz[-1] == pytest.approx(0.5 / dt) and result.freq_sup == pytest.approx(max(by_hand), rel=1e-12)
 
 
 def test_failing_band_and_restoring_q_filter():
@@ -98,12 +104,13 @@ def test_failing_band_and_restoring_q_filter():
 def test_restoring_cutoff_is_the_largest_on_its_grid_that_brings_qt_below_one():
     """Checked with scipy.signal.freqz apart from the analysis: the zero-phase Q of that cut-off
     (|Q|^2) times |T| stays below 1 everywhere, and the next cut-off up (x 1.25) does not."""
-    P = first_order(-0.5, 1.0)
-    result = analyze(P, control.tf([1.2], [1], 1.0), horizon=500)
+    dt = 0.01
+    P = control.tf([1.0], [1, 0.5], dt)
+    result = analyze(P, control.tf([1.2], [1], dt), horizon=500)
     fc, f = result.q_cutoff_hz, result.frequencies_hz
 
     def worst(cutoff):
-        w, H = freqz(*butter(2, min(cutoff, 0.49), fs=1.0), worN=f, fs=1.0)
+        w, H = freqz(*butter(2, min(cutoff, 0.49 / dt), fs=1 / dt), worN=f, fs=1 / dt)
         return np.max(np.abs(H) ** 2 * result.gain)
 
     assert worst(fc) < 1.0 <= worst(1.25 * fc)
