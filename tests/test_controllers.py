@@ -204,8 +204,9 @@ def test_ilc_defaults_are_eq10s_current_trial_form_without_shift():
     assert ctrl.form == "current" and ctrl.shift == 0 and ctrl.saturation is None
     assert ctrl.feedforward.shape == (11, 1) and ctrl.trials == 0
     _trial(ctrl, [0.5], 0.1)
-    _trial(ctrl, [0.0], 0.1)
-    assert ctrl.trials == 2 and ctrl.feedforward[0, 0] == pytest.approx(0.5)
+    _trial(ctrl, [0.0], 0.1)  # applies the 0.5 learnt, adds nothing
+    ctrl.reset()
+    assert ctrl.trials == 3 and ctrl.feedforward[0, 0] == pytest.approx(0.5)
 
 
 def test_ilc_rejects_inconsistent_settings_by_name():

@@ -103,9 +103,13 @@ def test_three_axes_identify_one_isotropic_impedance():
 
 
 def test_at_rest_the_covariance_is_bounded_at_twice_p0():
-    """No excitation: P would grow as lambda^-k; covariance limiting caps its trace at 2 p0."""
+    """The hand at rest (no excitation) while the force sensor is noisy: the prediction errors
+    hold lambda at lambda_min, so P would grow as lambda^-k; covariance limiting caps its
+    trace at 2 p0."""
     rls = ImpedanceRLS(0.01, sigma0=1e-6, lambda_min=0.9, p0=100.0)
+    noise = np.random.default_rng(0).normal(size=300)
     for k in range(300):
-        rls.update(k * 0.01, {"f": np.zeros(1), "dx": np.zeros(1)})
+        out = rls.update(k * 0.01, {"f": noise[k:k + 1], "dx": np.zeros(1)})
+    assert out["lambda"][0] == 0.9
     assert np.trace(rls.P) == pytest.approx(200.0, rel=1e-12)
     assert np.all(np.linalg.eigvalsh(rls.P) > 0)
