@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
-from cosim.atomic import write_atomic
+from cosim.atomic import read_json, write_atomic
 from cosim.paths import package_path
 
 from .wam_assessment import assess_movement
@@ -86,7 +86,7 @@ def calibrate(arm, fmu_dir: str | None, path: str | Path, patients=tuple(PATIENT
     keep their entries from ``path`` if it exists, else from the shipped calibration."""
     path = Path(path)
     factor, n_ref = reference_impulse_factor()
-    previous = json.loads((path if path.exists() else CALIBRATION).read_text())["patients"]
+    previous = read_json(path if path.exists() else CALIBRATION)["patients"]
     result = {"reference": {"load": REFERENCE_LOAD, "reaches": n_ref, "impulse_factor": factor},
               "patients": previous}
     for name in patients:
@@ -115,7 +115,7 @@ def load_calibration(name: str, path: str | Path | None = None):
     path = Path(path) if path is not None else CALIBRATION
     if not path.exists():
         raise FileNotFoundError(f"{path} is missing: run `rehab-cosim calibrate --out {path}` first")
-    data = json.loads(path.read_text())["patients"]
+    data = read_json(path)["patients"]
     if name not in data:
         raise KeyError(f"patient {name!r} is not calibrated in {path} (have {', '.join(data)})")
     entry = data[name]

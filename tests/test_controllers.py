@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from scipy.signal import butter, filtfilt
 
 from controllers import ILC, NILC, PIDILC, SafetySupervisor, Saturation, VelocityEstimator
