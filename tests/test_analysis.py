@@ -6,6 +6,7 @@ from pathlib import Path
 import control
 import numpy as np
 import pytest
+from scipy.optimize import minimize_scalar
 from scipy.signal import butter, freqz
 
 from cosim.analysis.ilc import analyze, markov, q_filter, relative_degree, shifted
@@ -116,6 +117,119 @@ def test_restoring_cutoff_is_the_largest_on_its_grid_that_brings_qt_below_one():
     assert worst(fc) < 1.0 <= worst(1.25 * fc)
 
 
+def resonant_law(horizon=400, zeta=0.02):
+    """P: a 2 Hz oscillator with damping ratio zeta sampled at 10 ms; L = 0.1. |T| = |1 - L z P|
+    exceeds 1 in a band from just below the resonance to just below Nyquist."""
+    w = 2 * np.pi * 2.0
+    P = discretize(control.ss(control.tf([w * w], [1, 2 * zeta * w, w * w])), 0.01)
+    return P, analyze(P, control.tf([0.1], [1], 0.01), horizon=horizon)
+
+
+def dense_lifted(h):
+    n, p, m = h.shape
+    return np.block([[h[i - j] if i >= j else np.zeros((p, m)) for j in range(n)] for i in range(n)])
+
+
+def test_restoring_cutoff_search_steps_below_the_first_failing_frequency():
+    """At the resonance |T| rises to 2.8 right after it first crosses 1, so a Q cut at the first
+    failing frequency (|Q|^2 = 1/2 there) is not enough: the search must step down."""
+    P, result = resonant_law()
+    f, gain = result.frequencies_hz, result.gain
+    first_failing = f[np.argmax(gain >= 1.0)]
+    fc = result.q_cutoff_hz
+    assert fc is not None and fc < first_failing / 1.2
+
+    def worst(cutoff):  # sup |Q|^2 |T| with scipy's own frequency response of the Butterworth
+        w, H = freqz(*butter(2, cutoff, fs=100.0), worN=f, fs=100.0)
+        return np.max(np.abs(H) ** 2 * gain)
+
+    assert worst(fc) < 1.0 <= worst(1.25 * fc)
+
+
+def test_failing_band_edges_are_the_last_failing_grid_points():
+    """The band ends inside the grid (below Nyquist): its edges fail, their neighbours do not."""
+    _, result = resonant_law()
+    f, gain = result.frequencies_hz, result.gain
+    (low, high), = result.failing_band_hz
+    i, j = np.searchsorted(f, low), np.searchsorted(f, high)
+    assert f[i] == low and f[j] == high and j < len(f) - 1
+    assert gain[i] >= 1.0 and gain[j] >= 1.0 and gain[i - 1] < 1.0 and gain[j + 1] < 1.0
+    assert np.all(gain[i:j + 1] >= 1.0)
+
+
+def test_frequency_grid_resolves_a_sharp_resonance():
+    """freq_sup is a grid maximum: within 1 % of the true peak (found by a bounded scalar search
+    on T(z) by hand), because the grid spacing near 2 Hz (0.6 %, 12 mHz) is a sixth of the
+    peak's half-width zeta * f0 = 40 mHz."""
+    P, result = resonant_law()
+    Pz = control.tf(P)
+
+    def minus_gain(f):
+        z = np.exp(2j * np.pi * f * 0.01)
+        return -abs(1 - 0.1 * z * Pz(z))
+
+    f_peak = result.frequencies_hz[np.argmax(result.gain)]
+    true_peak = -minimize_scalar(minus_gain, bounds=(f_peak - 0.1, f_peak + 0.1), method="bounded",
+                                 options={"xatol": 1e-9}).fun
+    assert true_peak * (1 - 1e-2) < result.freq_sup <= true_peak * (1 + 1e-12)
+
+
+def test_lifted_sigma_max_of_a_resonant_law_equals_the_dense_svd():
+    """Close top singular values (a long trial of a sharp resonance): the Lanczos result equals
+    the dense SVD to 1e-9, where a power iteration stalls about 1e-4 short."""
+    _, result = resonant_law(horizon=800)
+    dense = dense_lifted(result._T)
+    assert result.lifted_sigma_max == pytest.approx(np.linalg.svd(dense, compute_uv=False)[0], rel=1e-9)
+
+
+def test_a_law_that_learns_nothing_never_converges():
+    """L = 0: T = I. The error repeats exactly: rho = sigma = sup = 1, neither verdict holds,
+    the whole range fails, and no Q can help (it fails at zero frequency)."""
+    result = analyze(first_order(0.5, 1.0), control.tf([0.0], [1], 1.0), horizon=50)
+    for value in (result.spectral_radius, result.lifted_sigma_max, result.freq_sup):
+        assert value == pytest.approx(1.0, rel=1e-12)
+    assert not result.asymptotic and not result.monotonic
+    assert result.failing_band_hz == [(0.0, 0.5)] and result.q_cutoff_hz is None
+    assert result.verdict.startswith("does not converge")
+
+
+def test_an_exact_inverse_law_removes_the_error_in_one_trial():
+    """P = 2 z^-1, L = 1/2 with the one-sample lead: T = 0, the second trial has no error."""
+    result = analyze(control.tf([2.0], [1, 0], 1.0), control.tf([0.5], [1], 1.0), horizon=50)
+    assert result.spectral_radius == result.lifted_sigma_max == result.freq_sup == 0.0
+    assert result.monotonic and result.failing_band_hz == [] and result.q_cutoff_hz is None
+    e1 = np.random.default_rng(2).normal(size=50)
+    np.testing.assert_allclose(result.predict(e1, 3), [np.linalg.norm(e1), 0.0, 0.0], atol=1e-14)
+
+
+def test_small_gains_are_measured_to_relative_precision():
+    """A scaled-down coupled 2x2 law (Q = 1e-4 I): sigma_max scales with it exactly."""
+    A = np.array([[0.8, 0.3], [-0.1, 0.6]])
+    P = control.ss(A, np.eye(2), np.array([[1.0, 0.0], [0.4, 1.0]]), np.zeros((2, 2)), 0.01)
+    L = control.ss([], [], [], np.array([[0.3, 0.1], [0.0, 0.2]]), 0.01)
+    full = analyze(P, L, horizon=40)
+    small = analyze(P, L, Q=control.ss([], [], [], 1e-4 * np.eye(2), 0.01), horizon=40)
+    sigma = np.linalg.svd(dense_lifted(full._T), compute_uv=False)[0]
+    assert small.lifted_sigma_max == pytest.approx(1e-4 * sigma, rel=1e-9)
+    assert full.lifted_sigma_max == pytest.approx(sigma, rel=1e-9)
+
+
+def test_siso_response_is_the_complex_frequency_response_from_zero_to_nyquist():
+    result = analyze(first_order(0.5, 0.5), control.tf([1.0], [1], 1.0), horizon=100)
+    f = result.frequencies_hz
+    assert f[0] == 0.0 and f[-1] == 0.5 and np.all(np.diff(f) > 0)
+    z = np.exp(2j * np.pi * f)
+    np.testing.assert_allclose(result.response, 1 - 0.5 * z / (z - 0.5), rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(result.gain, np.abs(result.response), rtol=1e-12)
+
+
+def test_a_given_shift_is_used_not_the_relative_degree():
+    """shift=0 on a relative-degree-1 plant: T_0 = 1 - L h_0 = 1 (h_0 = 0), so rho = 1."""
+    result = analyze(first_order(0.5, 1.0), control.tf([0.5], [1], 1.0), horizon=100, shift=0)
+    assert result.shift == 0 and result.spectral_radius == pytest.approx(1.0, rel=1e-12)
+    assert not result.asymptotic
+
+
 def test_q_filter_enters_the_error_operator_as_q_times_t():
     P, L = first_order(0.9, 1.0), control.tf([0.5], [1], 1.0)
     plain, Q = analyze(P, L, horizon=200), q_filter(0.05, 1.0)
@@ -132,8 +246,10 @@ def test_q_filter_enters_the_error_operator_as_q_times_t():
 
 def test_analysis_refuses_mismatched_or_continuous_systems_by_name():
     P = first_order(0.5, 1.0)
-    with pytest.raises(ValueError, match="P must be a discrete-time system with a numeric sample time"):
+    with pytest.raises(ValueError, match="^P must be a discrete-time system with a numeric sample time$"):
         analyze(control.tf([1.0], [1.0, 1.0]), control.tf([1.0], [1]))
+    with pytest.raises(ValueError, match="^P must be a discrete-time system with a numeric sample time$"):
+        analyze(control.tf([1.0], [1.0, 0.5], True), control.tf([1.0], [1], True))  # dt unspecified
     with pytest.raises(ValueError, match="L has sample time 0.5, P has 1.0"):
         analyze(P, control.tf([1.0], [1], 0.5))
     with pytest.raises(ValueError, match="Q has sample time 0.5, P has 1.0"):
@@ -149,8 +265,18 @@ def test_relative_degree_and_markov():
     assert relative_degree(tiny) == 2 and shifted(tiny, 2).dt == 0.01
     with pytest.raises(ValueError, match="cannot shift by 3: the system's relative degree is lower"):
         shifted(tiny, 3)
-    with pytest.raises(ValueError, match="the system's first Markov parameters are all zero"):
+    with pytest.raises(ValueError, match="^the system's first Markov parameters are all zero$"):
         relative_degree(control.ss([[0.5]], [[0.0]], [[1.0]], [[0.0]], 0.01))
+
+
+def test_markov_parameters_of_non_square_and_static_systems():
+    """Two outputs, one input: h_k = C A^(k-1) B of shape (2, 1); a static gain: h_0 = D, then 0."""
+    A, B, C = np.array([[0.5]]), np.array([[2.0]]), np.array([[1.0], [3.0]])
+    h = markov(control.ss(A, B, C, np.array([[0.1], [0.2]]), 1.0), 4)
+    assert h.shape == (4, 2, 1)
+    np.testing.assert_allclose(h[:, :, 0], [[0.1, 0.2], [2.0, 6.0], [1.0, 3.0], [0.5, 1.5]])
+    static = markov(control.ss([], [], [], np.array([[1.0, 2.0]]), 1.0), 3)
+    np.testing.assert_array_equal(static, [[[1.0, 2.0]], [[0.0, 0.0]], [[0.0, 0.0]]])
 
 
 def test_shifted_system_has_the_markov_parameters_moved_forward():

@@ -19,14 +19,17 @@ def test_output_at_each_rule_centre_is_the_rules(system, table):
             expected = CENTROID[table[i][j]]
             if expected:
                 assert np.sign(out) == np.sign(expected), (LABELS[i], LABELS[j], out)
+            # Only that rule fires at a centre: its set's centroid, to two steps (0.01) of
+            # the 301-point output grid the centroid is computed on.
             assert out == pytest.approx(expected, abs=0.02), (LABELS[i], LABELS[j])
 
 
 def test_upper_supervisor_rule_table_is_spec():
     # SPEC's row for dvbar = PS: PS PS ZE PS PS; a few cells by value.
     s = upper_supervisor()
-    assert s(0.75, -5.0) > 0.7 and s(0.75, 0.0) == pytest.approx(0.0, abs=1e-9)
-    assert s(-1.5, -5.0) < -1.2 and s(1.5, 5.0) > 1.2 and s(-1.5, 5.0) < -1.2
+    for dvbar, dfres, label in ((0.75, -5.0, "PS"), (-1.5, -5.0, "NB"), (1.5, 5.0, "PB"), (-1.5, 5.0, "NB")):
+        assert s(dvbar, dfres) == pytest.approx(CENTROID[label], abs=0.02)  # as above
+    assert s(0.75, 0.0) == pytest.approx(0.0, abs=1e-9)
 
 
 def test_surfaces_are_monotone_where_the_rules_are():
@@ -35,7 +38,7 @@ def test_surfaces_are_monotone_where_the_rules_are():
     assert np.diff(Z, axis=1).min() > -1e-9
     _, _, Z = trigger_controller().surface(41)  # our table: non-decreasing in db and dk
     assert np.diff(Z, axis=0).min() > -1e-9 and np.diff(Z, axis=1).min() > -1e-9
-    assert Z[-1, -1] > 1.2 and Z[0, 0] < -1.2
+    assert Z[-1, -1] == pytest.approx(1.25, abs=0.02) and Z[0, 0] == pytest.approx(-1.25, abs=0.02)  # PB, NB
 
 
 def test_fuzzy_inputs_are_clipped_and_checked():

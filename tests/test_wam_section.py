@@ -65,7 +65,7 @@ def test_resistance_stays_within_its_torque_share(arm):
     torque = arm.jacobian_transpose(POSTURE) @ out["F"]
     assert np.all(np.abs(torque) <= share * (1 + 1e-12)) and ctrl.limited == 1
     assert out["F"] @ np.array([0.0, 0.3, 0.1]) < 0  # still against the motion
-    assert np.linalg.norm(out["F"]) < 60.0
+    assert np.linalg.norm(out["F"]) < 60.0  # cut below the 60 N commanded
 
 
 def drive_patient(fmus, K, B_damp, quality=1.0, T=0.01, seconds=12.0, change_at=6.0, lambda_min=0.98):
@@ -98,6 +98,7 @@ def test_rls_recovers_the_virtual_patients_impedance_and_tracks_a_step(fmus):
     T, change = 0.01, 600
     est = drive_patient(fmus, K=(300.0, 450.0), B_damp=(12.0, 20.0), T=T)
     before, after = est[change - 1], est[-1]
+    # Noise-free: only the forgetting lag is left; 5 % is the settling band used below.
     assert before == pytest.approx([12.0, 300.0], rel=0.05)
     assert after == pytest.approx([20.0, 450.0], rel=0.05)
     def settle(est):  # samples after the step until the estimate stays within 5 %
@@ -118,8 +119,13 @@ def test_motor_noise_degrades_the_estimate_gracefully(fmus):
     noisy = drive_patient(fmus, K=(300.0, 300.0), B_damp=(12.0, 12.0), quality=0.0)  # 30 % noise
     truth = np.array([12.0, 300.0])
     error = lambda est: np.abs(est[300:] / truth - 1)  # after the first 3 s
+    # Clean: the model is exactly the regression f = b v + k x, so only round-off and the
+    # first-order-hold of the FMU step remain (well under 1 %).
     assert error(clean).max() < 0.01
     assert error(noisy).mean() > error(clean).mean()
+    # 30 % multiplicative force noise over an effective window of (1 + lambda) / (1 - lambda)
+    # = 99 samples spreads a well-excited estimate by about 0.3 sqrt(1 / 99) = 3 %: the mean
+    # may be 4x that, the worst of 900 correlated samples 12x. lambda = 0.95: 4.8 %, 12x is 0.6.
     assert np.all(error(noisy).mean(axis=0) < 0.12) and np.all(error(noisy).max(axis=0) < 0.35)
     # Fast forgetting under the same noise: worse, but bounded (P stays positive definite).
     fast = drive_patient(fmus, K=(300.0, 300.0), B_damp=(12.0, 12.0), quality=0.0, lambda_min=0.95)
@@ -154,7 +160,7 @@ def test_zero_gravity_compensation_raises_the_estimated_impedance(both_gravities
             assert comparison[gravity][estimated] == pytest.approx(model[gravity][true], rel=r)
     for gravity, section in summary["sections"].items():
         assert section["completed"] and section["completed_cycles"] == 2
-        assert 4.5 < section["mean_resistance_N"] <= 5.0
+        assert 4.5 < section["mean_resistance_N"] <= 5.0  # 5 N commanded; applied can only be less (torque-share cuts), 10 % allowed
         assert (out / f"hand_path_R1_{gravity}.png").stat().st_size > 10_000
         assert np.load(out / section["traces"])["wam.p"].shape[1] == 3
     json.loads((out / "summary.json").read_text())
@@ -164,7 +170,7 @@ def test_section_measures_are_consistent(both_gravities):
     section = both_gravities[0]["sections"]["full"]
     for cycle in section["cycles"]:
         for reach in cycle["reaches"]:
-            assert reach["completed"] and reach["closest_to_target_m"] < 0.03
+            assert reach["completed"] and reach["closest_to_target_m"] < 0.03  # TARGET_TOLERANCE (3 cm)
             assert 0.25 < reach["path_m"] < 0.5  # a 0.3 m reach less the slow ends, jiggled by the perturbation
             assert reach["mean_speed_m_s"] == pytest.approx(reach["path_m"] / reach["movement_time_s"])
             assert reach["sparc"] < 0 and reach["ldlj"] < 0 and reach["S_m"] > 0

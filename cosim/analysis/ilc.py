@@ -16,8 +16,8 @@ Checks, over a trial of ``horizon`` samples:
 - **lifted** (Markov parameters): T lifted over the trial is block lower-triangular Toeplitz,
   so its eigenvalues are those of the first Markov block T_0: ``spectral_radius`` = rho(T_0)
   < 1 is asymptotic convergence. ``lifted_sigma_max``, its largest singular value, < 1 is
-  monotonic convergence in the 2-norm; it is found by power iteration on T'T with T applied
-  by FFT convolution (a lower bound that converges to sigma_max; the matrix is never formed).
+  monotonic convergence in the 2-norm; it is found by Lanczos (ARPACK) with T applied by
+  FFT convolution (the matrix is never formed).
 - **frequency domain**: ``freq_sup`` = sup_w sigma_max(T(e^{jw})) < 1 is the classical
   (long-trial) monotonic-convergence condition; the band where it fails and a Q-filter
   cut-off that restores it are reported.
@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 from scipy.signal import butter, fftconvolve
+from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigsh
 
 __all__ = ["ILCAnalysis", "analyze", "markov", "relative_degree", "shifted", "q_filter"]
 
@@ -142,36 +143,48 @@ def _convolve(h: np.ndarray, e: np.ndarray) -> np.ndarray:
     return y.reshape(e.shape) if e.ndim == 1 else y
 
 
-def _sigma_max(h: np.ndarray, start_frequency: float, iterations: int = 300,
-               rtol: float = 1e-8, seed: int = 0) -> float:
-    """Largest singular value of the lifted (block Toeplitz) operator: power iteration on T'T,
-    started from a sinusoid at the frequency (cycles per sample) where |T| peaks."""
+def _sigma_max(h: np.ndarray) -> float:
+    """Largest singular value of the lifted (block lower-triangular Toeplitz) operator: the
+    largest eigenvalue of T'T by ARPACK's Lanczos iteration, with T and T' applied by FFT
+    convolution (the matrix is never formed). Tolerance 1e-6 on the eigenvalue, which as a
+    Ritz value is a lower bound converging quadratically: sigma to about 1e-7 relative even
+    when the top singular values of a long trial cluster (where power iteration stalls)."""
     n, p, m = h.shape
+    if not np.any(h):
+        return 0.0
+    if n * m < 3:  # too small for ARPACK
+        return float(np.linalg.svd(_dense(h), compute_uv=False)[0])
     size = 2 * n
     H = np.fft.rfft(h, n=size, axis=0)  # (freq, p, m), computed once
 
     def forward(x):  # T x: causal convolution over the horizon
-        return np.fft.irfft(np.einsum("fij,fj->fi", H, np.fft.rfft(x, n=size, axis=0)), n=size, axis=0)[:n]
+        X = np.fft.rfft(x.reshape(n, m), n=size, axis=0)
+        return np.fft.irfft(np.einsum("fij,fj->fi", H, X), n=size, axis=0)[:n]
 
     def adjoint(y):  # T' y: the time-reversed convolution with the transposed blocks
         Y = np.fft.rfft(y[::-1], n=size, axis=0)
-        return np.fft.irfft(np.einsum("fji,fj->fi", H, Y), n=size, axis=0)[:n][::-1]
+        return np.fft.irfft(np.einsum("fji,fj->fi", H, Y), n=size, axis=0)[:n][::-1].ravel()
 
-    k = np.arange(n)[:, None]
-    x = np.cos(2 * np.pi * start_frequency * k) + 1e-3 * np.random.default_rng(seed).normal(size=(n, m))
-    x /= np.linalg.norm(x)
-    sigma = 0.0
-    for _ in range(iterations):
-        x_next = adjoint(forward(x))
-        new = float(np.sqrt(np.linalg.norm(x_next)))
-        norm = np.linalg.norm(x_next)
-        if norm == 0.0:
-            return 0.0
-        x = x_next / norm
-        if abs(new - sigma) <= rtol * new:
-            return new
-        sigma = new
-    return sigma
+    gram = LinearOperator((n * m, n * m), matvec=lambda x: adjoint(forward(x)), dtype=float)
+    start = np.random.default_rng(0).normal(size=n * m)
+    try:
+        top = eigsh(gram, k=1, which="LA", tol=1e-6, ncv=min(40, n * m - 1), v0=start,
+                    return_eigenvectors=False)
+    except ArpackNoConvergence as error:
+        if not len(error.eigenvalues):
+            raise RuntimeError("the lifted sigma_max did not converge (ARPACK)") from error
+        top = error.eigenvalues
+    return float(np.sqrt(max(float(top[0]), 0.0)))
+
+
+def _dense(h: np.ndarray) -> np.ndarray:
+    """The lifted operator as a matrix (small horizons only)."""
+    n, p, m = h.shape
+    dense = np.zeros((n * p, n * m))
+    for i in range(n):
+        for j in range(i + 1):
+            dense[i * p:(i + 1) * p, j * m:(j + 1) * m] = h[i - j]
+    return dense
 
 
 def _frequency_gain(T, dt, points: int = 2000):
@@ -224,7 +237,7 @@ def analyze(P, L, Q=None, horizon: int = 1000, shift: int | None = None) -> ILCA
     h = markov(T, horizon)
     rho = float(np.max(np.abs(np.linalg.eigvals(h[0]))))
     f, gain, response = _frequency_gain(T, dt)
-    sigma = _sigma_max(h, float(f[np.argmax(gain)] * dt))
+    sigma = _sigma_max(h)
     sup = float(gain.max())
     failing = gain >= 1.0
     result = ILCAnalysis(rho, sigma, sup, rho < 1.0, sigma < 1.0, horizon, r, dt, f, gain,
@@ -248,6 +261,4 @@ def _restoring_cutoff(gain: np.ndarray, f: np.ndarray, dt: float) -> float | Non
         if np.max(q * gain) < 1.0:
             return fc
         fc /= 1.25
-        if fc < f[0]:
-            return None
     return None
