@@ -19,7 +19,9 @@ PosixPath('fmus/fmi3/Exoskeleton5DOF.fmu')
 from __future__ import annotations
 
 import hashlib
+import json
 import os
+import re
 import platform
 import shutil
 import subprocess
@@ -53,7 +55,37 @@ EXPORTER_MODULES = ("modelica.py", "causalize.py", "export.py", "model_descripti
 
 
 class ExportError(RuntimeError):
-    """The FMU could not be built (no C compiler, or the generated code did not compile)."""
+    """The FMU could not be built (no C compiler, the generated code did not compile, or a
+    name or text of the model cannot be carried into C, XML and TOML)."""
+
+
+_CLASS_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
+# XML 1.0 cannot carry these at all; names (which become C strings, TOML keys and CSV
+# headers) must not contain any control character.
+_NOT_XML = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
+_CONTROL = re.compile("[\x00-\x1f\x7f]")
+
+
+def check_representable(ode: ExplicitODE) -> None:
+    """Refuse, naming it, a class name, variable name or text the FMU cannot represent.
+
+    Class names must be plain (unquoted) dotted identifiers: they are written into C
+    comments and file names. Variable names may be quoted Modelica identifiers but without
+    control characters; descriptions and units must be valid XML text."""
+    if not _CLASS_NAME.fullmatch(ode.name):
+        raise ExportError(f"cannot export class {ode.name!r}: FMUs are built only from classes "
+                          "named by plain identifiers (letters, digits, _ and dots)")
+    dae = ode.dae
+    for v in (*dae.all_variables(), *dae.parameters, *dae.calculated):
+        if _CONTROL.search(v.name):
+            raise ExportError(f"{ode.name}: variable name {v.name!r} contains a control character")
+        for what in ("description", "unit"):
+            text = getattr(v, what, "") or ""
+            if _NOT_XML.search(text):
+                raise ExportError(f"{ode.name}: the {what} of {v.name!r} contains a character "
+                                  f"XML cannot carry: {text!r}")
+    if _NOT_XML.search(dae.description or ""):
+        raise ExportError(f"{ode.name}: the class description contains a character XML cannot carry")
 
 
 @dataclass(frozen=True)
@@ -107,6 +139,7 @@ def export_fmu(ode: ExplicitODE, path: str | Path, fmi_version: int = 2,
     if not identifier.isidentifier():
         raise ValueError(f"model identifier {identifier!r} is not a valid C identifier")
     token = token or "{" + str(uuid.uuid4()) + "}"
+    check_representable(ode)
     interface = fmu_interface(ode)
     with tempfile.TemporaryDirectory(prefix="rehab-cosim-fmu-") as tmp:
         sources = Path(tmp) / "sources"
@@ -138,13 +171,19 @@ def default_port_map(ode: ExplicitODE) -> str:
         lines = []
         for base, members in groups.items():
             expected = [f"{base}[{i + 1}]" for i in range(len(members))]
-            value = f'"{base}[1:{len(members)}]"' if members == expected else \
-                "[" + ", ".join(f'"{m}"' for m in members) + "]"
-            lines.append(f'{base} = {value}')
+            value = _toml_string(f"{base}[1:{len(members)}]") if members == expected else \
+                "[" + ", ".join(_toml_string(m) for m in members) + "]"
+            key = base if re.fullmatch(r"[A-Za-z0-9_-]+", base) else _toml_string(base)
+            lines.append(f"{key} = {value}")
         return "\n".join(lines)
 
     return (f"# Port map of {ode.name} (written by rehab-cosim build)\n"
             f"[inputs]\n{ports(ode.input_names)}\n\n[outputs]\n{ports(ode.output_names)}\n")
+
+
+def _toml_string(text: str) -> str:
+    """A TOML basic string (its escapes are JSON's)."""
+    return json.dumps(text, ensure_ascii=False)
 
 
 # --------------------------------------------------------------------------- generated C
@@ -190,7 +229,14 @@ def _write_sources(ode, interface, sources: Path, fmi_version, identifier, token
 
 
 def _c_string(text: str) -> str:
-    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    """A C string literal of ``text`` (UTF-8): printable ASCII as is (with \\, " and ?
+    escaped: no trigraphs), every other byte octal-escaped."""
+    def char(byte: int) -> str:
+        c = chr(byte)
+        if c in '\\"?':
+            return "\\" + c
+        return c if 32 <= byte < 127 else f"\\{byte:03o}"
+    return '"' + "".join(char(b) for b in text.encode("utf-8")) + '"'
 
 
 def _model_config(ode: ExplicitODE, identifier: str, token: str, sizes: dict) -> str:
