@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import time as clock
 from dataclasses import dataclass
+from collections.abc import Mapping
 from typing import Callable, Iterable, Union
 
 import numpy as np
@@ -213,7 +214,7 @@ class Master:
         for name, block in self.blocks.items():
             block.reset()
             for port, value in block.initial_outputs().items():
-                self._buffers[_End(name, port)][:] = value
+                _store(self._buffers[_End(name, port)], value, name, port, self.start_time)
         records = {spec: np.empty((n + 1, len(self._buffers[end]))) for spec, end in self.record}
         times = self.start_time + self.step * np.arange(n + 1)
         evaluate, step_plants = self._compile_step()
@@ -318,6 +319,7 @@ class Master:
 
     def _block_update(self, name, block: Block, inputs):
         ratio = self._ratio[name]
+        inputs = {port: _read_only(buf) for port, buf in inputs.items()}
         outputs = {port: self._buffers[_End(name, port)] for port in block.outputs}
 
         def action(t, k):
@@ -326,20 +328,42 @@ class Master:
             try:
                 values = block.update(t, inputs)
             except Exception as exc:
+                hint = " (block inputs are read-only: copy one to change it)" \
+                    if "read-only" in str(exc) else ""
                 raise CosimulationError(f"block {name!r} raised {type(exc).__name__} at t = {t:.9g}: "
-                                        f"{exc}", name, "", t) from exc
+                                        f"{exc}{hint}", name, "", t) from exc
+            if not isinstance(values, Mapping):
+                raise CosimulationError(f"block {name!r}: update returned {type(values).__name__}, "
+                                        f"not a mapping of its outputs, at t = {t:.9g}", name, "", t)
             for port, buf in outputs.items():
-                try:
-                    buf[:] = values[port]
-                except KeyError:
+                if port not in values:
                     raise CosimulationError(f"block {name!r} returned no value for output {port!r} "
-                                            f"at t = {t:.9g}", name, port, t) from None
-                except ValueError as exc:
-                    raise CosimulationError(f"block {name!r}: output {port!r} at t = {t:.9g}: {exc}",
-                                            name, port, t) from None
-                if not np.isfinite(buf).all():
-                    i = int(np.flatnonzero(~np.isfinite(buf))[0])
-                    raise CosimulationError(f"block {name!r}: output {port}[{i + 1}] is {buf[i]} "
-                                            f"at t = {t:.9g}", name, f"{port}[{i + 1}]", t)
+                                            f"at t = {t:.9g}", name, port, t)
+                _store(buf, values[port], name, port, t)
 
         return action
+
+
+def _read_only(buffer: np.ndarray) -> np.ndarray:
+    """A view that follows ``buffer`` but cannot write to it: a block cannot change what
+    other components and the recorder see."""
+    view = buffer.view()
+    view.flags.writeable = False
+    return view
+
+
+def _store(buffer: np.ndarray, value, name: str, port: str, t: float) -> None:
+    """Copy a block's output into its buffer: exactly its size (no broadcasting), finite."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        array = None
+    if array is None or array.ndim > 1 or array.size != buffer.size:
+        got = f"shape {array.shape}" if array is not None else type(value).__name__
+        raise CosimulationError(f"block {name!r}: output {port!r} at t = {t:.9g} must be "
+                                f"{buffer.size} number(s), got {got}: {value!r:.80}", name, port, t)
+    buffer[:] = array
+    if not np.isfinite(buffer).all():
+        i = int(np.flatnonzero(~np.isfinite(buffer))[0])
+        raise CosimulationError(f"block {name!r}: output {port}[{i + 1}] is {buffer[i]} "
+                                f"at t = {t:.9g}", name, f"{port}[{i + 1}]", t)

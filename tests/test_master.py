@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 
-from cosim.blocks import Block, Constant, PDController, Signal
+from cosim.blocks import Block, Constant, PDController, Signal, Sum
 from cosim.master import CosimulationError, Master, Wiring, WiringError
 from cosim.plant import Plant, PlantError, PortMap
 from cosim.results import Results
@@ -302,3 +302,60 @@ def _arm_wiring(fmus, h):
     w.add("zero", Constant(np.zeros(N), h))
     w.connect("zero.y", "arm.tau_ext")
     return w
+
+
+# --------------------------------------------------------------- blocks cannot corrupt data
+
+class Writer(Block):
+    """Tries to overwrite its input in place, then returns ``result`` as its output."""
+
+    def __init__(self, result=None, tamper=False):
+        super().__init__(inputs={"x": 5}, outputs={"y": 5}, sample_time=0.01)
+        self.result, self.tamper = result, tamper
+
+    def update(self, t, inputs):
+        if self.tamper:
+            inputs["x"][:] = 99.0
+        return {"y": self.result}
+
+
+def writer_wiring(writer):
+    w = Wiring()
+    w.add("src", Constant(np.arange(5.0), 0.01))
+    w.add("writer", writer)
+    w.add("reader", Sum(5, sample_time=0.01))
+    w.connect("src.y", "writer.x")
+    w.connect("src.y", "reader.a")
+    w.connect("writer.y", "reader.b")
+    return Master(w, 0.01, record=["src.y"])
+
+
+def test_a_block_cannot_write_to_its_inputs():
+    master = writer_wiring(Writer(tamper=True))
+    with pytest.raises(CosimulationError, match=r"block 'writer' raised ValueError at t = 0: .*read-only"):
+        master.run_trial(0.05)
+
+
+@pytest.mark.parametrize("value, got", [
+    (1.5, "shape ()"),                  # a scalar would be broadcast to all 5
+    (None, "shape ()"),
+    ([1.0, 2.0], "shape (2,)"),
+    (np.ones((5, 1)), "shape (5, 1)"),
+    ("abc", "str"),
+])
+def test_a_block_output_of_the_wrong_shape_is_named(value, got):
+    master = writer_wiring(Writer(result=value))
+    with pytest.raises(CosimulationError) as info:
+        master.run_trial(0.05)
+    message = str(info.value)
+    assert "block 'writer': output 'y' at t = 0 must be 5 number(s), got" in message
+    assert got in message and info.value.component == "writer"
+
+
+def test_a_block_returning_no_mapping_is_named():
+    class NoDict(Writer):
+        def update(self, t, inputs):
+            return [1.0] * 5
+
+    with pytest.raises(CosimulationError, match="block 'writer': update returned list, not a mapping"):
+        writer_wiring(NoDict(result=0)).run_trial(0.05)
