@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from itertools import groupby
 from pathlib import Path
@@ -11,6 +12,7 @@ from pathlib import Path
 from . import __version__
 from .atomic import ResultFileError, write_atomic
 from .causalize import ExplicitODE, causalize
+from .errors import UsageError
 from .export import DEFAULT_MODELS, ExportError, build
 from .fmu_tools import SimulationSettings, fmu_summary, format_fmu_summary, simulate, write_csv
 from .master import CosimulationError, WiringError
@@ -51,6 +53,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return args.run(args)
+    except UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     except (ModelicaError, ExportError, PlantError, WiringError, CosimulationError, FileNotFoundError,
             ConnectionError, ResultFileError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -67,6 +72,23 @@ def _positive_int(text: str) -> int:
         value = 0
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be a whole number >= 1, not {text!r}")
+    return value
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, not {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    value = _finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, not {text!r}")
     return value
 
 
@@ -111,10 +133,10 @@ def _parser() -> argparse.ArgumentParser:
                     "cross-check layout: a 'time' column, then one column per input variable; "
                     "values are held between rows); all Real outputs go to the output CSV.")
     sim.add_argument("fmu", type=Path, help="the .fmu file")
-    sim.add_argument("--start-time", type=float, default=None, help="default: the FMU's default experiment, else 0")
-    sim.add_argument("--stop-time", type=float, default=None, help="default: the FMU's default experiment, else start + 1")
-    sim.add_argument("--step", type=float, default=None, help="communication step (default: the FMU's, else 1/500 of the run)")
-    sim.add_argument("--tolerance", type=float, default=None, help="relative tolerance passed to the FMU")
+    sim.add_argument("--start-time", type=_finite_float, default=None, help="default: the FMU's default experiment, else 0")
+    sim.add_argument("--stop-time", type=_finite_float, default=None, help="default: the FMU's default experiment, else start + 1")
+    sim.add_argument("--step", type=_positive_float, default=None, help="communication step (default: the FMU's, else 1/500 of the run)")
+    sim.add_argument("--tolerance", type=_positive_float, default=None, help="relative tolerance passed to the FMU")
     sim.add_argument("--input", type=Path, default=None, help="input CSV")
     sim.add_argument("--output", type=Path, default=None, help="output CSV (default: <fmu name>_out.csv)")
     sim.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
@@ -132,12 +154,12 @@ def _parser() -> argparse.ArgumentParser:
     exo.add_argument("--start", choices=["paper", "aligned", "both"], default="both",
                      help="initial state: the paper's q0 = 0, q0' = 2 pi, or on the trajectory "
                           "(Assumption 1); default both")
-    exo.add_argument("--duration", type=float, default=20.0, help="trial length in s (default 20)")
+    exo.add_argument("--duration", type=_positive_float, default=20.0, help="trial length in s (default 20)")
     exo.add_argument("--spasm", choices=["slow", "sudden", "none"], default="slow",
                      help="spasm onset: slow (sigma 0.1/s, the paper's), sudden (50/s), none")
-    exo.add_argument("--drive-inertia", type=float, default=0.05,
+    exo.add_argument("--drive-inertia", type=_finite_float, default=0.05,
                      help="reflected drive inertia per joint, kg m2 (default 0.05; see docs/study_a.md)")
-    exo.add_argument("--q-filter", type=float, default=None, metavar="HZ",
+    exo.add_argument("--q-filter", type=_positive_float, default=None, metavar="HZ",
                      help="zero-phase Q-filter cut-off of the learning (not in the paper; default off)")
     exo.add_argument("--out", type=Path, default=Path("out/exo-nilc"), help="output directory")
     exo.set_defaults(run=_study)
@@ -147,13 +169,13 @@ def _parser() -> argparse.ArgumentParser:
                                          "resistance while the limb's bio-impedance is estimated online.")
     wam.add_argument("--patient", choices=["R1", "R2", "R3", "R4"], default="R1",
                      help="virtual patient (Table 2; default R1)")
-    wam.add_argument("--resistance", type=float, default=None, metavar="N",
+    wam.add_argument("--resistance", type=_finite_float, default=None, metavar="N",
                      help="constant resistance in N (default 60%% of the patient's strength)")
     wam.add_argument("--gravity", choices=["full", "zero", "both"], default="full",
                      help="gravity compensation of the WAM (default full); both runs one section "
                           "each and compares the estimated impedance (SPEC Fig. 7)")
     wam.add_argument("--cycles", type=_positive_int, default=15, help="repetition cycles (default 15)")
-    wam.add_argument("--perturbation", type=float, default=0.0, metavar="N",
+    wam.add_argument("--perturbation", type=_finite_float, default=0.0, metavar="N",
                      help="RMS of a 2-8 Hz multisine force that excites the limb for the impedance "
                           "estimator (default 0, as the paper; 4 N makes the damping identifiable)")
     wam.add_argument("--out", type=Path, default=Path("out/wam-section"), help="output directory")
@@ -191,10 +213,10 @@ def _parser() -> argparse.ArgumentParser:
                                        "over the exoskeleton's joint workspace from its CasADi model.")
     for name, default in (("kp", "10,20,10,10,10"), ("ki", "5,2.4,3,4,3"), ("kd", "3,4,3,5,4")):
         gains.add_argument(f"--{name}", default=default, help=f"diagonal gains (default {default})")
-    gains.add_argument("--alpha", type=float, default=0.7)
-    gains.add_argument("--beta", type=float, default=1.0)
-    gains.add_argument("--delta", type=float, default=0.01)
-    gains.add_argument("--drive-inertia", type=float, default=0.05, help="kg m2 per joint (default 0.05)")
+    gains.add_argument("--alpha", type=_finite_float, default=0.7)
+    gains.add_argument("--beta", type=_finite_float, default=1.0)
+    gains.add_argument("--delta", type=_finite_float, default=0.01)
+    gains.add_argument("--drive-inertia", type=_finite_float, default=0.05, help="kg m2 per joint (default 0.05)")
     gains.add_argument("--out", type=Path, default=None, help="write the result as JSON here")
     gains.set_defaults(run=_check_gains)
 
@@ -228,15 +250,17 @@ def _simulate(args) -> int:
     for item in args.set:
         name, sep, value = item.partition("=")
         if not sep:
-            raise PlantError(f"--set {item!r}: expected NAME=VALUE")
+            raise UsageError(f"--set {item!r}: expected NAME=VALUE")
         try:
             values[name.strip()] = float(value)
         except ValueError:
-            raise PlantError(f"--set {item!r}: {value!r} is not a number") from None
+            raise UsageError(f"--set {item!r}: {value!r} is not a number") from None
     settings = SimulationSettings(args.start_time, args.stop_time, args.step, args.tolerance,
                                   values, args.input)
-    names, time, data = simulate(args.fmu, settings)
     out = args.output or Path(f"{args.fmu.stem}_out.csv")
+    if out.is_dir():
+        raise UsageError(f"--output {out}: is a directory; give a file name")
+    names, time, data = simulate(args.fmu, settings)
     write_csv(out, names, time, data)
     print(f"{out}: {len(time)} rows, {len(names)} outputs, t = {time[0]:g} .. {time[-1]:g}")
     return 0
@@ -309,7 +333,7 @@ def _names(text: str, allowed, what: str) -> list[str]:
     names = [n.strip() for n in text.split(",") if n.strip()]
     unknown = [n for n in names if n not in allowed]
     if unknown or not names:
-        raise ModelicaError(f"unknown {what} {', '.join(unknown) or '(none given)'}; choose from {', '.join(allowed)}")
+        raise UsageError(f"unknown {what} {', '.join(unknown) or '(none given)'}; choose from {', '.join(allowed)}")
     return names
 
 
@@ -360,9 +384,9 @@ def _check_gains(args) -> int:
         try:
             values = [float(v) for v in text.split(",")]
         except ValueError:
-            raise ModelicaError(f"gains must be comma-separated numbers, not {text!r}") from None
+            raise UsageError(f"gains must be comma-separated numbers, not {text!r}") from None
         if len(values) != 5:
-            raise ModelicaError(f"need 5 gains, got {len(values)} in {text!r}")
+            raise UsageError(f"need 5 gains, got {len(values)} in {text!r}")
         return values
 
     result = check_exoskeleton(vector(args.kp), vector(args.ki), vector(args.kd),

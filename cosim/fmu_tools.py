@@ -7,7 +7,9 @@ CSV files follow the FMI cross-check layout: a header row of (optionally quoted)
 from __future__ import annotations
 
 import csv
+import difflib
 import io
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,8 +18,9 @@ from fmpy import read_model_description
 
 from .atomic import write_atomic
 from .blocks import Table
+from .errors import UsageError
 from .master import Master, Wiring
-from .plant import Plant, PlantError, PortMap
+from .plant import Plant, PortMap
 
 __all__ = ["fmu_summary", "format_fmu_summary", "start_values", "joint_limits", "SimulationSettings", "simulate",
            "read_csv", "write_csv"]
@@ -25,10 +28,7 @@ __all__ = ["fmu_summary", "format_fmu_summary", "start_values", "joint_limits", 
 
 def fmu_summary(path: str | Path) -> dict:
     """FMI version, interfaces and capabilities, default experiment and variables of an FMU."""
-    try:
-        md = read_model_description(str(path))
-    except Exception as exc:
-        raise PlantError(f"{path}: not a readable FMU: {exc}") from None
+    md = read_description(path)
     interfaces = {}
     for kind in ("coSimulation", "modelExchange"):
         interface = getattr(md, kind)
@@ -90,17 +90,29 @@ def format_fmu_summary(s: dict) -> str:
 
 
 def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
-    """Names (without 'time') and rows (time first) of a cross-check CSV file."""
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
+    """Names (without 'time') and rows (time first) of a cross-check CSV file: UTF-8, finite
+    numbers, time non-decreasing (a repeated time marks a step)."""
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+    except UnicodeDecodeError as exc:
+        raise UsageError(f"{path}: not a UTF-8 text file (byte {exc.start})") from None
+    except OSError as exc:
+        raise UsageError(f"{path}: cannot read: {exc.strerror}") from None
     if not rows or not rows[0] or rows[0][0].strip() != "time":
-        raise PlantError(f"{path}: the first column must be 'time'")
+        raise UsageError(f"{path}: the first column must be 'time'")
     try:
         data = np.array([[float(x) for x in row] for row in rows[1:] if row], dtype=float)
     except ValueError as exc:
-        raise PlantError(f"{path}: not a numeric table: {exc}") from None
-    if data.ndim != 2 or data.shape[1] != len(rows[0]):
-        raise PlantError(f"{path}: every row needs {len(rows[0])} values")
+        raise UsageError(f"{path}: not a numeric table: {exc}") from None
+    if data.ndim != 2 or data.shape[1] != len(rows[0]) or not len(data):
+        raise UsageError(f"{path}: needs at least one row, every row with {len(rows[0])} values")
+    if not np.isfinite(data).all():
+        row, column = np.argwhere(~np.isfinite(data))[0]
+        raise UsageError(f"{path}: row {row + 2}, column {rows[0][column].strip()!r} is {data[row, column]}")
+    if np.any(np.diff(data[:, 0]) < 0):
+        row = int(np.flatnonzero(np.diff(data[:, 0]) < 0)[0]) + 1
+        raise UsageError(f"{path}: time goes back at row {row + 2} ({data[row - 1, 0]:g} -> {data[row, 0]:g})")
     return [n.strip() for n in rows[0][1:]], data
 
 
@@ -124,13 +136,39 @@ class SimulationSettings:
     input_csv: Path | None = None
 
 
+def read_description(path: str | Path):
+    """fmpy's model description of the FMU at ``path``; UsageError if it is not one."""
+    if not Path(path).is_file():
+        raise UsageError(f"{path}: no such file")
+    if not zipfile.is_zipfile(path):
+        raise UsageError(f"{path}: not an FMU (not a zip archive)")
+    with zipfile.ZipFile(path) as archive:
+        if "modelDescription.xml" not in archive.namelist():
+            raise UsageError(f"{path}: not an FMU (no modelDescription.xml in the archive)")
+    try:
+        return read_model_description(str(path))
+    except Exception as exc:
+        raise UsageError(f"{path}: unreadable modelDescription.xml: {exc}") from None
+
+
 def simulate(path: str | Path, settings: SimulationSettings) -> tuple[list[str], np.ndarray, np.ndarray]:
     """Run one FMU alone through the master; returns output names, time, values."""
-    md = read_model_description(str(path))
+    md = read_description(path)
     de = md.defaultExperiment
     start = settings.start_time if settings.start_time is not None else float(getattr(de, "startTime", 0) or 0)
     stop = settings.stop_time if settings.stop_time is not None else float(getattr(de, "stopTime", None) or start + 1)
-    step = settings.step or float(getattr(de, "stepSize", None) or (stop - start) / 500)
+    if not stop > start:
+        raise UsageError(f"the stop time {stop} must be after the start time {start}")
+    step = settings.step if settings.step is not None else \
+        float(getattr(de, "stepSize", None) or (stop - start) / 500)
+    if not (np.isfinite(step) and step > 0):
+        raise UsageError(f"the step must be a positive number, not {step}")
+    known = [v.name for v in md.modelVariables]
+    for name in settings.values:
+        if name not in known:
+            close = difflib.get_close_matches(name, known, 3)
+            raise UsageError(f"{path}: has no variable {name!r}"
+                             + (f"; close matches: {', '.join(close)}" if close else ""))
     outputs = [v.name for v in md.modelVariables
                if v.causality == "output" and v.type in ("Real", "Float64")]
     inputs, table = ([], None)
@@ -145,7 +183,7 @@ def simulate(path: str | Path, settings: SimulationSettings) -> tuple[list[str],
         wiring.connect("input.y", "fmu.in")
     steps = round((stop - start) / step)
     if steps < 1 or abs(steps * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
-        raise PlantError(f"the interval {start}..{stop} is not a whole number of steps of {step}")
+        raise UsageError(f"the interval {start}..{stop} is not a whole number of steps of {step}")
     master = Master(wiring, step, record=["fmu.out"] if outputs else [], start_time=start)
     try:
         result = master.run_trial(steps * step)

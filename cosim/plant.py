@@ -29,6 +29,7 @@ import difflib
 import re
 import shutil
 import tomllib
+import zipfile
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,6 +42,8 @@ __all__ = ["PlantError", "PortMap", "Plant", "expand_names"]
 
 _RANGE = re.compile(r"^(?P<base>.+)\[(?P<lo>\d+):(?P<hi>\d+)\]$")
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+MAX_EXTRACT_BYTES = 2 ** 30
+"""Default cap on the unpacked size of an FMU archive (1 GiB; ``Plant(max_extract_bytes=)``)."""
 
 
 class PlantError(RuntimeError):
@@ -98,8 +101,10 @@ class Plant:
     """An FMU driven through its port map. Create, then :meth:`open` (the master does both)."""
 
     def __init__(self, fmu: str | Path, ports: PortMap | str | Path | None = None,
-                 name: str | None = None, tolerance: float | None = None):
+                 name: str | None = None, tolerance: float | None = None,
+                 max_extract_bytes: int = MAX_EXTRACT_BYTES):
         self.path = Path(fmu)
+        self.max_extract_bytes = max_extract_bytes
         self.start_time = 0.0  # set by the master before open()
         if not self.path.exists():
             raise PlantError(f"FMU {self.path} not found")
@@ -179,7 +184,7 @@ class Plant:
 
         if self._fmu is not None:
             return
-        self._unzip_dir = extract(str(self.path))
+        self._unzip_dir = self._extract()
         cls = FMU2Slave if self.version == 2 else FMU3Slave
         self._fmu = cls(guid=self.md.guid, unzipDirectory=self._unzip_dir,
                         modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
@@ -201,6 +206,17 @@ class Plant:
         self._initialize()
         if self.md.coSimulation.canGetAndSetFMUstate:  # fmpy's name for both FMI versions
             self._initial_state = self._call("get FMU state", self._get_state, 0.0)
+
+    def _extract(self) -> str:
+        """Unpack the archive into a fresh folder (fmpy keeps entries inside it), refusing
+        archives whose entries add up to more than ``max_extract_bytes``."""
+        with zipfile.ZipFile(self.path) as archive:
+            total = sum(info.file_size for info in archive.infolist())
+        if total > self.max_extract_bytes:
+            raise PlantError(f"plant {self.name!r}: {self.path.name} unpacks to {total} bytes, "
+                             f"more than the limit of {self.max_extract_bytes} (max_extract_bytes)",
+                             self.name)
+        return extract(str(self.path))
 
     def _initialize(self) -> None:
         fmu = self._fmu
@@ -326,5 +342,6 @@ class Plant:
         except PlantError:
             raise
         except Exception as exc:
-            raise PlantError(f"plant {self.name!r}: {what} failed at t = {t:.9g}: {exc}",
+            logged = f" (the FMU logged: {self.log[-1]})" if self.log else ""
+            raise PlantError(f"plant {self.name!r}: {what} failed at t = {t:.9g}: {exc}{logged}",
                              self.name, variable, t) from None

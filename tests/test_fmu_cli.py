@@ -1,12 +1,17 @@
 """rehab-cosim inspect FMU and rehab-cosim simulate on FMUs of ours and of another exporter."""
 
+import re
+import zipfile
+
 import numpy as np
+import pytest
 from scipy.integrate import solve_ivp
 
 from cosim.causalize import causalize
 from cosim.cli import main
 from cosim.fmu_tools import read_csv
 from cosim.modelica import library_path, load
+from cosim.plant import Plant, PlantError
 
 
 def test_inspect_any_fmu(python_plant, fmus, capsys):
@@ -69,7 +74,80 @@ def test_simulate_our_fmu_matches_a_reference_integration(fmus, tmp_path):
 def test_simulate_reports_bad_input_clearly(python_plant, tmp_path, capsys):
     bad = tmp_path / "bad.csv"
     bad.write_text('"t","torque_1"\n0,1\n')
-    assert main(["simulate", str(python_plant), "--input", str(bad)]) == 1
+    assert main(["simulate", str(python_plant), "--input", str(bad)]) == 2  # a usage error
     assert "the first column must be 'time'" in capsys.readouterr().err
-    assert main(["simulate", str(python_plant), "--set", "dampng=1"]) == 1
+    assert main(["simulate", str(python_plant), "--set", "dampng=1"]) == 2
     assert "has no variable 'dampng'; close matches: damping" in capsys.readouterr().err
+
+
+def one_line_error(capsys) -> str:
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert "Traceback" not in captured.err and len(lines) == 1, captured.err
+    return lines[0]
+
+
+def rewritten(fmu, path, pattern, replacement):
+    """A copy of ``fmu`` with ``pattern`` replaced in its modelDescription.xml."""
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(path, "w") as dst:
+        for info in src.infolist():
+            data = src.read(info.filename)
+            if info.filename == "modelDescription.xml":
+                data = re.sub(pattern, replacement, data)
+            dst.writestr(info, data)
+    return path
+
+
+def test_files_that_are_not_fmus_are_one_line_usage_errors(tmp_path, capsys):
+    (tmp_path / "text.fmu").write_text("not a zip")
+    with zipfile.ZipFile(tmp_path / "empty.fmu", "w") as z:
+        z.writestr("readme.txt", "no model description")
+    with zipfile.ZipFile(tmp_path / "broken.fmu", "w") as z:
+        z.writestr("modelDescription.xml", "<fmiModelDescription")
+    for name, message in (("text.fmu", "not an FMU (not a zip archive)"),
+                          ("empty.fmu", "not an FMU (no modelDescription.xml in the archive)"),
+                          ("broken.fmu", "unreadable modelDescription.xml"),
+                          ("missing.fmu", "no such file")):
+        for command in ("simulate", "inspect"):
+            assert main([command, str(tmp_path / name)]) == 2, (command, name)
+            assert one_line_error(capsys).startswith(f"error: {tmp_path / name}: {message}"), (command, name)
+
+
+def test_bad_options_and_csv_files_are_named(fmus, tmp_path, capsys):
+    fmu = str(fmus[("Exoskeleton5DOF", 2)].path)
+    for option, value, message in (("--step", "0", "--step: must be a positive number, not '0'"),
+                                   ("--step", "nan", "--step: must be a finite number"),
+                                   ("--stop-time", "inf", "--stop-time: must be a finite number"),
+                                   ("--tolerance", "-1", "--tolerance: must be a positive number")):
+        with pytest.raises(SystemExit) as exit_:
+            main(["simulate", fmu, option, value])
+        assert exit_.value.code == 2 and message in capsys.readouterr().err
+    assert main(["simulate", fmu, "--output", str(tmp_path)]) == 2
+    assert "is a directory" in one_line_error(capsys)
+    assert main(["simulate", fmu, "--start-time", "2", "--stop-time", "1"]) == 2
+    assert "the stop time 1.0 must be after the start time 2.0" in one_line_error(capsys)
+    csvs = {"latin1.csv": ("time,tau[1]\n0,1\n".encode() + b"\xe9\n", "not a UTF-8 text file"),
+            "back.csv": (b"time,tau[1]\n0,1\n1,2\n0.5,3\n", "time goes back at row 4 (1 -> 0.5)"),
+            "nan.csv": (b"time,tau[1]\n0,1\n1,nan\n", "row 3, column 'tau[1]' is nan"),
+            "empty.csv": (b"time,tau[1]\n", "needs at least one row")}
+    for name, (data, message) in csvs.items():
+        (tmp_path / name).write_bytes(data)
+        assert main(["simulate", fmu, "--input", str(tmp_path / name)]) == 2, name
+        assert message in one_line_error(capsys), name
+    assert not list(tmp_path.glob("*_out.csv"))
+
+
+def test_a_failed_instantiation_shows_the_fmus_own_message(fmus, tmp_path, capsys):
+    for version, attribute in ((2, rb"guid"), (3, rb"instantiationToken")):
+        fmu = rewritten(fmus[("Exoskeleton5DOF", version)].path, tmp_path / f"token{version}.fmu",
+                        attribute + rb'="\{[^}]*\}"', attribute + b'="{00000000-0000-0000-0000-000000000000}"')
+        assert main(["simulate", str(fmu), "--output", str(tmp_path / "out.csv")]) == 1
+        error = one_line_error(capsys)
+        assert "instantiate failed" in error and "{00000000-0000-0000-0000-000000000000}" in error
+        assert "does not match this FMU" in error
+
+
+def test_extraction_is_capped(fmus):
+    plant = Plant(fmus[("Exoskeleton5DOF", 2)].path, max_extract_bytes=1000)
+    with pytest.raises(PlantError, match=r"unpacks to \d+ bytes, more than the limit of 1000"):
+        plant.open()

@@ -142,7 +142,7 @@ def test_programme_command_rejects_bad_input_with_a_clear_message(tmp_path, caps
     with pytest.raises(SystemExit):
         main(["study", "wam-programme", "--weeks", "0", "--out", str(tmp_path)])
     assert "--weeks: must be a whole number >= 1" in capsys.readouterr().err
-    assert main(["study", "wam-programme", "--patients", "R9", "--out", str(tmp_path)]) == 1
+    assert main(["study", "wam-programme", "--patients", "R9", "--out", str(tmp_path)]) == 2
     assert "unknown patient R9" in capsys.readouterr().err
     with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
         code = main(["study", "wam-programme", "--patients", "R1", "--weeks", "1", "--out", str(tmp_path),
