@@ -13,6 +13,7 @@ from . import __version__
 from .atomic import ResultFileError, write_atomic
 from .causalize import ExplicitODE, causalize
 from .errors import UsageError
+from .interrupt import terminate_as_interrupt
 from .export import DEFAULT_MODELS, ExportError, build
 from .fmu_tools import SimulationSettings, fmu_summary, format_fmu_summary, simulate, write_csv
 from .master import CosimulationError, WiringError
@@ -52,7 +53,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return args.run(args)
+        with terminate_as_interrupt():
+            return args.run(args)
     except UsageError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -61,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("interrupted: finished results are kept (wam-programme resumes where it stopped)", file=sys.stderr)
+        print("interrupted before anything had finished: no results were written", file=sys.stderr)
         return 130
 
 
@@ -284,8 +286,10 @@ def _study(args) -> int:
     summary = run(config, starts, args.out)
     per_start = summary.get("starts", {summary.get("start"): summary})
     for start, s in per_start.items():
-        print(f"\nstart = {start}: RMS error per joint (rad), iteration 1 -> {len(s['controllers']['nilc']['rms_error'])}")
+        print(f"\nstart = {start}: RMS error per joint (rad), first -> last iteration")
         for kind, c in s["controllers"].items():
+            if not c["rms_error"]:
+                continue
             first, last = c["rms_error"][0], c["rms_error"][-1]
             print(f"  {kind:5s} " + "  ".join(f"{a:.2e}->{b:.2e}" for a, b in zip(first, last)))
         if "final_rms_ratio_nilc_over_ilc" in s:
@@ -293,6 +297,10 @@ def _study(args) -> int:
         trips = {k: sum(e["controller"] == k for e in s["limit_events"]) for k in s["controllers"]}
         print("  limit-switch trips: " + ", ".join(f"{k} {n}" for k, n in trips.items()))
     wall = summary.get("wall_time_s")
+    if summary.get("interrupted"):
+        print(f"\ninterrupted: the finished iterations are in {args.out / 'summary.json'} "
+              "(marked \"interrupted\": true)", file=sys.stderr)
+        return 130
     print(f"\nwrote {args.out / 'summary.json'} and figures in {args.out}; wall time {wall:.1f} s")
     return 0
 
@@ -325,6 +333,10 @@ def _wam_section(args) -> int:
         else:
             print(f"  zero vs full compensation not comparable: {comparison['why_not']} "
                   "(try a lower --resistance)")
+    if summary.get("interrupted"):
+        print(f"interrupted: the finished sections ({', '.join(sections)}) are in "
+              f"{args.out / 'summary.json'} (marked \"interrupted\": true)", file=sys.stderr)
+        return 130
     print(f"wrote {args.out / 'summary.json'} and figures in {args.out}")
     return 0
 
@@ -343,8 +355,16 @@ def _wam_programme(args) -> int:
 
     patients = _names(args.patients, PATIENTS, "patient")
     controllers = _names(args.controllers, CONTROLLERS, "controller")
-    summary = run(patients, args.weeks, args.out, args.scheduler, args.workers, controllers,
-                  calibration_file=args.calibration)
+    try:
+        summary = run(patients, args.weeks, args.out, args.scheduler, args.workers, controllers,
+                      calibration_file=args.calibration)
+    except KeyboardInterrupt:
+        kept = len(list(Path(args.out).glob("*/*/section_*.json")))
+        if not kept:
+            raise
+        print(f"\ninterrupted: {kept} finished sections are kept in {args.out}; the same command "
+              "resumes after them", file=sys.stderr)
+        return 130
     print(f"\n{'patient':8s}{'controller':14s}{'measure':14s}{'pre':>8s}{'post':>8s}{'paper post':>12s}  improved")
     for r in summary["table3"]:
         fmt = lambda v: "n/a" if v is None else f"{v:.1f}"

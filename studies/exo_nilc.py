@@ -27,6 +27,7 @@ from cosim.atomic import write_atomic, write_npz
 from cosim.blocks import Table
 from cosim.export import build
 from cosim.fmu_tools import joint_limits, start_values
+from cosim.interrupt import deferred
 from cosim.master import Master, Wiring
 from cosim.plant import Plant, PortMap
 
@@ -123,44 +124,50 @@ def run_controller(config: StudyConfig, kind: str, progress=None) -> dict:
     args = (config.kp, config.ki, config.kd, config.step, config.duration)
     options = {"form": config.form, "q_filter_hz": config.q_filter_hz}
     controller = NILC(*args, saturation=sat, **options) if kind == "nilc" else PIDILC(*args, **options)
-    arm, patient, paths = _plants(config)
-    q_min, q_max = joint_limits(start_values(paths["Exoskeleton5DOF"]), N)
-    wiring, supervisor, q_d = _wiring(config, controller, arm, patient, q_min, q_max)
-    master = Master(wiring, config.step, record=["arm.q", "safety.u"], progress=False)
     out = {"rms_error": [], "max_error": [], "limit_events": [], "saturated_samples": [],
            "traces": {}, "interrupted": False}
+    master = None
     try:
+        arm, patient, paths = _plants(config)
+        q_min, q_max = joint_limits(start_values(paths["Exoskeleton5DOF"]), N)
+        wiring, supervisor, q_d = _wiring(config, controller, arm, patient, q_min, q_max)
+        master = Master(wiring, config.step, record=["arm.q", "safety.u"], progress=False)
         for iteration in range(1, config.iterations + 1):
             result = master.run_trial(config.duration)
             master.results.trials.clear()
             error = q_d - result["arm.q"]
-            out["rms_error"].append(np.sqrt(np.mean(error ** 2, axis=0)).tolist())
-            out["max_error"].append(np.max(np.abs(error), axis=0).tolist())
-            out["limit_events"] += [{"iteration": iteration, **e} for e in supervisor.events]
-            out["saturated_samples"].append(supervisor.saturated)
-            if iteration in SELECTED_ITERATIONS or iteration == config.iterations:
-                out["traces"][iteration] = {"error": error, "q": result["arm.q"], "u": result["safety.u"]}
+            with deferred():  # an iteration is recorded whole or not at all
+                out["rms_error"].append(np.sqrt(np.mean(error ** 2, axis=0)).tolist())
+                out["max_error"].append(np.max(np.abs(error), axis=0).tolist())
+                out["limit_events"] += [{"iteration": iteration, **e} for e in supervisor.events]
+                out["saturated_samples"].append(supervisor.saturated)
+                if iteration in SELECTED_ITERATIONS or iteration == config.iterations:
+                    out["traces"][iteration] = {"error": error, "q": result["arm.q"], "u": result["safety.u"]}
             if progress:
                 progress(kind, iteration)
     except KeyboardInterrupt:
         out["interrupted"] = True
     finally:
-        master.close()
-    out["time"] = result.time if config.iterations else np.zeros(0)
-    out["q_d"] = q_d
+        if master is not None:
+            master.close()
+    out["time"] = np.arange(0.0, config.duration + config.step / 2, config.step)
+    out["q_d"] = desired_trajectory(out["time"], config.omega)[0]
     rms = np.array(out["rms_error"])
     out["monotonic"] = [bool(np.all(np.diff(rms[:, j]) <= 1e-12 * rms[0, j])) for j in range(N)] if len(rms) else []
     return out
 
 
-def run_study(config: StudyConfig, out_dir: str | Path, progress=None) -> dict:
-    """Both controllers for one start; writes figures and returns the summary."""
-    wall = time.perf_counter()
+def run_study(config: StudyConfig, progress=None) -> dict:
+    """Both controllers for one start, until done or interrupted: {kind: run}."""
     runs = {}
     for kind in ("nilc", "ilc"):
         runs[kind] = run_controller(config, kind, progress)
         if runs[kind]["interrupted"]:
             break
+    return runs
+
+
+def _summary(config: StudyConfig, runs: dict, wall_time: float) -> dict:
     summary = {
         "start": config.start,
         "spasm": config.spasm,
@@ -176,11 +183,7 @@ def run_study(config: StudyConfig, out_dir: str | Path, progress=None) -> dict:
         summary["error_reduction_first_to_last"] = {
             k: (np.array(runs[k]["rms_error"][-1]) / np.array(runs[k]["rms_error"][0])).tolist()
             for k in ("nilc", "ilc")}
-    summary["wall_time_s"] = time.perf_counter() - wall
-    summary["traces"] = _save_traces(runs, Path(out_dir), config)
-    from .exo_nilc_figures import write_figures
-
-    summary["figures"] = write_figures(runs, Path(out_dir), config)
+    summary["wall_time_s"] = wall_time
     return summary
 
 
@@ -198,14 +201,20 @@ def _save_traces(runs: dict, out_dir: Path, config: StudyConfig) -> str:
 
 
 def main(config: StudyConfig, starts: list[str], out_dir: str | Path) -> dict:
-    """Run the study for each start with a progress bar; write summary.json and figures."""
+    """Run the study for each start with a progress bar; write summary.json, traces, figures.
+
+    Ctrl-C (or SIGTERM) stops it: the finished iterations are written, with
+    ``"interrupted": true``; if none had finished, nothing is written and KeyboardInterrupt
+    propagates."""
     from dataclasses import replace
 
     from tqdm import tqdm
 
+    from .exo_nilc_figures import write_figures
+
     out_dir = Path(out_dir)
     total = len(starts) * 2 * config.iterations
-    summaries = {}
+    finished = {}  # start -> (config, runs, summary)
     wall = time.perf_counter()
     with tqdm(total=total, unit="trial", desc="study A", disable=None) as bar:
         def progress(kind, iteration):
@@ -213,10 +222,34 @@ def main(config: StudyConfig, starts: list[str], out_dir: str | Path) -> dict:
             bar.update(1)
 
         for start in starts:
-            summaries[start] = run_study(replace(config, start=start), out_dir, progress)
-            if summaries[start]["interrupted"]:
+            cfg, started = replace(config, start=start), time.perf_counter()
+            runs = run_study(cfg, progress)
+            if any(r["rms_error"] for r in runs.values()):
+                finished[start] = (cfg, runs, _summary(cfg, runs, time.perf_counter() - started))
+            if any(r["interrupted"] for r in runs.values()):
                 break
-    summary = summaries[starts[0]] if len(summaries) == 1 else {
-        "starts": summaries, "wall_time_s": time.perf_counter() - wall}
-    write_atomic(out_dir / "summary.json", json.dumps(summary, indent=1))
+    if not finished:
+        raise KeyboardInterrupt("no iteration had finished")
+    with deferred():
+        for cfg, runs, s in finished.values():
+            s["traces"] = _save_traces(runs, out_dir, cfg)
+        summary = _combined(finished, starts, time.perf_counter() - wall)
+        write_atomic(out_dir / "summary.json", json.dumps(summary, indent=1))
+    try:
+        for cfg, runs, s in finished.values():
+            s["figures"] = write_figures(runs, out_dir, cfg)
+    except KeyboardInterrupt:
+        summary["interrupted"] = True
+        summary["figures_incomplete"] = True
+    with deferred():
+        write_atomic(out_dir / "summary.json", json.dumps(summary, indent=1))
     return summary
+
+
+def _combined(finished: dict, starts: list[str], wall_time: float) -> dict:
+    """The one start's summary, or {"starts": {...}} for several."""
+    summaries = {start: s for start, (_, _, s) in finished.items()}
+    if len(starts) == 1:
+        return summaries[starts[0]]
+    return {"starts": summaries, "wall_time_s": wall_time,
+            "interrupted": len(summaries) < len(starts) or any(s["interrupted"] for s in summaries.values())}

@@ -38,6 +38,7 @@ from cosim.blocks import Constant, Sum
 from cosim.causalize import causalize
 from cosim.export import build
 from cosim.fmu_tools import joint_limits, start_values
+from cosim.interrupt import deferred
 from cosim.master import Master, Wiring
 from cosim.modelica import library_path, load
 from cosim.plant import Plant, PortMap
@@ -292,12 +293,15 @@ def run_section(config: SectionConfig, out_dir: str | Path | None = None, progre
                               f"against {config.resistance} N (strength {config.patient_now.F_max:.1f} N); "
                               "speed and resistance means are over completed cycles only")
     summary["wall_time_s"] = time.perf_counter() - wall
+    summary["interrupted"] = False
     if out_dir is not None:
         from .wam_section_figures import write_figures
 
-        summary["figures"] = write_figures(run, cycles, Path(out_dir), config)
-        summary["traces"] = write_npz(Path(out_dir) / f"traces_{config.patient}_{config.gravity}.npz",
-                                      run["traces"]).name
+        with deferred(raise_after=False) as stop:  # a finished section's files are written whole
+            summary["figures"] = write_figures(run, cycles, Path(out_dir), config)
+            summary["traces"] = write_npz(Path(out_dir) / f"traces_{config.patient}_{config.gravity}.npz",
+                                          run["traces"]).name
+        summary["interrupted"] = bool(stop)  # while writing: the section is kept, the run stops
     return summary
 
 
@@ -359,17 +363,29 @@ def main(config: SectionConfig, gravities: list[str], out_dir: str | Path) -> di
 
     out_dir = Path(out_dir)
     sections = {}
-    for gravity in gravities:
-        cfg = replace(config, gravity=gravity)
-        with tqdm(desc=f"{cfg.patient} {gravity} gravity", unit="s sim", disable=None,
-                  bar_format="{desc}: {n:.0f}/{total:.0f} s simulated [{elapsed}<{remaining}]") as bar:
-            def progress(t, duration, bar=bar):
-                bar.total, bar.n = duration, t
-                bar.refresh()
+    try:
+        for gravity in gravities:
+            cfg = replace(config, gravity=gravity)
+            with tqdm(desc=f"{cfg.patient} {gravity} gravity", unit="s sim", disable=None,
+                      bar_format="{desc}: {n:.0f}/{total:.0f} s simulated [{elapsed}<{remaining}]") as bar:
+                def progress(t, duration, bar=bar):
+                    bar.total, bar.n = duration, t
+                    bar.refresh()
 
-            sections[gravity] = run_section(cfg, out_dir, progress)
-    summary = sections[gravities[0]] if len(gravities) == 1 else {"sections": sections}
-    if set(gravities) == {"full", "zero"}:
-        summary["gravity_comparison"] = _comparison(sections)
-    write_atomic(out_dir / "summary.json", json.dumps(summary, indent=1))
+                sections[gravity] = run_section(cfg, out_dir, progress)
+            if sections[gravity]["interrupted"]:
+                break
+    except KeyboardInterrupt:
+        if not sections:
+            raise
+    if len(gravities) == 1:
+        summary = sections[gravities[0]]
+    else:
+        summary = {"sections": sections,
+                   "interrupted": len(sections) < len(gravities)
+                   or any(s["interrupted"] for s in sections.values())}
+        if set(sections) == {"full", "zero"}:
+            summary["gravity_comparison"] = _comparison(sections)
+    with deferred():
+        write_atomic(out_dir / "summary.json", json.dumps(summary, indent=1))
     return summary

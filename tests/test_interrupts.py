@@ -1,0 +1,95 @@
+"""Ctrl-C / SIGTERM at any moment: the finished work is written whole and marked, or nothing
+is written and the message says so. An interrupt is injected at a chosen point (Python turns
+the signal into KeyboardInterrupt wherever the main thread is); one test sends a real SIGTERM."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+import studies.exo_nilc as exo_nilc
+from cosim.cli import main
+from cosim.master import Master
+from studies.exo_nilc import StudyConfig
+
+
+def fmu_dir(fmus):
+    return str(fmus[("Exoskeleton5DOF", 2)].path.parent.parent)
+
+
+def interrupt_on_call(monkeypatch, owner, name, call):
+    """Make ``owner.name`` raise KeyboardInterrupt on its ``call``-th call (1-based)."""
+    original, calls = getattr(owner, name), []
+
+    def wrapper(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == call:
+            raise KeyboardInterrupt
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(owner, name, wrapper)
+
+
+def no_temporaries(directory):
+    return not list(directory.rglob("*.tmp"))
+
+
+@pytest.mark.parametrize("call, finished", [(1, {"nilc": 0}), (3, {"nilc": 2}), (5, {"nilc": 3, "ilc": 1})])
+def test_study_a_interrupted_in_a_trial_keeps_the_finished_iterations(fmus, tmp_path, monkeypatch, call, finished):
+    interrupt_on_call(monkeypatch, Master, "run_trial", call)
+    config = StudyConfig(iterations=3, duration=1.0, fmu_dir=fmu_dir(fmus))
+    if not any(finished.values()):
+        with pytest.raises(KeyboardInterrupt):
+            exo_nilc.main(config, ["aligned"], tmp_path)
+        assert not list(tmp_path.iterdir())
+        return
+    summary = exo_nilc.main(config, ["aligned"], tmp_path)
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk["interrupted"] is True and summary["interrupted"] is True
+    assert {k: len(c["rms_error"]) for k, c in on_disk["controllers"].items()} == finished
+    assert (tmp_path / on_disk["traces"]).exists() and no_temporaries(tmp_path)
+
+
+def test_study_a_interrupted_while_setting_up_writes_nothing(fmus, tmp_path, monkeypatch, capsys):
+    interrupt_on_call(monkeypatch, exo_nilc, "_plants", 1)
+    with pytest.raises(KeyboardInterrupt):
+        exo_nilc.main(StudyConfig(iterations=2, duration=1.0, fmu_dir=fmu_dir(fmus)), ["aligned"], tmp_path)
+    assert not list(tmp_path.iterdir())
+
+
+def test_study_a_interrupted_while_drawing_keeps_a_complete_summary(fmus, tmp_path, monkeypatch):
+    import studies.exo_nilc_figures as figures
+
+    interrupt_on_call(monkeypatch, figures, "write_figures", 1)
+    summary = exo_nilc.main(StudyConfig(iterations=2, duration=1.0, fmu_dir=fmu_dir(fmus)), ["aligned"], tmp_path)
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk == json.loads(json.dumps(summary))
+    assert on_disk["interrupted"] and on_disk["figures_incomplete"]
+    assert [len(c["rms_error"]) for c in on_disk["controllers"].values()] == [2, 2]
+
+
+def test_the_cli_says_what_was_kept(tmp_path, monkeypatch, capsys):
+    def interrupted(config, starts, out):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(exo_nilc, "main", interrupted)
+    assert main(["study", "exo-nilc", "--out", str(tmp_path)]) == 130
+    assert "interrupted before anything had finished: no results were written" in capsys.readouterr().err
+
+
+def test_sigterm_stops_simulate_with_nothing_half_written(fmus, tmp_path):
+    """A real signal: SIGTERM during a long `simulate` run ends it like Ctrl-C (exit 130, the
+    message, no CSV and no temporary file)."""
+    out = tmp_path / "out.csv"
+    process = subprocess.Popen([sys.executable, "-m", "cosim", "simulate", str(fmus[("Exoskeleton5DOF", 2)].path),
+                                "--stop-time", "2000", "--step", "0.001", "--output", str(out)],
+                               stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)  # past start-up, inside the run (2,000 s at 1 ms take about a minute)
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 130, err
+    assert "interrupted before anything had finished: no results were written" in err
+    assert "Traceback" not in err and not out.exists() and no_temporaries(tmp_path)
