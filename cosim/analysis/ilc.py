@@ -16,8 +16,8 @@ Checks, over a trial of ``horizon`` samples:
 - **lifted** (Markov parameters): T lifted over the trial is block lower-triangular Toeplitz,
   so its eigenvalues are those of the first Markov block T_0: ``spectral_radius`` = rho(T_0)
   < 1 is asymptotic convergence. ``lifted_sigma_max``, its largest singular value, < 1 is
-  monotonic convergence in the 2-norm; it is found by Lanczos (ARPACK) with T applied by
-  FFT convolution (the matrix is never formed).
+  monotonic convergence in the 2-norm; it is found by a dense SVD for short trials, else by
+  Lanczos (ARPACK) with T applied by FFT convolution (the matrix is never formed).
 - **frequency domain**: ``freq_sup`` = sup_w sigma_max(T(e^{jw})) < 1 is the classical
   (long-trial) monotonic-convergence condition; the band where it fails and a Q-filter
   cut-off that restores it are reported.
@@ -143,16 +143,22 @@ def _convolve(h: np.ndarray, e: np.ndarray) -> np.ndarray:
     return y.reshape(e.shape) if e.ndim == 1 else y
 
 
+DENSE_LIMIT = 400
+"""Lifted operators up to this many rows or columns are formed and decomposed densely."""
+
+
 def _sigma_max(h: np.ndarray) -> float:
-    """Largest singular value of the lifted (block lower-triangular Toeplitz) operator: the
-    largest eigenvalue of T'T by ARPACK's Lanczos iteration, with T and T' applied by FFT
-    convolution (the matrix is never formed). Tolerance 1e-6 on the eigenvalue, which as a
-    Ritz value is a lower bound converging quadratically: sigma to about 1e-7 relative even
-    when the top singular values of a long trial cluster (where power iteration stalls)."""
+    """Largest singular value of the lifted (block lower-triangular Toeplitz) operator.
+
+    Small operators are formed and decomposed densely. Larger ones: the largest eigenvalue
+    of T'T by ARPACK's Lanczos iteration, with T and T' applied by FFT convolution (never
+    formed). Tolerance 1e-6 on that eigenvalue, a Ritz value converging quadratically:
+    sigma to about 1e-7 relative, also when the top singular values of a long trial cluster
+    (where power iteration stalls)."""
     n, p, m = h.shape
     if not np.any(h):
         return 0.0
-    if n * m < 3:  # too small for ARPACK
+    if n * max(p, m) <= DENSE_LIMIT:  # small enough to form: exact, and cheap
         return float(np.linalg.svd(_dense(h), compute_uv=False)[0])
     size = 2 * n
     H = np.fft.rfft(h, n=size, axis=0)  # (freq, p, m), computed once
