@@ -2,6 +2,7 @@
 message, and the instance stays usable (at once, or after reset)."""
 
 import math
+import struct
 
 import numpy as np
 import pytest
@@ -214,3 +215,82 @@ def test_no_leak_over_many_resets_and_instances(fmus, version):
     after_instances = resident_kb()
     assert after_resets - before < 5 * 1024
     assert after_instances - before < 5 * 1024
+
+
+# ---------------------------------------------------------------- FMU state and step limits
+
+HEADER = 72  # magic, size, 64-byte token (fmu_core.c SerialHeader)
+MODE_STEP, MODE_ERROR = 4, 16
+
+
+def tampered(data, offset, fmt, value):
+    out = bytearray(data)
+    struct.pack_into(fmt, out, offset, value)
+    return bytes(out)
+
+
+def test_a_tampered_or_foreign_state_is_refused_and_the_instance_stays_usable(exo_fmu, fmus):
+    d = exo_fmu
+    data = d.serialize(d.state())
+    # The mode is the state's last field, before 4 bytes of padding: check the layout first.
+    assert struct.unpack_from("<i", data, len(data) - 8)[0] == MODE_STEP
+    assert struct.unpack_from("<d", data, HEADER)[0] == 0.0  # the time, its first field
+    for bad, field in ((tampered(data, len(data) - 8, "<i", MODE_ERROR), "mode"),
+                       (tampered(data, len(data) - 8, "<i", 99), "mode"),
+                       (tampered(data, HEADER, "<d", math.nan), "time")):
+        with pytest.raises(FMICallException) as info:
+            d.deserialize(bad)
+        assert_status(info, ERROR, d, f"the bytes carry an invalid {field}")
+    other = Driver(str(fmus[("PatientLimb5", d.version)].path)).instantiate()
+    other.initialize()
+    foreign = other.serialize(other.state())
+    other.free()
+    with pytest.raises(FMICallException) as info:
+        d.deserialize(foreign)
+    assert_status(info, ERROR, d, "deserialize FMU state")
+    d.restore(d.deserialize(data))  # the genuine state still restores
+    can_step(d)
+
+
+@pytest.mark.parametrize("substeps", [0, -3, 2 ** 31 - 1])
+def test_rk4_substeps_outside_the_work_limit_are_refused(fmus, substeps):
+    for version in VERSIONS:
+        d = Driver(str(fmus[("Exoskeleton5DOF", version)].path)).instantiate()
+        with pytest.raises(FMICallException) as info:
+            d.initialize(values={"solver.method": 2, "solver.rk4_substeps": substeps})
+        assert_status(info, ERROR, d, f"rk4_substeps must be between 1 and 1000000, not {substeps}")
+        d.free()
+
+
+def test_a_tiny_first_step_does_not_poison_the_later_ones(fmus):
+    """doStep(0, 1e-15) then 1 ms steps: the same result as 1 ms steps from the start (the
+    tiny step moves the state by ~1e-15), not a discard or a crawl at 1e-15 s steps."""
+    results = []
+    for first in (None, 1e-15):
+        d = Driver(str(fmus[("Exoskeleton5DOF", 2)].path)).instantiate()
+        d.initialize(tolerance=1e-8)
+        t = 0.0
+        d.set_real(u_vrs(d), [0.1] * N)
+        if first:
+            d.step(t, first)
+            t += first
+        for _ in range(100):
+            d.step(t, 1e-3)
+            t += 1e-3
+        results.append(d.get([f"q[{i + 1}]" for i in range(N)]))
+        d.free()
+    np.testing.assert_allclose(results[1], results[0], rtol=1e-7, atol=1e-12)
+
+
+@pytest.mark.parametrize("start, h, message", [
+    (1e300, 1.0, "is below the resolution of the time"),
+    (1.7e308, 1e308, "overflows"),
+])
+def test_a_step_that_cannot_advance_time_is_an_error(fmus, start, h, message):
+    for version in VERSIONS:
+        d = Driver(str(fmus[("Exoskeleton5DOF", version)].path)).instantiate()
+        d.initialize(tolerance=1e-8, start=start)
+        with pytest.raises(FMICallException) as info:
+            d.step(start, h)
+        assert_status(info, ERROR, d, message)
+        d.free()

@@ -268,8 +268,9 @@ CoreStatus core_set_integer(Core* core, const unsigned int vr[], size_t n, const
         if (v->kind == VAR_SOLVER && value[k] != SOLVER_DOPRI5 && value[k] != SOLVER_RK4)
             return FAIL(core, CORE_ERROR, "set integer: solver must be 1 (Dormand-Prince 5(4)) or "
                         "2 (RK4), not %d", value[k]);
-        if (v->kind == VAR_SUBSTEPS && value[k] < 1)
-            return FAIL(core, CORE_ERROR, "set integer: rk4_substeps must be >= 1, not %d", value[k]);
+        if (v->kind == VAR_SUBSTEPS && (value[k] < 1 || value[k] > CORE_MAX_STEPS))
+            return FAIL(core, CORE_ERROR, "set integer: rk4_substeps must be between 1 and %d, "
+                        "not %d", CORE_MAX_STEPS, value[k]);
     }
     for (size_t k = 0; k < n; ++k) {
         if (model_variables[vr[k]].kind == VAR_SOLVER) core->s.solver = value[k];
@@ -295,6 +296,11 @@ CoreStatus core_do_step(Core* core, double t, double h) {
     if (!isfinite(t) || fabs(t - s->time) > 1e-9 * fmax(1.0, fabs(s->time)))
         return FAIL(core, CORE_ERROR, "do step: communication point %.17g does not match the "
                     "FMU time %.17g", t, s->time);
+    if (!isfinite(t_end))
+        return FAIL(core, CORE_ERROR, "do step: t + h = %.17g + %g overflows", t, h);
+    if (t_end == t)
+        return FAIL(core, CORE_ERROR, "do step: step size %g is below the resolution of the time "
+                    "%.17g (t + h == t)", h, t);
     s->time = t;
     status = integrate(core, t_end);
     core->cache_valid = 0;
@@ -339,6 +345,28 @@ CoreStatus core_serialize(Core* core, const void* state, unsigned char bytes[], 
     return CORE_OK;
 }
 
+/* The first field of a state that no instance of this FMU could have saved, or NULL. */
+static const char* invalid_field(const CoreState* s) {
+    if (!isfinite(s->time)) return "time";
+    if (!isfinite(s->last_successful_time)) return "last successful time";
+    for (int i = 0; i < MODEL_NX; ++i) {
+        if (!isfinite(s->x[i])) return "state value";
+        if (s->x_set[i] != 0 && s->x_set[i] != 1) return "start-value flag";
+    }
+    for (int i = 0; i < MODEL_NU; ++i)
+        if (!isfinite(s->u[i])) return "input value";
+    for (int i = 0; i < MODEL_NP; ++i)
+        if (!isfinite(s->p[i])) return "parameter value";
+    if (s->solver != SOLVER_DOPRI5 && s->solver != SOLVER_RK4) return "solver";
+    if (s->substeps < 1 || s->substeps > CORE_MAX_STEPS) return "RK4 sub-step count";
+    if (!(s->tolerance > 0.0) || !isfinite(s->tolerance)) return "tolerance";
+    if (!(s->h >= 0.0) || !isfinite(s->h)) return "step size";
+    if (s->mode != MODE_INSTANTIATED && s->mode != MODE_INITIALIZATION && s->mode != MODE_STEP &&
+        s->mode != MODE_TERMINATED)
+        return "mode";
+    return NULL;
+}
+
 CoreStatus core_deserialize(Core* core, const unsigned char bytes[], size_t size, void** state) {
     SerialHeader header;
     if (size != core_serialized_size())
@@ -348,8 +376,13 @@ CoreStatus core_deserialize(Core* core, const unsigned char bytes[], size_t size
     if (header.magic != SERIAL_MAGIC || header.size != sizeof(CoreState) ||
         strncmp(header.token, MODEL_INSTANTIATION_TOKEN, sizeof(header.token) - 1) != 0)
         return FAIL(core, CORE_ERROR, "deserialize FMU state: the bytes are not a state of this FMU");
+    CoreState candidate;
+    memcpy(&candidate, bytes + sizeof(header), sizeof(CoreState));
+    const char* bad = invalid_field(&candidate);
+    if (bad)
+        return FAIL(core, CORE_ERROR, "deserialize FMU state: the bytes carry an invalid %s", bad);
     if (!*state) *state = malloc(sizeof(CoreState));
     if (!*state) return FAIL(core, CORE_ERROR, "deserialize FMU state: out of memory");
-    memcpy(*state, bytes + sizeof(header), sizeof(CoreState));
+    memcpy(*state, &candidate, sizeof(CoreState));
     return CORE_OK;
 }

@@ -47,6 +47,9 @@ typedef enum {
 
 enum { SOLVER_DOPRI5 = 1, SOLVER_RK4 = 2 };
 
+/* Work limit of one communication step: Dormand-Prince steps, or RK4 sub-steps. */
+#define CORE_MAX_STEPS 1000000
+
 /* Everything that get/set FMU state saves: plain data, so it is copied with memcpy. */
 typedef struct {
     double time;

@@ -10,7 +10,6 @@
 
 #include "fmu_core.h"
 
-#define MAX_STEPS 1000000
 
 static const char* state_name(int i) {
     for (int v = 0; v < MODEL_NVARS; ++v)
@@ -94,8 +93,10 @@ static double error_norm(const double* err, const double* x, const double* xn, d
     return sqrt(sum / MODEL_NX);
 }
 
-/* Hairer, Norsett & Wanner, Solving ODEs I, II.4: a first step from two derivative evaluations. */
-static double starting_step(Core* core, double t, double span, const double* f0) {
+/* Hairer, Norsett & Wanner, Solving ODEs I, II.4: a first step from two derivative evaluations.
+ * Not capped by the communication interval (the loop shortens the last step to it): the step
+ * size is carried to the next interval, and a first interval of 1e-15 s must not set it. */
+static double starting_step(Core* core, double t, const double* f0) {
     CoreState* s = &core->s;
     double d0 = 0, d1 = 0, d2 = 0, h0, h1;
     for (int i = 0; i < MODEL_NX; ++i) {
@@ -106,7 +107,6 @@ static double starting_step(Core* core, double t, double span, const double* f0)
     d0 = sqrt(d0 / MODEL_NX);
     d1 = sqrt(d1 / MODEL_NX);
     h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
-    h0 = fmin(h0, span);
     for (int i = 0; i < MODEL_NX; ++i) core->xs[i] = s->x[i] + h0 * f0[i];
     if (rhs(core, t + h0, core->xs, core->xn) || first_nonfinite(core->xn) >= 0) return h0 * 1e-3;
     for (int i = 0; i < MODEL_NX; ++i) {
@@ -116,7 +116,7 @@ static double starting_step(Core* core, double t, double span, const double* f0)
     }
     d2 = sqrt(d2 / MODEL_NX) / h0;
     h1 = (fmax(d1, d2) <= 1e-15) ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / fmax(d1, d2), 1.0 / 5);
-    return fmin(fmin(100 * h0, h1), span);
+    return fmin(100 * h0, h1);
 }
 
 static CoreStatus dopri5(Core* core, double t_end) {
@@ -134,18 +134,20 @@ static CoreStatus dopri5(Core* core, double t_end) {
                  state_name(first_nonfinite(k[0])), t);
         return CORE_ERROR;
     }
-    if (!(h > 0.0)) h = starting_step(core, t, t_end - t, k[0]);
+    if (!(h > 0.0)) h = starting_step(core, t, k[0]);
 
     for (int steps = 0; t < t_end; ++steps) {
         double remaining = t_end - t;
         int last = h >= remaining * (1.0 - 1e-12);
         double hs = last ? remaining : h;
-        if (steps >= MAX_STEPS || hs <= 16.0 * DBL_EPSILON * fmax(fabs(t), 1.0)) {
+        /* A communication interval that is itself tiny is taken in one step (its error is
+         * tiny too); only a step the error control shrank below the resolution fails. */
+        if (steps >= CORE_MAX_STEPS || (!last && hs <= 16.0 * DBL_EPSILON * fmax(fabs(t), 1.0))) {
             core_log(core, CORE_DISCARD, "logStatusDiscard",
                      "Dormand-Prince cannot meet the tolerance %g: %s at t = %.17g (step %g); "
                      "the state is kept at t = %.17g", s->tolerance,
-                     steps >= MAX_STEPS ? "too many steps" : "step size underflow", t, hs, t);
-            s->h = h;
+                     steps >= CORE_MAX_STEPS ? "too many steps" : "step size underflow", t, hs, t);
+            s->h = 0.0; /* the next interval starts afresh, not from the failed step size */
             return CORE_DISCARD;
         }
         for (int stage = 1; stage < 7; ++stage) {
