@@ -140,6 +140,7 @@ def export_fmu(ode: ExplicitODE, path: str | Path, fmi_version: int = 2,
         raise ValueError(f"model identifier {identifier!r} is not a valid C identifier")
     token = token or "{" + str(uuid.uuid4()) + "}"
     check_representable(ode)
+    _check_no_newton(ode)
     interface = fmu_interface(ode)
     with tempfile.TemporaryDirectory(prefix="rehab-cosim-fmu-") as tmp:
         sources = Path(tmp) / "sources"
@@ -160,6 +161,16 @@ def export_fmu(ode: ExplicitODE, path: str | Path, fmi_version: int = 2,
                     zf.write(file, file.relative_to(tmp).as_posix())
         write_atomic(path, archive.read_bytes())
     return path
+
+
+def _check_no_newton(ode: ExplicitODE) -> None:
+    """CasADi cannot generate C for its Newton rootfinder: refuse before gcc does."""
+    nonlinear = [b for b in ode.blocks if b.kind == "nonlinear"]
+    if nonlinear:
+        names = "; ".join(", ".join(b.variables) for b in nonlinear)
+        raise ExportError(f"cannot export {ode.name}: {len(nonlinear)} nonlinear algebraic "
+                          f"loop(s) ({names}) need a Newton solver, which the FMU code generator "
+                          "does not provide; the CasADi model (cosim.causalize) solves them")
 
 
 def default_port_map(ode: ExplicitODE) -> str:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import difflib
 import itertools
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -122,6 +123,7 @@ def load(source: str | Path, class_name: str) -> DAE:
     flat = _flatten(tree, qualified, where)
     _check_supported(flat, tree, qualified, where)
     model = _generate(flat, qualified, where)
+    _check_size(model, where)
     return _to_dae(model, flat.classes[qualified], qualified, source, where)
 
 
@@ -157,10 +159,51 @@ def _parse(files: list[Path]):
             ) from None
         except Exception as exc:  # pymoca raises bare exceptions for some grammar it lacks
             raise ModelicaError(f"{path}: pymoca cannot parse this file: {exc}") from None
+        _check_end_names(text, path)
         if parsed is None:
             continue
         tree = parsed if tree is None else (tree.extend(parsed) or tree)
     return tree
+
+
+_TOKEN = re.compile(r"""//[^\n]*|/\*.*?\*/|"(?:\\.|[^"\\])*"|'(?:\\.|[^'\\])*'|[A-Za-z_][A-Za-z0-9_]*|\S""",
+                    re.DOTALL)
+_CLASS_KEYWORDS = {"model", "block", "class", "package", "record", "connector", "function", "type",
+                   "operator"}
+
+
+def _check_end_names(text: str, path: Path) -> None:
+    """``model A ... end B;`` is an error (pymoca does not check end names).
+
+    A scan of the tokens (comments and strings skipped): a class keyword not inside an
+    argument list opens a class, unless it is a short definition (``type T = Real``);
+    ``end NAME;`` closes the innermost one and must name it."""
+    tokens, lines, line, position = [], [], 1, 0
+    for match in _TOKEN.finditer(text):
+        line += text.count("\n", position, match.start())
+        position = match.start()
+        if not match.group().startswith(("//", "/*", '"')):
+            tokens.append(match.group())
+            lines.append(line)
+    open_classes: list[str] = []
+    k = 0
+    while k < len(tokens) - 1:
+        word, before = tokens[k], tokens[k - 1] if k else ";"
+        if word in _CLASS_KEYWORDS and before not in ("(", ",", "end", "=", "."):
+            j = k + 1
+            while j < len(tokens) and tokens[j] in _CLASS_KEYWORDS | {"extends"}:
+                j += 1  # operator record, class extends ...
+            if j + 1 < len(tokens) and tokens[j + 1] != "=":
+                open_classes.append(tokens[j])
+            k = j + 1
+            continue
+        if word == "end" and tokens[k + 1] not in ("if", "for", "when", "while") and open_classes:
+            name = open_classes.pop()
+            if tokens[k + 1] != name.split(".")[-1]:
+                raise ModelicaError(f"{path}:{lines[k]}: 'end {tokens[k + 1]};' closes class {name!r}")
+            k += 2
+            continue
+        k += 1
 
 
 def _class_names(tree, prefix: str = "") -> list[str]:
@@ -469,15 +512,33 @@ def _split_parameters(params_mx, param_vars, p_values, where):
     return free, calculated
 
 
+MAX_SCALARS = 100_000
+"""Largest model (scalar variables and parameters) the front end accepts."""
+
+
+def _check_size(model, where: str) -> None:
+    groups = {"states": model.states, "algebraic variables": model.alg_states,
+              "inputs": model.inputs, "parameters": [*model.parameters, *model.constants]}
+    sizes = {name: sum(v.symbol.numel() for v in group) for name, group in groups.items()}
+    if sum(sizes.values()) > MAX_SCALARS:
+        biggest = max(sizes, key=sizes.get)
+        raise ModelicaError(f"{where}: {sum(sizes.values())} scalar variables ({sizes[biggest]} "
+                            f"{biggest}), more than the front end's limit of {MAX_SCALARS}")
+
+
 def _check_residual(dae: DAE, where: str) -> None:
     n_eq = dae.residual.numel()
     n_unknown = len(dae.states) + len(dae.algebraics)
+    if n_eq == n_unknown == 0:
+        raise ModelicaError(f"{where}: the model has no variables and no equations: nothing to "
+                            "simulate")
     if n_eq != n_unknown:
         raise ModelicaError(
             f"{where}: the model is not balanced: {n_eq} scalar equations for {n_unknown} "
             f"unknowns ({len(dae.states)} states, {len(dae.algebraics)} algebraic variables)")
     known = ca.vertcat(dae.time, *[v.symbol for v in dae.all_variables()],
                        *dae.derivatives, dae.parameter_vector())
-    stray = [s.name() for s in ca.symvar(dae.residual) if not ca.depends_on(known, s)]
+    known_nodes = {s.element_hash() for s in ca.symvar(known)}  # a set: linear in the model size
+    stray = [s.name() for s in ca.symvar(dae.residual) if s.element_hash() not in known_nodes]
     if stray:
         raise ModelicaError(f"{where}: equations use undeclared symbols: {', '.join(stray)}")

@@ -187,3 +187,62 @@ def test_unknown_component_type(tmp_path):
     path = write(tmp_path, "C.mo", "model C\n  Foo f;\n  Real x(start=1);\nequation\n  der(x) = -x;\nend C;\n")
     with pytest.raises(ModelicaError, match=r"class C: cannot flatten the class: Type Foo"):
         load(path, "C")
+
+
+def test_an_end_name_that_does_not_match_its_class_is_an_error(tmp_path):
+    path = write(tmp_path, "mismatch.mo", """\
+        package P "end names inside comments and strings do not count"
+          type Angle = Real(unit = "rad");  // a short class: no end
+          model A "end B;"
+            Real x(start = 1); /* end C; */
+          equation
+            if x > 0 then der(x) = -x; else der(x) = 0; end if;
+          end B;
+        end P;
+        """)
+    with pytest.raises(ModelicaError, match=r"mismatch.mo:7: 'end B;' closes class 'A'") as info:
+        load(path, "P.A")
+    assert_clean(info)
+    load(write(tmp_path, "fixed.mo", path.read_text().replace("end B;", "end A;")), "P.A")
+
+
+@pytest.mark.parametrize("body", ["", "  parameter Real k = 1;\n"])
+def test_a_model_with_nothing_to_simulate_is_an_error(tmp_path, body):
+    path = write(tmp_path, "empty.mo", f"model E\n{body}end E;\n")
+    with pytest.raises(ModelicaError, match="the model has no variables and no equations") as info:
+        load(path, "E")
+    assert_clean(info)
+
+
+def test_a_huge_array_is_refused_before_it_is_expanded(tmp_path):
+    path = write(tmp_path, "big.mo", """\
+        model Big
+          Real x[100000000](each start = 1);
+        equation
+          der(x) = -x;
+        end Big;
+        """)
+    with pytest.raises(ModelicaError, match=r"100000000 scalar variables \(100000000 states\), "
+                                            r"more than the front end's limit of 100000"):
+        load(path, "Big")
+
+
+def test_a_nonlinear_loop_is_inspected_but_refused_at_build_naming_its_variables(tmp_path, capsys):
+    path = write(tmp_path, "loop.mo", """\
+        model Loop
+          Real x(start = 1);
+          Real z(start = 0.5);
+          Real w(start = 0.5);
+          output Real y = z;
+        equation
+          der(x) = -z;
+          z + sin(z) + w = x;
+          w^3 + w = z;
+        end Loop;
+        """)
+    assert main(["inspect", "Loop", "--source", str(path)]) == 0
+    assert "1 nonlinear" in capsys.readouterr().out
+    assert main(["build", "Loop", "--source", str(path), "--out", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err
+    assert "cannot export Loop: 1 nonlinear algebraic loop(s) (z, w) need a Newton solver" in err
+    assert "gcc" not in err and not list(tmp_path.rglob("*.fmu"))
