@@ -157,10 +157,10 @@ def test_failing_band_edges_are_the_last_failing_grid_points():
     assert np.all(gain[i:j + 1] >= 1.0)
 
 
-def test_frequency_grid_resolves_a_sharp_resonance():
-    """freq_sup is a grid maximum: within 1 % of the true peak (found by a bounded scalar search
-    on T(z) by hand), because the grid spacing near 2 Hz (0.6 %, 12 mHz) is a sixth of the
-    peak's half-width zeta * f0 = 40 mHz."""
+def test_freq_sup_finds_the_top_of_a_sharp_resonance():
+    """The peak of |T| for a zeta = 0.02 resonance, found by a bounded scalar search on T(z)
+    written by hand (apart from the analysis): freq_sup equals it to 1e-9, where the grid
+    maximum alone is 0.3 % low (spacing 12 mHz near 2 Hz against a half-width of 40 mHz)."""
     P, result = resonant_law()
     Pz = control.tf(P)
 
@@ -171,7 +171,9 @@ def test_frequency_grid_resolves_a_sharp_resonance():
     f_peak = result.frequencies_hz[np.argmax(result.gain)]
     true_peak = -minimize_scalar(minus_gain, bounds=(f_peak - 0.1, f_peak + 0.1), method="bounded",
                                  options={"xatol": 1e-9}).fun
-    assert true_peak * (1 - 1e-2) < result.freq_sup <= true_peak * (1 + 1e-12)
+    assert result.freq_sup == pytest.approx(true_peak, rel=1e-9)
+    assert result.gain.max() < true_peak * (1 - 1e-3)  # what the refinement adds
+    assert result.lifted_sigma_max <= result.freq_sup  # a finite trial never exceeds the sup
 
 
 def test_lifted_sigma_max_of_a_resonant_law_equals_the_dense_svd():

@@ -19,8 +19,8 @@ Checks, over a trial of ``horizon`` samples:
   monotonic convergence in the 2-norm; it is found by a dense SVD for short trials, else by
   Lanczos (ARPACK) with T applied by FFT convolution (the matrix is never formed).
 - **frequency domain**: ``freq_sup`` = sup_w sigma_max(T(e^{jw})) < 1 is the classical
-  (long-trial) monotonic-convergence condition; the band where it fails and a Q-filter
-  cut-off that restores it are reported.
+  (long-trial) monotonic-convergence condition (a grid maximum refined by a bounded
+  search); the band where it fails and a Q-filter cut-off that restores it are reported.
 
 ``predict(e1, iterations)`` applies the recursion to a first-trial error (the lifted
 operator, exactly), giving the predicted error-norm curve; ``converged_error`` is the
@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 import control
 import numpy as np
+from scipy.optimize import minimize_scalar
 from scipy.signal import butter, fftconvolve
 from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigsh
 
@@ -211,6 +212,26 @@ def _frequency_gain(T, dt, points: int = 2000):
     return f, gain, gain
 
 
+def _peak(T, dt, f, gain) -> float:
+    """sup over frequency of sigma_max(T(e^{jw})): the grid maximum, refined by a bounded
+    scalar search between its neighbours (a grid alone misses a sharp peak's top)."""
+    k = int(np.argmax(gain))
+    low, high = f[max(k - 1, 0)], f[min(k + 1, len(f) - 1)]
+
+    def minus_gain(freq):
+        resp = np.asarray(T(np.exp(2j * np.pi * freq * dt)))
+        return -float(np.linalg.svd(np.atleast_2d(resp), compute_uv=False)[0])
+
+    if high <= low:
+        return float(gain[k])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        best = minimize_scalar(minus_gain, bounds=(low, high), method="bounded",
+                               options={"xatol": 1e-10 * max(high, 1e-300)})
+    refined = -best.fun if np.isfinite(best.fun) else -np.inf
+    return float(max(gain[k], refined))
+
+
 def _bands(f, failing) -> list[tuple[float, float]]:
     """Contiguous frequency ranges where ``failing`` holds: [(first, last), ...]."""
     bands, start = [], None
@@ -244,7 +265,7 @@ def analyze(P, L, Q=None, horizon: int = 1000, shift: int | None = None) -> ILCA
     rho = float(np.max(np.abs(np.linalg.eigvals(h[0]))))
     f, gain, response = _frequency_gain(T, dt)
     sigma = _sigma_max(h)
-    sup = float(gain.max())
+    sup = _peak(T, dt, f, gain)
     failing = gain >= 1.0
     result = ILCAnalysis(rho, sigma, sup, rho < 1.0, sigma < 1.0, horizon, r, dt, f, gain,
                          response, _bands(f, failing), None, h)
