@@ -213,6 +213,8 @@ def test_no_leak_over_many_resets_and_instances(fmus, version):
         fmu.step(0.0, 0.001)
         free_instance(fmu.fmu.component)
     after_instances = resident_kb()
+    print(f"FMI {version}: resident memory +{after_resets - before} kB over 10,000 resets, "
+          f"+{after_instances - after_resets} kB over 1,000 instantiations")
     assert after_resets - before < 5 * 1024
     assert after_instances - before < 5 * 1024
 
