@@ -126,8 +126,13 @@ def resonant_law(horizon=400, zeta=0.02):
 
 
 def dense_lifted(h):
+    """The block lower-triangular Toeplitz matrix of Markov parameters h (n, p, m)."""
     n, p, m = h.shape
-    return np.block([[h[i - j] if i >= j else np.zeros((p, m)) for j in range(n)] for i in range(n)])
+    dense = np.zeros((n * p, n * m))
+    for k in range(n):  # the k-th block diagonal
+        for i in range(k, n):
+            dense[i * p:(i + 1) * p, (i - k) * m:(i - k + 1) * m] = h[k]
+    return dense
 
 
 def test_restoring_cutoff_search_steps_below_the_first_failing_frequency():

@@ -93,6 +93,7 @@ def test_the_reference_dose_reaches_the_calibrated_strength():
     assert state.strength(7 * 16) == pytest.approx(target, rel=1e-12)
 
 
+@pytest.mark.slow  # 90 s; .ci/run runs it after the default suite
 def test_programme_runs_on_dask_and_resumes(fmus, tmp_path, capsys):
     from studies.wam_programme import ProgrammeConfig, main
 
