@@ -34,7 +34,7 @@ def test_speed_profile_of_minimum_jerk_is_its_derivative():
 def test_sm_refuses_a_movement_that_ends_where_it_started():
     t, x = minimum_jerk(1.0, 0.2)
     back = np.concatenate([x, x[::-1]])
-    with pytest.raises(ValueError, match="S_m needs a movement with a non-zero distance"):
+    with pytest.raises(ValueError, match="^S_m needs a movement with a non-zero distance$"):
         smoothness_sm(np.arange(len(back)) / 1000.0, back)
 
 
@@ -64,6 +64,16 @@ def test_ldlj_of_minimum_jerk_is_its_closed_form(T, D):
     # numpy.gradient's one-sided differences where v'' jumps from 0 (the ends) lose up to
     # 0.25 % at 1 kHz (first order in 1/fs); a wrong power of T would move it by 2 |ln T|.
     assert ldlj(t, speed) == pytest.approx(-np.log(720 / 1.875 ** 2), rel=3e-3)
+
+
+def test_ldlj_is_dimensionless_with_integer_microsecond_time_stamps():
+    """A logger's integer time stamps (us) and speed in m/us: the same LDLJ as in seconds.
+    (Integer arithmetic would overflow: a 3 s reach is 3e6 us, and (3e6)^3 > 2^63.)"""
+    t_s = np.arange(0, 3.0 + 5e-4, 1e-3)
+    tau = t_s / 3.0
+    speed = 0.3 / 3.0 * 30 * tau ** 2 * (1 - tau) ** 2
+    t_us = np.round(t_s * 1e6).astype(np.int64)
+    assert ldlj(t_us, speed * 1e-6) == pytest.approx(ldlj(t_s, speed), rel=1e-9)
 
 
 def test_mean_speed():
