@@ -126,6 +126,11 @@ def write_csv(path: str | Path, names: list[str], time: np.ndarray, values: np.n
     write_atomic(path, text.getvalue())
 
 
+NUMERIC_TYPES = ("Real", "Float64", "Float32", "Integer", "Enumeration", "Boolean", "Int8", "UInt8",
+                 "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")
+"""Output types `simulate` records (String and Binary outputs are left out)."""
+
+
 @dataclass
 class SimulationSettings:
     start_time: float | None = None
@@ -151,8 +156,10 @@ def read_description(path: str | Path):
         raise UsageError(f"{path}: unreadable modelDescription.xml: {exc}") from None
 
 
-def simulate(path: str | Path, settings: SimulationSettings) -> tuple[list[str], np.ndarray, np.ndarray]:
-    """Run one FMU alone through the master; returns output names, time, values."""
+def simulate(path: str | Path, settings: SimulationSettings
+             ) -> tuple[list[str], np.ndarray, np.ndarray, dict | None]:
+    """Run one FMU alone through the master; returns output names, time, values, and
+    ``{"plant", "time", "reason"}`` if the FMU asked to terminate early (else None)."""
     md = read_description(path)
     de = md.defaultExperiment
     start = settings.start_time if settings.start_time is not None else float(getattr(de, "startTime", 0) or 0)
@@ -170,7 +177,7 @@ def simulate(path: str | Path, settings: SimulationSettings) -> tuple[list[str],
             raise UsageError(f"{path}: has no variable {name!r}"
                              + (f"; close matches: {', '.join(close)}" if close else ""))
     outputs = [v.name for v in md.modelVariables
-               if v.causality == "output" and v.type in ("Real", "Float64")]
+               if v.causality == "output" and v.type in NUMERIC_TYPES]
     inputs, table = ([], None)
     if settings.input_csv:
         inputs, table = read_csv(settings.input_csv)
@@ -190,4 +197,4 @@ def simulate(path: str | Path, settings: SimulationSettings) -> tuple[list[str],
     finally:
         master.close()
     values = result["fmu.out"] if outputs else np.zeros((len(result.time), 0))
-    return outputs, result.time, values
+    return outputs, result.time, values, result.metadata.get("terminated")

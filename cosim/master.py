@@ -38,7 +38,7 @@ from typing import Callable, Iterable, Union
 import numpy as np
 
 from .blocks import Block
-from .plant import Plant, PlantError
+from .plant import Plant, PlantError, PlantTerminated
 from .results import Results, TrialResult
 
 __all__ = ["WiringError", "CosimulationError", "Wiring", "Master"]
@@ -220,20 +220,41 @@ class Master:
         evaluate, step_plants = self._compile_step()
         pairs = [(records[spec], self._buffers[end]) for spec, end in self.record]
         every = max(1, n // 50)
+        terminated, rows = None, n + 1
         for k in range(n + 1):
             t = times[k]
             evaluate(t, k)
             for rec, buf in pairs:
                 rec[k] = buf
             if k < n:
-                step_plants(t)
+                try:
+                    step_plants(t)
+                except PlantTerminated as stop:
+                    terminated, rows = self._terminate(stop, times, k, evaluate, pairs)
+                    break
                 if progress is not None and k % every == 0:
                     progress(t - self.start_time)
         meta = {"trial": len(self.results), "duration": float(duration), "step": self.step,
-                "steps": n, "wall_time_s": clock.perf_counter() - wall}
-        result = TrialResult(times, records, meta)
+                "steps": rows - 1, "wall_time_s": clock.perf_counter() - wall}
+        if terminated:
+            meta["terminated"] = terminated
+        result = TrialResult(times[:rows], {spec: r[:rows] for spec, r in records.items()}, meta)
         self.results.trials.append(result)
         return result
+
+    def _terminate(self, stop: PlantTerminated, times, k, evaluate, pairs):
+        """A plant asked to end the trial during the step from times[k]: keep the rows up to
+        its last successful time (times[k + 1] if it finished that step)."""
+        rows = k + 1
+        if stop.time is not None and stop.time >= times[k + 1] - 1e-9 * max(1.0, abs(times[k + 1])):
+            try:
+                evaluate(times[k + 1], k + 1)
+                for rec, buf in pairs:
+                    rec[k + 1] = buf
+                rows = k + 2
+            except CosimulationError:
+                pass  # the outputs there are not to be had: end at times[k]
+        return {"plant": stop.plant, "time": float(times[rows - 1]), "reason": str(stop)}, rows
 
     def run(self, trials: int, duration: float,
             after_trial: Callable[[int, TrialResult], None] | None = None) -> Results:
@@ -297,6 +318,8 @@ class Master:
                 try:
                     plant.write_inputs(t)
                     plant.do_step(t, h)
+                except PlantTerminated:
+                    raise
                 except PlantError as exc:
                     raise CosimulationError(str(exc), name, exc.variable, t) from None
 

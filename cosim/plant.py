@@ -38,7 +38,7 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 
-__all__ = ["PlantError", "PortMap", "Plant", "expand_names"]
+__all__ = ["PlantError", "PlantTerminated", "PortMap", "Plant", "expand_names"]
 
 _RANGE = re.compile(r"^(?P<base>.+)\[(?P<lo>\d+):(?P<hi>\d+)\]$")
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
@@ -49,9 +49,20 @@ MAX_EXTRACT_BYTES = 2 ** 30
 class PlantError(RuntimeError):
     """A plant FMU could not be set up or failed during a step; names plant, variable and time."""
 
-    def __init__(self, message: str, plant: str = "", variable: str = "", time: float | None = None):
+    def __init__(self, message: str, plant: str = "", variable: str = "", time: float | None = None,
+                 status: str = ""):
         super().__init__(message)
-        self.plant, self.variable, self.time = plant, variable, time
+        self.plant, self.variable, self.time, self.status = plant, variable, time, status
+
+
+class PlantTerminated(PlantError):
+    """The FMU asked to end the simulation (FMI 3 ``terminateSimulation``, FMI 2 Discard with
+    ``fmi2Terminated``); ``time`` is its last successful time."""
+
+
+_REAL_TYPES = ("Real", "Float64")
+_DISCRETE_TYPES = ("Integer", "Enumeration", "Boolean", "Float32", "Int8", "UInt8", "Int16",
+                   "UInt16", "Int32", "UInt32", "Int64", "UInt64")
 
 
 def expand_names(spec: str | list[str]) -> list[str]:
@@ -122,15 +133,28 @@ class Plant:
         except Exception as exc:
             raise PlantError(f"plant {self.name!r}: {self.path} is not a readable FMU: {exc}") from None
         if self.md.coSimulation is None:
-            raise PlantError(f"plant {self.name!r}: {self.path.name} has no Co-Simulation "
-                             "interface (Model Exchange FMUs are not supported yet)")
+            offered = [name for name, kind in (("Model Exchange", "modelExchange"),
+                                               ("Scheduled Execution", "scheduledExecution"))
+                       if getattr(self.md, kind, None) is not None]
+            raise PlantError(f"plant {self.name!r}: {self.path.name} offers "
+                             f"{' and '.join(offered) or 'no interface'} but no Co-Simulation; "
+                             "rehab-cosim runs Co-Simulation FMUs only (Model Exchange is planned)")
         self.version = int(self.md.fmiVersion[0])
         self._vars = {v.name: v for v in self.md.modelVariables}
         self.inputs = {p: len(n) for p, n in self.ports.inputs.items()}
         self.outputs = {p: len(n) for p, n in self.ports.outputs.items()}
         self._in_vr = self._value_refs([n for ns in self.ports.inputs.values() for n in ns], "input")
         self._out_names = [n for ns in self.ports.outputs.values() for n in ns]
-        self._out_vr = self._value_refs(self._out_names, "output")
+        refs = self._value_refs(self._out_names, "output")
+        real = [self._vars[n].type in _REAL_TYPES for n in self._out_names]
+        self._out_vr = [r for r, is_real in zip(refs, real) if is_real]
+        self._real_positions = np.flatnonzero(real)
+        self._discrete_out: dict[str, tuple[list[int], np.ndarray]] = {}  # type -> (refs, positions)
+        for k, (name, ref) in enumerate(zip(self._out_names, refs)):
+            if not real[k]:
+                group = self._discrete_out.setdefault(self._vars[name].type, ([], []))
+                group[0].append(ref)
+                group[1].append(k)
         for name in [*self.ports.parameters, *self.ports.start]:
             self._variable(name)
         self.feedthrough = (self.ports.feedthrough if self.ports.feedthrough is not None
@@ -151,11 +175,14 @@ class Plant:
 
     def _value_refs(self, names: list[str], kind: str) -> list[int]:
         refs = []
+        allowed = _REAL_TYPES + (_DISCRETE_TYPES if kind == "output" else ())
         for name in names:
             v = self._variable(name)
-            if v.type not in ("Real", "Float64"):
-                raise PlantError(f"plant {self.name!r}: {kind} {name!r} is {v.type}; ports carry "
-                                 "Real (Float64) variables", self.name, name)
+            if v.type not in allowed:
+                raise PlantError(f"plant {self.name!r}: {kind} {name!r} is {v.type}; "
+                                 + ("input ports carry Real (Float64) variables" if kind == "input"
+                                    else "output ports carry numbers (no String or Binary)"),
+                                 self.name, name)
             if kind == "input" and v.causality not in ("input", "parameter"):
                 raise PlantError(f"plant {self.name!r}: {name!r} has causality {v.causality!r} "
                                  "and cannot be an input", self.name, name)
@@ -257,7 +284,10 @@ class Plant:
         self._in_c = (ctypes.c_double * max(n_in, 1))()
         self._out_c = (ctypes.c_double * max(n_out, 1))()
         self.input_values = np.ctypeslib.as_array(self._in_c)[:n_in]
-        self.output_values = np.ctypeslib.as_array(self._out_c)[:n_out]
+        self._real_out = np.ctypeslib.as_array(self._out_c)[:n_out]
+        # All outputs Real: the FMI call writes straight into output_values; else they are
+        # gathered from the Real buffer and one getter call per other type.
+        self.output_values = self._real_out if not self._discrete_out else np.zeros(len(self._out_names))
         if self.version == 2:
             self._raw_get = lambda: fmu.fmi2GetReal(fmu.component, self._out_vr_c, n_out, self._out_c)
             self._raw_set = lambda: fmu.fmi2SetReal(fmu.component, self._in_vr_c, n_in, self._in_c)
@@ -267,6 +297,7 @@ class Plant:
 
             flags = [fmi3Boolean() for _ in range(3)]
             last = fmi3Float64()
+            self._step_flags = (*flags, last)  # event, terminate, early return, last time
             refs = [ctypes.byref(f) for f in flags] + [ctypes.byref(last)]
             self._raw_get = lambda: fmu.fmi3GetFloat64(fmu.component, self._out_vr_c, n_out, self._out_c, n_out)
             self._raw_set = lambda: fmu.fmi3SetFloat64(fmu.component, self._in_vr_c, n_in, self._in_c, n_in)
@@ -317,6 +348,12 @@ class Plant:
         """Fill :attr:`output_values` (and the port views) with the outputs at ``t``."""
         if self._out_vr:
             self._call("get outputs", self._raw_get, t)
+        if self._discrete_out:
+            self.output_values[self._real_positions] = self._real_out
+            for kind, (refs, positions) in self._discrete_out.items():
+                self.output_values[positions] = self._call(
+                    f"get {kind} outputs", lambda: self._getter(kind)(refs), t)
+        if self._out_names:
             if not np.isfinite(self.output_values).all():
                 bad = self._out_names[int(np.flatnonzero(~np.isfinite(self.output_values))[0])]
                 value = self.output_values[self._out_names.index(bad)]
@@ -329,7 +366,35 @@ class Plant:
             self._call("set inputs", self._raw_set, t)
 
     def do_step(self, t: float, h: float) -> None:
-        self._call("do step", lambda: self._raw_step(t, h), t)
+        """Step from ``t`` to ``t + h``; :class:`PlantTerminated` if the FMU asks to stop."""
+        try:
+            self._call("do step", lambda: self._raw_step(t, h), t)
+        except PlantError as exc:
+            if self.version == 2 and exc.status == "discard" and self._fmi2_terminated():
+                from fmpy.fmi2 import fmi2LastSuccessfulTime
+
+                last = self._fmu.getRealStatus(fmi2LastSuccessfulTime)
+                raise PlantTerminated(f"plant {self.name!r} asked to terminate at t = {last:.9g}",
+                                      self.name, "", last) from None
+            raise
+        if self.version == 3 and self._step_flags[1].value:  # terminateSimulation
+            last = self._step_flags[3].value
+            raise PlantTerminated(f"plant {self.name!r} asked to terminate at t = {last:.9g}",
+                                  self.name, "", last)
+
+    def _fmi2_terminated(self) -> bool:
+        from fmpy.fmi2 import fmi2Terminated
+
+        try:
+            return bool(self._fmu.getBooleanStatus(fmi2Terminated))
+        except Exception:  # an FMU need not implement the status query
+            return False
+
+    def _getter(self, kind: str):
+        fmu = self._fmu
+        if self.version == 2:
+            return fmu.getBoolean if kind == "Boolean" else fmu.getInteger
+        return getattr(fmu, "getInt64" if kind == "Enumeration" else f"get{kind}")
 
     def _call(self, what: str, fn, t: float, variable: str = ""):
         try:
@@ -338,7 +403,7 @@ class Plant:
             status = _STATUS[exc.status] if 0 <= exc.status < len(_STATUS) else str(exc.status)
             message = self.log[-1] if self.log else "no message logged"
             raise PlantError(f"plant {self.name!r}: {what} ({exc.function}) returned {status} at "
-                             f"t = {t:.9g}: {message}", self.name, variable, t) from None
+                             f"t = {t:.9g}: {message}", self.name, variable, t, status) from None
         except PlantError:
             raise
         except Exception as exc:

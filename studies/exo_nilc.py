@@ -28,7 +28,7 @@ from cosim.blocks import Table
 from cosim.export import build
 from cosim.fmu_tools import joint_limits, start_values
 from cosim.interrupt import deferred
-from cosim.master import Master, Wiring
+from cosim.master import CosimulationError, Master, Wiring
 from cosim.plant import Plant, PortMap
 
 __all__ = ["StudyConfig", "desired_trajectory", "run_controller", "run_study"]
@@ -135,6 +135,11 @@ def run_controller(config: StudyConfig, kind: str, progress=None) -> dict:
         for iteration in range(1, config.iterations + 1):
             result = master.run_trial(config.duration)
             master.results.trials.clear()
+            if "terminated" in result.metadata:  # a swapped-in plant may end a trial early
+                stop = result.metadata["terminated"]
+                raise CosimulationError(f"iteration {iteration} ended early at t = {stop['time']:g} "
+                                        f"({stop['reason']}); learning needs whole trials",
+                                        stop["plant"], "", stop["time"])
             error = q_d - result["arm.q"]
             with deferred():  # an iteration is recorded whole or not at all
                 out["rms_error"].append(np.sqrt(np.mean(error ** 2, axis=0)).tolist())

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from cosim.errors import UsageError
 from cosim.fmu_tools import fmu_summary, read_csv
-from cosim.plant import Plant, PlantError
+from cosim.plant import Plant, PlantError, PortMap
 
 FAST = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 SLOW = settings(max_examples=500, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -49,7 +49,7 @@ def check_loader(tmp_path, data: bytes):
     except UsageError:
         pass
     try:
-        Plant(path, ports=tmp_path / "none.toml").close()
+        Plant(path, ports=PortMap()).close()
     except PlantError:
         pass
 

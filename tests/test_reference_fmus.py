@@ -1,0 +1,52 @@
+"""The Modelica Association Reference-FMUs through the Co-Simulation interface: each matches
+the reference result shipped with its sources at the default experiment (those CSVs are the
+FMUs' own fixed-step results, so the match is to round-off), Stair ends at t = 9 where it
+asks to, and an FMU with no Co-Simulation interface gets a message saying what it offers."""
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.cli import main
+from cosim.fmu_tools import SimulationSettings, simulate
+from cosim.plant import Plant, PlantError, PortMap
+
+REFERENCE = Path(__file__).parent / "data" / "reference-fmus"
+MODELS = ["BouncingBall", "Dahlquist", "VanDerPol", "Resource", "Stair"]
+
+
+def reference_csv(path):
+    rows = [r for r in csv.reader(path.open()) if r]
+    return [h.strip() for h in rows[0]], np.array([[float(x) for x in r] for r in rows[1:]])
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("model", MODELS)
+def test_reference_fmu_matches_its_reference_result(version, model):
+    names, time, values, terminated = simulate(REFERENCE / f"fmi{version}" / f"{model}.fmu",
+                                               SimulationSettings())
+    header, expected = reference_csv(REFERENCE / f"fmi{version}" / f"{model}_out.csv")
+    # The reference's rows are a subset of ours (Resource's CSV has t = 0 and 1 only).
+    rows = [int(np.argmin(np.abs(time - t))) for t in expected[:, 0]]
+    np.testing.assert_allclose(time[rows], expected[:, 0], atol=1e-9)
+    for j, name in enumerate(header[1:], start=1):
+        np.testing.assert_allclose(values[rows, names.index(name)], expected[:, j], atol=1e-6,
+                                   rtol=0, err_msg=f"{model} FMI {version}: {name}")
+    assert time[-1] == pytest.approx(expected[-1, 0])  # Stair: ends at 9, not at 10
+    assert (terminated is not None) == (model == "Stair")
+    if terminated:
+        assert terminated["time"] == 9.0 and terminated["plant"] == model
+
+
+def test_simulate_says_the_fmu_asked_to_terminate(tmp_path, capsys):
+    out = tmp_path / "stair.csv"
+    assert main(["simulate", str(REFERENCE / "fmi2" / "Stair.fmu"), "--output", str(out)]) == 0
+    assert "note: the FMU asked to terminate: the run ends at t = 9" in capsys.readouterr().out
+    assert out.read_text().splitlines()[-1] == "9.0,10.0"
+
+
+def test_an_fmu_without_co_simulation_says_what_it_offers():
+    with pytest.raises(PlantError, match="Clocks.fmu offers Scheduled Execution but no Co-Simulation"):
+        Plant(REFERENCE / "fmi3" / "Clocks.fmu", ports=PortMap())
