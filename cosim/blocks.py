@@ -106,20 +106,33 @@ class Signal(Block):
 
 
 class Table(Block):
-    """Values from a table, held between rows: at ``t`` the row with the largest time <= ``t``."""
+    """Values from a table at sample time ``t``.
 
-    def __init__(self, times, values, sample_time: float, name: str = "y"):
+    ``interpolation="hold"``: the row with the largest time <= ``t``. ``"linear"``: linear
+    between rows, as the FMI cross-check rules read an input CSV (a repeated time is a step:
+    from that time on, the later row applies). Before the first row and after the last, the
+    end values are held."""
+
+    def __init__(self, times, values, sample_time: float, name: str = "y",
+                 interpolation: str = "hold"):
         times = np.asarray(times, float)
         values = np.asarray(values, float).reshape(len(times), -1)
         if times.ndim != 1 or len(times) == 0 or np.any(np.diff(times) < 0):
             raise ValueError("table times must be a non-empty, non-decreasing 1-D array")
+        if interpolation not in ("hold", "linear"):
+            raise ValueError(f"interpolation must be 'hold' or 'linear', not {interpolation!r}")
         super().__init__(inputs={}, outputs={name: values.shape[1]}, sample_time=sample_time,
                          feedthrough=False)
         self.times, self.values, self.name = times, values, name
+        self.interpolation = interpolation
 
     def update(self, t, inputs):
         row = max(int(np.searchsorted(self.times, t + 1e-12 * max(1.0, abs(t)), side="right")) - 1, 0)
-        return {self.name: self.values[row]}
+        if self.interpolation == "hold" or row + 1 >= len(self.times) or t <= self.times[row]:
+            return {self.name: self.values[row]}
+        t0, t1 = self.times[row], self.times[row + 1]
+        w = (t - t0) / (t1 - t0)  # t1 > t0: equal times would have moved row past them
+        return {self.name: (1 - w) * self.values[row] + w * self.values[row + 1]}
 
 
 class Sum(Block):

@@ -133,13 +133,17 @@ def _parser() -> argparse.ArgumentParser:
         "simulate", help="run any Co-Simulation FMU alone through the master",
         description="Run one FMU with no controller. Inputs come from a CSV file (FMI "
                     "cross-check layout: a 'time' column, then one column per input variable; "
-                    "values are held between rows); all Real outputs go to the output CSV.")
+                    "continuous inputs are interpolated linearly between rows, a repeated time "
+                    "is a step, discrete inputs are held); all numeric outputs go to the "
+                    "output CSV.")
     sim.add_argument("fmu", type=Path, help="the .fmu file")
     sim.add_argument("--start-time", type=_finite_float, default=None, help="default: the FMU's default experiment, else 0")
     sim.add_argument("--stop-time", type=_finite_float, default=None, help="default: the FMU's default experiment, else start + 1")
     sim.add_argument("--step", type=_positive_float, default=None, help="communication step (default: the FMU's, else 1/500 of the run)")
     sim.add_argument("--tolerance", type=_positive_float, default=None, help="relative tolerance passed to the FMU")
     sim.add_argument("--input", type=Path, default=None, help="input CSV")
+    sim.add_argument("--input-hold", action="store_true",
+                     help="hold every input between CSV rows instead of interpolating")
     sim.add_argument("--output", type=Path, default=None, help="output CSV (default: <fmu name>_out.csv)")
     sim.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      help="set a parameter or start value before initialisation (repeatable)")
@@ -258,7 +262,7 @@ def _simulate(args) -> int:
         except ValueError:
             raise UsageError(f"--set {item!r}: {value!r} is not a number") from None
     settings = SimulationSettings(args.start_time, args.stop_time, args.step, args.tolerance,
-                                  values, args.input)
+                                  values, args.input, args.input_hold)
     out = args.output or Path(f"{args.fmu.stem}_out.csv")
     if out.is_dir():
         raise UsageError(f"--output {out}: is a directory; give a file name")

@@ -1,7 +1,9 @@
 """Running and describing any FMU on its own: ``rehab-cosim inspect FMU`` and ``simulate``.
 
 CSV files follow the FMI cross-check layout: a header row of (optionally quoted) names,
-``time`` first, then one column per variable; inputs are held between rows.
+``time`` first, then one column per variable. As the cross-check rules say, continuous
+inputs are interpolated linearly between rows (a repeated time is a step) and discrete ones
+held; ``input_hold`` holds them all.
 """
 
 from __future__ import annotations
@@ -139,6 +141,8 @@ class SimulationSettings:
     tolerance: float | None = None
     values: dict[str, float] = field(default_factory=dict)
     input_csv: Path | None = None
+    input_hold: bool = False
+    """Hold every input between CSV rows (default: continuous inputs linear, discrete held)."""
 
 
 def read_description(path: str | Path):
@@ -181,13 +185,21 @@ def simulate(path: str | Path, settings: SimulationSettings
     inputs, table = ([], None)
     if settings.input_csv:
         inputs, table = read_csv(settings.input_csv)
-    ports = PortMap(inputs={"in": inputs} if inputs else {}, outputs={"out": outputs} if outputs else {},
+    variability = {v.name: v.variability for v in md.modelVariables}
+    groups = {}  # port -> (CSV columns, interpolation), as the FMI cross-check rules read inputs
+    for k, name in enumerate(inputs):
+        linear = variability.get(name) == "continuous" and not settings.input_hold
+        groups.setdefault("linear" if linear else "hold", ([], []))
+        groups["linear" if linear else "hold"][0].append(k + 1)
+        groups["linear" if linear else "hold"][1].append(name)
+    ports = PortMap(inputs={f"in_{kind}": names for kind, (_, names) in groups.items()},
+                    outputs={"out": outputs} if outputs else {},
                     parameters=dict(settings.values), feedthrough=True)
     wiring = Wiring()
     wiring.add("fmu", Plant(path, ports, tolerance=settings.tolerance))
-    if inputs:
-        wiring.add("input", Table(table[:, 0], table[:, 1:], step))
-        wiring.connect("input.y", "fmu.in")
+    for kind, (columns, _) in groups.items():
+        wiring.add(f"input_{kind}", Table(table[:, 0], table[:, columns], step, interpolation=kind))
+        wiring.connect(f"input_{kind}.y", f"fmu.in_{kind}")
     steps = round((stop - start) / step)
     if steps < 1 or abs(steps * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
         raise UsageError(f"the interval {start}..{stop} is not a whole number of steps of {step}")

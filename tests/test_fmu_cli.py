@@ -25,11 +25,11 @@ def test_inspect_any_fmu(python_plant, fmus, capsys):
     assert "patient.spasm.T0" in out and "N.m" in out
 
 
-def test_simulate_holds_csv_inputs_between_rows(python_plant, tmp_path, capsys):
+def test_simulate_with_input_hold_holds_csv_inputs_between_rows(python_plant, tmp_path, capsys):
     inputs = tmp_path / "in.csv"
     inputs.write_text('"time","torque_1","torque_2"\n0,1.0,0\n0.4,-2.0,0.5\n1.0,0,0\n')
     out = tmp_path / "out.csv"
-    assert main(["simulate", str(python_plant), "--stop-time", "1.5", "--step", "0.01",
+    assert main(["simulate", str(python_plant), "--stop-time", "1.5", "--step", "0.01", "--input-hold",
                  "--input", str(inputs), "--output", str(out), "--set", "damping=0.25"]) == 0
     assert "151 rows" in capsys.readouterr().out
     names, data = read_csv(out)
@@ -47,6 +47,29 @@ def test_simulate_holds_csv_inputs_between_rows(python_plant, tmp_path, capsys):
         expected.append(q)
     np.testing.assert_allclose(data[:, 0], np.arange(151) * 0.01, atol=1e-12)
     np.testing.assert_allclose(data[:, 1 + names.index("angle_1")], expected, rtol=1e-10, atol=1e-13)
+
+
+def test_simulate_interpolates_continuous_inputs_as_fmpy_does(python_plant, tmp_path):
+    """The cross-check rules (and fmpy): continuous inputs linear between CSV rows, a repeated
+    time a step. The same CSV through `simulate` and `fmpy.simulate_fmu`: the same angles."""
+    from fmpy import simulate_fmu
+
+    inputs = tmp_path / "in.csv"
+    inputs.write_text("time,torque_1,torque_2\n0,0,0\n0.5,1.0,-0.5\n0.5,-1.0,0.5\n1.0,0.0,0.0\n")
+    out = tmp_path / "out.csv"
+    assert main(["simulate", str(python_plant), "--stop-time", "1.5", "--step", "0.01",
+                 "--input", str(inputs), "--output", str(out)]) == 0
+    names, ours = read_csv(out)
+    signal = np.array([(0, 0, 0), (0.5, 1.0, -0.5), (0.5, -1.0, 0.5), (1.0, 0, 0)],
+                      dtype=[("time", float), ("torque_1", float), ("torque_2", float)])
+    theirs = simulate_fmu(str(python_plant), stop_time=1.5, output_interval=0.01, input=signal,
+                          output=["angle_1", "angle_2"])
+    for name in ("angle_1", "angle_2"):
+        np.testing.assert_allclose(ours[:, 1 + names.index(name)], theirs[name], rtol=1e-9, atol=1e-12)
+    held = tmp_path / "held.csv"
+    assert main(["simulate", str(python_plant), "--stop-time", "1.5", "--step", "0.01", "--input-hold",
+                 "--input", str(inputs), "--output", str(held)]) == 0
+    assert np.abs(read_csv(held)[1][:, 1] - ours[:, 1]).max() > 1e-3  # holding is different
 
 
 def test_simulate_our_fmu_matches_a_reference_integration(fmus, tmp_path):

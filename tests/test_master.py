@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 
-from cosim.blocks import Block, Constant, PDController, Signal, Sum
+from cosim.blocks import Block, Constant, PDController, Signal, Sum, Table
 from cosim.master import CosimulationError, Master, Wiring, WiringError
 from cosim.plant import Plant, PlantError, PortMap
 from cosim.results import Results
@@ -359,3 +359,14 @@ def test_a_block_returning_no_mapping_is_named():
 
     with pytest.raises(CosimulationError, match="block 'writer': update returned list, not a mapping"):
         writer_wiring(NoDict(result=0)).run_trial(0.05)
+
+
+def test_table_interpolates_linearly_and_steps_at_a_repeated_time():
+    table = Table([0.0, 1.0, 1.0, 2.0], [[0.0], [10.0], [20.0], [40.0]], 0.1, interpolation="linear")
+    expected = {-1.0: 0.0, 0.0: 0.0, 0.25: 2.5, 0.999: 9.99, 1.0: 20.0, 1.5: 30.0, 2.0: 40.0, 3.0: 40.0}
+    for t, value in expected.items():
+        assert table.update(t, {})["y"] == pytest.approx([value], rel=1e-12), t
+    held = Table([0.0, 1.0, 1.0, 2.0], [[0.0], [10.0], [20.0], [40.0]], 0.1)
+    assert held.update(0.999, {})["y"] == [0.0] and held.update(1.5, {})["y"] == [20.0]
+    with pytest.raises(ValueError, match="interpolation must be 'hold' or 'linear', not 'cubic'"):
+        Table([0.0], [[0.0]], 0.1, interpolation="cubic")
