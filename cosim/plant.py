@@ -132,6 +132,10 @@ class Plant:
             self.md = read_model_description(str(self.path))
         except Exception as exc:
             raise PlantError(f"plant {self.name!r}: {self.path} is not a readable FMU: {exc}") from None
+        self.version = int(self.md.fmiVersion[0])
+        if self.version not in (2, 3):
+            raise PlantError(f"plant {self.name!r}: {self.path.name} is an FMI {self.md.fmiVersion} "
+                             "FMU; rehab-cosim runs FMI 2.0 and 3.0", self.name)
         if self.md.coSimulation is None:
             offered = [name for name, kind in (("Model Exchange", "modelExchange"),
                                                ("Scheduled Execution", "scheduledExecution"))
@@ -139,7 +143,7 @@ class Plant:
             raise PlantError(f"plant {self.name!r}: {self.path.name} offers "
                              f"{' and '.join(offered) or 'no interface'} but no Co-Simulation; "
                              "rehab-cosim runs Co-Simulation FMUs only (Model Exchange is planned)")
-        self.version = int(self.md.fmiVersion[0])
+        self._check_binary()
         self._vars = {v.name: v for v in self.md.modelVariables}
         self.inputs = {p: len(n) for p, n in self.ports.inputs.items()}
         self.outputs = {p: len(n) for p, n in self.ports.outputs.items()}
@@ -163,6 +167,23 @@ class Plant:
         self._fmu = None
         self._unzip_dir = None
         self._initial_state = None
+
+    def _check_binary(self) -> None:
+        """The archive must hold a binary for this platform (sources are not compiled)."""
+        import fmpy
+
+        folder = fmpy.platform if self.version == 2 else fmpy.platform_tuple
+        identifier = self.md.coSimulation.modelIdentifier
+        with zipfile.ZipFile(self.path) as archive:
+            names = archive.namelist()
+        if f"binaries/{folder}/{identifier}{fmpy.sharedLibraryExtension}" in names:
+            return
+        offered = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") > 1})
+        sources = " (it ships C sources; rehab-cosim does not compile FMUs it imports)" \
+            if any(n.startswith("sources/") for n in names) else ""
+        raise PlantError(f"plant {self.name!r}: {self.path.name} has no binary for this platform "
+                         f"({folder}); it has binaries for: {', '.join(offered) or 'none'}{sources}",
+                         self.name)
 
     # --------------------------------------------------------------- port resolution
     def _variable(self, name: str):

@@ -4,6 +4,7 @@ FMUs' own fixed-step results, so the match is to round-off), Stair ends at t = 9
 asks to, and an FMU with no Co-Simulation interface gets a message saying what it offers."""
 
 import csv
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -50,3 +51,31 @@ def test_simulate_says_the_fmu_asked_to_terminate(tmp_path, capsys):
 def test_an_fmu_without_co_simulation_says_what_it_offers():
     with pytest.raises(PlantError, match="Clocks.fmu offers Scheduled Execution but no Co-Simulation"):
         Plant(REFERENCE / "fmi3" / "Clocks.fmu", ports=PortMap())
+
+
+def copy_fmu(source, target, rename=lambda name: name, skip=lambda name: False):
+    with zipfile.ZipFile(source) as src, zipfile.ZipFile(target, "w") as dst:
+        for info in src.infolist():
+            if not skip(info.filename):
+                dst.writestr(rename(info.filename), src.read(info.filename))
+    return target
+
+
+def test_an_fmu_without_a_binary_for_this_platform_says_which_it_has(tmp_path):
+    fmu = copy_fmu(REFERENCE / "fmi2" / "Dahlquist.fmu", tmp_path / "Dahlquist.fmu",
+                   rename=lambda n: n.replace("linux64", "win64").replace(".so", ".dll"))
+    with pytest.raises(PlantError, match=r"has no binary for this platform \(linux64\); it has "
+                                         r"binaries for: win64 \(it ships C sources; "):
+        Plant(fmu, ports=PortMap())
+
+
+def test_an_fmi_1_fmu_is_refused_by_version(tmp_path):
+    fmu = tmp_path / "old.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.writestr("modelDescription.xml", '<?xml version="1.0"?><fmiModelDescription fmiVersion="1.0" '
+                   'modelName="M" modelIdentifier="M" guid="{x}" numberOfContinuousStates="0" '
+                   'numberOfEventIndicators="0"><ModelVariables/><Implementation>'
+                   "<CoSimulation_StandAlone><Capabilities/></CoSimulation_StandAlone></Implementation>"
+                   "</fmiModelDescription>")
+    with pytest.raises(PlantError, match="old.fmu is an FMI 1.0 FMU; rehab-cosim runs FMI 2.0 and 3.0"):
+        Plant(fmu, ports=PortMap())
