@@ -257,8 +257,8 @@ def _simulate(args) -> int:
         name, sep, value = item.partition("=")
         if not sep:
             raise UsageError(f"--set {item!r}: expected NAME=VALUE")
-        try:
-            values[name.strip()] = float(value)
+        try:  # integers exactly (a UInt64 does not survive a float)
+            values[name.strip()] = int(value) if value.strip().lstrip("+-").isdigit() else float(value)
         except ValueError:
             raise UsageError(f"--set {item!r}: {value!r} is not a number") from None
     settings = SimulationSettings(args.start_time, args.stop_time, args.step, args.tolerance,

@@ -288,9 +288,17 @@ class Plant:
                 value = float(value)
             elif v.type == "Boolean":
                 setter, value = self._fmu.setBoolean, bool(value)
-            else:
-                setter = self._fmu.setInteger if self.version == 2 else self._fmu.setInt32
+            elif v.type == "Float32":
+                setter, value = self._fmu.setFloat32, float(value)
+            elif v.type in _DISCRETE_TYPES and v.type != "Enumeration":
+                kind = "Integer" if self.version == 2 else v.type  # FMI 3: the setter of its own type
+                setter, value = getattr(self._fmu, f"set{kind}"), int(value)
+            elif v.type == "Enumeration":
+                setter = self._fmu.setInteger if self.version == 2 else self._fmu.setInt64
                 value = int(value)
+            else:
+                raise PlantError(f"plant {self.name!r}: {name!r} is {v.type}; only numbers and "
+                                 "Booleans can be set", self.name, name)
             self._call(f"set {name}", lambda: setter([v.valueReference], [value]), 0.0, name)
 
     def _get_state(self):

@@ -79,3 +79,23 @@ def test_an_fmi_1_fmu_is_refused_by_version(tmp_path):
                    "</fmiModelDescription>")
     with pytest.raises(PlantError, match="old.fmu is an FMI 1.0 FMU; rehab-cosim runs FMI 2.0 and 3.0"):
         Plant(fmu, ports=PortMap())
+
+
+def test_set_uses_each_variables_own_type(tmp_path):
+    """Feedthrough passes each typed input to an output of that type: --set values reach it
+    through the setter of that type (an Int8 as Int8, a UInt64 beyond 2^63 exactly)."""
+    out = tmp_path / "ft.csv"
+    assert main(["simulate", str(REFERENCE / "fmi3" / "Feedthrough.fmu"), "--stop-time", "0.1",
+                 "--set", "Int8_input=-7", "--set", "UInt64_input=18446744073709551615",
+                 "--set", "Boolean_input=1", "--set", "Float32_continuous_input=0.5",
+                 "--output", str(out)]) == 0
+    header, rows = reference_csv(out)
+    first = dict(zip(header, rows[0]))
+    assert first["Int8_output"] == -7.0 and first["Boolean_output"] == 1.0
+    assert first["Float32_continuous_output"] == 0.5
+    assert first["UInt64_output"] == float(2 ** 64 - 1)  # outputs are floats: exact to 2^53
+    out2 = tmp_path / "ft2.csv"
+    assert main(["simulate", str(REFERENCE / "fmi2" / "Feedthrough.fmu"), "--stop-time", "0.1",
+                 "--set", "Int32_input=-7", "--output", str(out2)]) == 0
+    header, rows = reference_csv(out2)
+    assert dict(zip(header, rows[0]))["Int32_output"] == -7.0
