@@ -61,7 +61,7 @@ class PlantTerminated(PlantError):
 
 
 _REAL_TYPES = ("Real", "Float64")
-_DISCRETE_TYPES = ("Integer", "Enumeration", "Boolean", "Float32", "Int8", "UInt8", "Int16",
+_OTHER_NUMBER_TYPES = ("Integer", "Enumeration", "Boolean", "Float32", "Int8", "UInt8", "Int16",
                    "UInt16", "Int32", "UInt32", "Int64", "UInt64")
 
 
@@ -153,10 +153,10 @@ class Plant:
         real = [self._vars[n].type in _REAL_TYPES for n in self._out_names]
         self._out_vr = [r for r, is_real in zip(refs, real) if is_real]
         self._real_positions = np.flatnonzero(real)
-        self._discrete_out: dict[str, tuple[list[int], np.ndarray]] = {}  # type -> (refs, positions)
+        self._other_out: dict[str, tuple[list[int], list[int]]] = {}  # type -> (refs, positions)
         for k, (name, ref) in enumerate(zip(self._out_names, refs)):
             if not real[k]:
-                group = self._discrete_out.setdefault(self._vars[name].type, ([], []))
+                group = self._other_out.setdefault(self._vars[name].type, ([], []))
                 group[0].append(ref)
                 group[1].append(k)
         for name in [*self.ports.parameters, *self.ports.start]:
@@ -196,7 +196,7 @@ class Plant:
 
     def _value_refs(self, names: list[str], kind: str) -> list[int]:
         refs = []
-        allowed = _REAL_TYPES + (_DISCRETE_TYPES if kind == "output" else ())
+        allowed = _REAL_TYPES + (_OTHER_NUMBER_TYPES if kind == "output" else ())
         for name in names:
             v = self._variable(name)
             if v.type not in allowed:
@@ -290,7 +290,7 @@ class Plant:
                 setter, value = self._fmu.setBoolean, bool(value)
             elif v.type == "Float32":
                 setter, value = self._fmu.setFloat32, float(value)
-            elif v.type in _DISCRETE_TYPES and v.type != "Enumeration":
+            elif v.type in _OTHER_NUMBER_TYPES and v.type != "Enumeration":
                 kind = "Integer" if self.version == 2 else v.type  # FMI 3: the setter of its own type
                 setter, value = getattr(self._fmu, f"set{kind}"), int(value)
             elif v.type == "Enumeration":
@@ -316,7 +316,7 @@ class Plant:
         self._real_out = np.ctypeslib.as_array(self._out_c)[:n_out]
         # All outputs Real: the FMI call writes straight into output_values; else they are
         # gathered from the Real buffer and one getter call per other type.
-        self.output_values = self._real_out if not self._discrete_out else np.zeros(len(self._out_names))
+        self.output_values = self._real_out if not self._other_out else np.zeros(len(self._out_names))
         if self.version == 2:
             self._raw_get = lambda: fmu.fmi2GetReal(fmu.component, self._out_vr_c, n_out, self._out_c)
             self._raw_set = lambda: fmu.fmi2SetReal(fmu.component, self._in_vr_c, n_in, self._in_c)
@@ -377,9 +377,9 @@ class Plant:
         """Fill :attr:`output_values` (and the port views) with the outputs at ``t``."""
         if self._out_vr:
             self._call("get outputs", self._raw_get, t)
-        if self._discrete_out:
+        if self._other_out:
             self.output_values[self._real_positions] = self._real_out
-            for kind, (refs, positions) in self._discrete_out.items():
+            for kind, (refs, positions) in self._other_out.items():
                 self.output_values[positions] = self._call(
                     f"get {kind} outputs", lambda: self._getter(kind)(refs), t)
         if self._out_names:
