@@ -202,7 +202,9 @@ class Master:
     def run_trial(self, duration: float, progress: Callable[[float], None] | None = None) -> TrialResult:
         """Reset every plant and block, run for ``duration``, return the recorded result.
 
-        ``progress(t)`` is called about 50 times per trial with the simulated time."""
+        ``progress(t)`` is called about 50 times per trial with the simulated time. A plant
+        that asks to terminate ends the trial early: the result stops at its last successful
+        time and ``metadata["terminated"]`` says which plant, when and why."""
         n = int(round(duration / self.step))
         if n < 1 or abs(n * self.step - duration) > 1e-9 * max(1.0, duration):
             raise WiringError(f"duration {duration} is not a positive multiple of the step {self.step}")
