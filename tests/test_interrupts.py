@@ -93,3 +93,22 @@ def test_sigterm_stops_simulate_with_nothing_half_written(fmus, tmp_path):
     assert process.returncode == 130, err
     assert "interrupted before anything had finished: no results were written" in err
     assert "Traceback" not in err and not out.exists() and no_temporaries(tmp_path)
+
+
+def test_wam_section_interrupted_in_its_second_section_keeps_the_first(fmus, tmp_path, monkeypatch):
+    """--gravity both, Ctrl-C while the zero-gravity section runs: the full-gravity section is
+    in summary.json, marked interrupted, with its traces; no comparison is claimed."""
+    import studies.wam_section as wam_section
+
+    interrupt_on_call(monkeypatch, Master, "run_trial", 2)
+    config = wam_section.SectionConfig(patient="R1", cycles=1,
+                                       fmu_dir=str(fmus[("WAM4DOF", 2)].path.parent.parent))
+    summary = wam_section.main(config, ["full", "zero"], tmp_path)
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk["interrupted"] is True and list(on_disk["sections"]) == ["full"]
+    assert "gravity_comparison" not in on_disk and summary["interrupted"]
+    assert (tmp_path / on_disk["sections"]["full"]["traces"]).exists() and no_temporaries(tmp_path)
+    interrupt_on_call(monkeypatch, Master, "run_trial", 1)
+    with pytest.raises(KeyboardInterrupt):
+        wam_section.main(config, ["full"], tmp_path / "none")
+    assert not (tmp_path / "none").exists()
