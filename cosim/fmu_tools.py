@@ -9,7 +9,6 @@ held; ``input_hold`` holds them all.
 from __future__ import annotations
 
 import csv
-import difflib
 import io
 import zipfile
 from dataclasses import dataclass, field
@@ -22,7 +21,7 @@ from .atomic import write_atomic
 from .blocks import Table
 from .errors import UsageError
 from .master import Master, Wiring
-from .plant import Plant, PortMap
+from .plant import NUMBER_TYPES, Plant, PlantError, PortMap
 
 __all__ = ["fmu_summary", "format_fmu_summary", "start_values", "joint_limits", "SimulationSettings", "simulate",
            "read_csv", "write_csv"]
@@ -112,8 +111,9 @@ def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
     if not np.isfinite(data).all():
         row, column = np.argwhere(~np.isfinite(data))[0]
         raise UsageError(f"{path}: row {row + 2}, column {rows[0][column].strip()!r} is {data[row, column]}")
-    if np.any(np.diff(data[:, 0]) < 0):
-        row = int(np.flatnonzero(np.diff(data[:, 0]) < 0)[0]) + 1
+    backwards = np.flatnonzero(np.diff(data[:, 0]) < 0)
+    if len(backwards):
+        row = int(backwards[0]) + 1
         raise UsageError(f"{path}: time goes back at row {row + 2} ({data[row - 1, 0]:g} -> {data[row, 0]:g})")
     return [n.strip() for n in rows[0][1:]], data
 
@@ -126,11 +126,6 @@ def write_csv(path: str | Path, names: list[str], time: np.ndarray, values: np.n
     for t, row in zip(time, values):
         writer.writerow([repr(float(t)), *[repr(float(v)) for v in row]])
     write_atomic(path, text.getvalue())
-
-
-NUMERIC_TYPES = ("Real", "Float64", "Float32", "Integer", "Enumeration", "Boolean", "Int8", "UInt8",
-                 "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")
-"""Output types `simulate` records (String and Binary outputs are left out)."""
 
 
 @dataclass
@@ -174,29 +169,29 @@ def simulate(path: str | Path, settings: SimulationSettings
         float(getattr(de, "stepSize", None) or (stop - start) / 500)
     if not (np.isfinite(step) and step > 0):
         raise UsageError(f"the step must be a positive number, not {step}")
-    known = [v.name for v in md.modelVariables]
-    for name in settings.values:
-        if name not in known:
-            close = difflib.get_close_matches(name, known, 3)
-            raise UsageError(f"{path}: has no variable {name!r}"
-                             + (f"; close matches: {', '.join(close)}" if close else ""))
     outputs = [v.name for v in md.modelVariables
-               if v.causality == "output" and v.type in NUMERIC_TYPES]
+               if v.causality == "output" and v.type in NUMBER_TYPES]  # String, Binary: left out
     inputs, table = ([], None)
     if settings.input_csv:
         inputs, table = read_csv(settings.input_csv)
     variability = {v.name: v.variability for v in md.modelVariables}
-    groups = {}  # port -> (CSV columns, interpolation), as the FMI cross-check rules read inputs
+    groups = {}  # interpolation -> (CSV columns, input names), as the cross-check rules read inputs
     for k, name in enumerate(inputs):
         linear = variability.get(name) == "continuous" and not settings.input_hold
-        groups.setdefault("linear" if linear else "hold", ([], []))
-        groups["linear" if linear else "hold"][0].append(k + 1)
-        groups["linear" if linear else "hold"][1].append(name)
+        columns, names = groups.setdefault("linear" if linear else "hold", ([], []))
+        columns.append(k + 1)
+        names.append(name)
     ports = PortMap(inputs={f"in_{kind}": names for kind, (_, names) in groups.items()},
                     outputs={"out": outputs} if outputs else {},
                     parameters=dict(settings.values), feedthrough=True)
     wiring = Wiring()
-    wiring.add("fmu", Plant(path, ports, tolerance=settings.tolerance))
+    try:
+        plant = Plant(path, ports, tolerance=settings.tolerance)
+    except PlantError as exc:
+        if exc.variable in settings.values:  # a misspelt --set name: the user's input
+            raise UsageError(str(exc)) from None
+        raise
+    wiring.add("fmu", plant)
     for kind, (columns, _) in groups.items():
         wiring.add(f"input_{kind}", Table(table[:, 0], table[:, columns], step, interpolation=kind))
         wiring.connect(f"input_{kind}.y", f"fmu.in_{kind}")

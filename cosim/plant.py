@@ -62,7 +62,9 @@ class PlantTerminated(PlantError):
 
 _REAL_TYPES = ("Real", "Float64")
 _OTHER_NUMBER_TYPES = ("Integer", "Enumeration", "Boolean", "Float32", "Int8", "UInt8", "Int16",
-                   "UInt16", "Int32", "UInt32", "Int64", "UInt64")
+                       "UInt16", "Int32", "UInt32", "Int64", "UInt64")
+NUMBER_TYPES = _REAL_TYPES + _OTHER_NUMBER_TYPES
+"""FMI 2 and 3 variable types an output port carries (as floats) and ``--set`` can set."""
 
 
 def expand_names(spec: str | list[str]) -> list[str]:
@@ -196,7 +198,7 @@ class Plant:
 
     def _value_refs(self, names: list[str], kind: str) -> list[int]:
         refs = []
-        allowed = _REAL_TYPES + (_OTHER_NUMBER_TYPES if kind == "output" else ())
+        allowed = NUMBER_TYPES if kind == "output" else _REAL_TYPES
         for name in names:
             v = self._variable(name)
             if v.type not in allowed:
@@ -283,22 +285,12 @@ class Plant:
     def _set_values(self, values: dict[str, float]) -> None:
         for name, value in values.items():
             v = self._vars[name]
-            if v.type in ("Real", "Float64"):
-                setter = self._fmu.setReal if self.version == 2 else self._fmu.setFloat64
-                value = float(value)
-            elif v.type == "Boolean":
-                setter, value = self._fmu.setBoolean, bool(value)
-            elif v.type == "Float32":
-                setter, value = self._fmu.setFloat32, float(value)
-            elif v.type in _OTHER_NUMBER_TYPES and v.type != "Enumeration":
-                kind = "Integer" if self.version == 2 else v.type  # FMI 3: the setter of its own type
-                setter, value = getattr(self._fmu, f"set{kind}"), int(value)
-            elif v.type == "Enumeration":
-                setter = self._fmu.setInteger if self.version == 2 else self._fmu.setInt64
-                value = int(value)
-            else:
+            if v.type not in NUMBER_TYPES:
                 raise PlantError(f"plant {self.name!r}: {name!r} is {v.type}; only numbers and "
                                  "Booleans can be set", self.name, name)
+            setter = self._accessor("set", v.type)
+            value = bool(value) if v.type == "Boolean" else \
+                float(value) if v.type in (*_REAL_TYPES, "Float32") else int(value)
             self._call(f"set {name}", lambda: setter([v.valueReference], [value]), 0.0, name)
 
     def _get_state(self):
@@ -317,6 +309,8 @@ class Plant:
         # All outputs Real: the FMI call writes straight into output_values; else they are
         # gathered from the Real buffer and one getter call per other type.
         self.output_values = self._real_out if not self._other_out else np.zeros(len(self._out_names))
+        self._other_getters = [(kind, self._accessor("get", kind), refs, positions)
+                               for kind, (refs, positions) in self._other_out.items()]
         if self.version == 2:
             self._raw_get = lambda: fmu.fmi2GetReal(fmu.component, self._out_vr_c, n_out, self._out_c)
             self._raw_set = lambda: fmu.fmi2SetReal(fmu.component, self._in_vr_c, n_in, self._in_c)
@@ -377,11 +371,10 @@ class Plant:
         """Fill :attr:`output_values` (and the port views) with the outputs at ``t``."""
         if self._out_vr:
             self._call("get outputs", self._raw_get, t)
-        if self._other_out:
+        if self._other_getters:
             self.output_values[self._real_positions] = self._real_out
-            for kind, (refs, positions) in self._other_out.items():
-                self.output_values[positions] = self._call(
-                    f"get {kind} outputs", lambda: self._getter(kind)(refs), t)
+            for kind, get, refs, positions in self._other_getters:
+                self.output_values[positions] = self._call(f"get {kind} outputs", lambda: get(refs), t)
         if self._out_names:
             if not np.isfinite(self.output_values).all():
                 bad = self._out_names[int(np.flatnonzero(~np.isfinite(self.output_values))[0])]
@@ -419,11 +412,14 @@ class Plant:
         except Exception:  # an FMU need not implement the status query
             return False
 
-    def _getter(self, kind: str):
-        fmu = self._fmu
+    def _accessor(self, verb: str, fmi_type: str):
+        """fmpy's get/set function for variables of ``fmi_type`` (FMI 3: its own type;
+        enumerations are Int64)."""
         if self.version == 2:
-            return fmu.getBoolean if kind == "Boolean" else fmu.getInteger
-        return getattr(fmu, "getInt64" if kind == "Enumeration" else f"get{kind}")
+            suffix = fmi_type if fmi_type in ("Real", "Boolean") else "Integer"
+        else:
+            suffix = "Int64" if fmi_type == "Enumeration" else fmi_type
+        return getattr(self._fmu, verb + suffix)
 
     def _call(self, what: str, fn, t: float, variable: str = ""):
         try:
