@@ -235,18 +235,19 @@ def main(config: StudyConfig, starts: list[str], out_dir: str | Path) -> dict:
                 break
     if not finished:
         raise KeyboardInterrupt("no iteration had finished")
-    with deferred():
+    with deferred(raise_after=False) as stopped:  # traces and summary belong together
         for cfg, runs, s in finished.values():
             s["traces"] = _save_traces(runs, out_dir, cfg)
         summary = _combined(finished, starts, time.perf_counter() - wall)
-        write_atomic(out_dir / "summary.json", json.dumps(summary, indent=1))
     try:
+        if stopped:
+            raise KeyboardInterrupt
         for cfg, runs, s in finished.values():
             s["figures"] = write_figures(runs, out_dir, cfg)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # the figures are left unfinished, the summary says so
         summary["interrupted"] = True
         summary["figures_incomplete"] = True
-    with deferred():
+    with deferred(raise_after=False):  # everything is finished: written whatever arrives
         write_atomic(out_dir / "summary.json", json.dumps(summary, indent=1))
     return summary
 

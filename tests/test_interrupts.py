@@ -112,3 +112,21 @@ def test_wam_section_interrupted_in_its_second_section_keeps_the_first(fmus, tmp
     with pytest.raises(KeyboardInterrupt):
         wam_section.main(config, ["full"], tmp_path / "none")
     assert not (tmp_path / "none").exists()
+
+
+def test_study_a_ctrl_c_while_writing_traces_still_writes_a_complete_summary(fmus, tmp_path, monkeypatch):
+    """A real SIGINT arriving while the traces are written is held back until they and the
+    summary are complete; the figures are then skipped and the summary says so."""
+    import os
+
+    original = exo_nilc._save_traces
+
+    def signalled(*args):
+        os.kill(os.getpid(), signal.SIGINT)
+        return original(*args)
+
+    monkeypatch.setattr(exo_nilc, "_save_traces", signalled)
+    summary = exo_nilc.main(StudyConfig(iterations=1, duration=1.0, fmu_dir=fmu_dir(fmus)), ["aligned"], tmp_path)
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk["interrupted"] and on_disk["figures_incomplete"] and "figures" not in on_disk
+    assert (tmp_path / on_disk["traces"]).exists() and summary["interrupted"] and no_temporaries(tmp_path)
