@@ -13,9 +13,9 @@ from . import __version__
 from .atomic import ResultFileError, write_atomic
 from .causalize import ExplicitODE, causalize
 from .errors import UsageError
-from .interrupt import terminate_as_interrupt
 from .export import DEFAULT_MODELS, ExportError, build
 from .fmu_tools import SimulationSettings, fmu_summary, format_fmu_summary, simulate, write_csv
+from .interrupt import terminate_as_interrupt
 from .master import CosimulationError, WiringError
 from .modelica import ModelicaError, load
 from .paths import cache_dir, library_path

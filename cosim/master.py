@@ -222,17 +222,21 @@ class Master:
         evaluate, step_plants = self._compile_step()
         pairs = [(records[spec], self._buffers[end]) for spec, end in self.record]
         every = max(1, n // 50)
+
+        def sample(k):  # every output at times[k], recorded
+            evaluate(times[k], k)
+            for rec, buf in pairs:
+                rec[k] = buf
+
         terminated, rows = None, n + 1
         for k in range(n + 1):
             t = times[k]
-            evaluate(t, k)
-            for rec, buf in pairs:
-                rec[k] = buf
+            sample(k)
             if k < n:
                 try:
                     step_plants(t)
                 except PlantTerminated as stop:
-                    terminated, rows = self._terminate(stop, times, k, evaluate, pairs)
+                    terminated, rows = self._terminate(stop, times, k, sample)
                     break
                 if progress is not None and k % every == 0:
                     progress(t - self.start_time)
@@ -244,15 +248,13 @@ class Master:
         self.results.trials.append(result)
         return result
 
-    def _terminate(self, stop: PlantTerminated, times, k, evaluate, pairs):
+    def _terminate(self, stop: PlantTerminated, times, k, sample):
         """A plant asked to end the trial during the step from times[k]: keep the rows up to
         its last successful time (times[k + 1] if it finished that step)."""
         rows = k + 1
         if stop.time is not None and stop.time >= times[k + 1] - 1e-9 * max(1.0, abs(times[k + 1])):
             try:
-                evaluate(times[k + 1], k + 1)
-                for rec, buf in pairs:
-                    rec[k + 1] = buf
+                sample(k + 1)
                 rows = k + 2
             except CosimulationError:
                 pass  # the outputs there are not to be had: end at times[k]

@@ -170,6 +170,7 @@ _TOKEN = re.compile(r"""//[^\n]*|/\*.*?\*/|"(?:\\.|[^"\\])*"|'(?:\\.|[^'\\])*'|[
                     re.DOTALL)
 _CLASS_KEYWORDS = {"model", "block", "class", "package", "record", "connector", "function", "type",
                    "operator"}
+_CLASS_PREFIXES = _CLASS_KEYWORDS | {"extends"}  # operator record, class extends ...
 
 
 def _check_end_names(text: str, path: Path) -> None:
@@ -191,15 +192,15 @@ def _check_end_names(text: str, path: Path) -> None:
         word, before = tokens[k], tokens[k - 1] if k else ";"
         if word in _CLASS_KEYWORDS and before not in ("(", ",", "end", "=", "."):
             j = k + 1
-            while j < len(tokens) and tokens[j] in _CLASS_KEYWORDS | {"extends"}:
-                j += 1  # operator record, class extends ...
+            while j < len(tokens) and tokens[j] in _CLASS_PREFIXES:
+                j += 1
             if j + 1 < len(tokens) and tokens[j + 1] != "=":
                 open_classes.append(tokens[j])
             k = j + 1
             continue
         if word == "end" and tokens[k + 1] not in ("if", "for", "when", "while") and open_classes:
             name = open_classes.pop()
-            if tokens[k + 1] != name.split(".")[-1]:
+            if tokens[k + 1] != name:
                 raise ModelicaError(f"{path}:{lines[k]}: 'end {tokens[k + 1]};' closes class {name!r}")
             k += 2
             continue
