@@ -12,6 +12,7 @@ from cosim.cli import main
 from cosim.fmu_tools import read_csv
 from cosim.modelica import library_path, load
 from cosim.plant import Plant, PlantError
+from fmu_archive import copy_fmu
 
 
 def test_inspect_any_fmu(python_plant, fmus, capsys):
@@ -110,17 +111,6 @@ def one_line_error(capsys) -> str:
     return lines[0]
 
 
-def rewritten(fmu, path, pattern, replacement):
-    """A copy of ``fmu`` with ``pattern`` replaced in its modelDescription.xml."""
-    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(path, "w") as dst:
-        for info in src.infolist():
-            data = src.read(info.filename)
-            if info.filename == "modelDescription.xml":
-                data = re.sub(pattern, replacement, data)
-            dst.writestr(info, data)
-    return path
-
-
 def test_files_that_are_not_fmus_are_one_line_usage_errors(tmp_path, capsys):
     (tmp_path / "text.fmu").write_text("not a zip")
     with zipfile.ZipFile(tmp_path / "empty.fmu", "w") as z:
@@ -162,8 +152,9 @@ def test_bad_options_and_csv_files_are_named(fmus, tmp_path, capsys):
 
 def test_a_failed_instantiation_shows_the_fmus_own_message(fmus, tmp_path, capsys):
     for version, attribute in ((2, rb"guid"), (3, rb"instantiationToken")):
-        fmu = rewritten(fmus[("Exoskeleton5DOF", version)].path, tmp_path / f"token{version}.fmu",
-                        attribute + rb'="\{[^}]*\}"', attribute + b'="{00000000-0000-0000-0000-000000000000}"')
+        fmu = copy_fmu(fmus[("Exoskeleton5DOF", version)].path, tmp_path / f"token{version}.fmu",
+                       edit_description=lambda xml: re.sub(attribute + rb'="\{[^}]*\}"', attribute
+                                                           + b'="{00000000-0000-0000-0000-000000000000}"', xml))
         assert main(["simulate", str(fmu), "--output", str(tmp_path / "out.csv")]) == 1
         error = one_line_error(capsys)
         assert "instantiate failed" in error and "{00000000-0000-0000-0000-000000000000}" in error

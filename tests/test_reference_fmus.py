@@ -13,6 +13,7 @@ import pytest
 from cosim.cli import main
 from cosim.fmu_tools import SimulationSettings, simulate
 from cosim.plant import Plant, PlantError, PortMap
+from fmu_archive import copy_fmu
 
 REFERENCE = Path(__file__).parent / "data" / "reference-fmus"
 MODELS = ["BouncingBall", "Dahlquist", "VanDerPol", "Resource", "Stair"]
@@ -51,14 +52,6 @@ def test_simulate_says_the_fmu_asked_to_terminate(tmp_path, capsys):
 def test_an_fmu_without_co_simulation_says_what_it_offers():
     with pytest.raises(PlantError, match="Clocks.fmu offers Scheduled Execution but no Co-Simulation"):
         Plant(REFERENCE / "fmi3" / "Clocks.fmu", ports=PortMap())
-
-
-def copy_fmu(source, target, rename=lambda name: name, skip=lambda name: False):
-    with zipfile.ZipFile(source) as src, zipfile.ZipFile(target, "w") as dst:
-        for info in src.infolist():
-            if not skip(info.filename):
-                dst.writestr(rename(info.filename), src.read(info.filename))
-    return target
 
 
 def test_an_fmu_without_a_binary_for_this_platform_says_which_it_has(tmp_path):
