@@ -130,17 +130,22 @@ def _parser() -> argparse.ArgumentParser:
     build_cmd.set_defaults(run=_build)
 
     sim = sub.add_parser(
-        "simulate", help="run any Co-Simulation FMU alone through the master",
+        "simulate", help="run any FMU (Co-Simulation or Model Exchange) alone through the master",
         description="Run one FMU with no controller. Inputs come from a CSV file (FMI "
                     "cross-check layout: a 'time' column, then one column per input variable; "
                     "continuous inputs are interpolated linearly between rows, a repeated time "
                     "is a step, discrete inputs are held); all numeric outputs go to the "
-                    "output CSV.")
+                    "output CSV. A Model Exchange FMU is integrated with CVODE (SUNDIALS, "
+                    "as shipped with FMPy), with time, state and step events.")
     sim.add_argument("fmu", type=Path, help="the .fmu file")
     sim.add_argument("--start-time", type=_finite_float, default=None, help="default: the FMU's default experiment, else 0")
     sim.add_argument("--stop-time", type=_finite_float, default=None, help="default: the FMU's default experiment, else start + 1")
     sim.add_argument("--step", type=_positive_float, default=None, help="communication step (default: the FMU's, else 1/500 of the run)")
-    sim.add_argument("--tolerance", type=_positive_float, default=None, help="relative tolerance passed to the FMU")
+    sim.add_argument("--tolerance", type=_positive_float, default=None,
+                     help="relative tolerance: passed to a CS FMU, CVODE's for ME (default 1e-5)")
+    sim.add_argument("--interface", choices=["auto", "cs", "me"], default="auto",
+                     help="FMI interface: cs (Co-Simulation), me (Model Exchange), auto (CS if "
+                          "the FMU offers it, else ME; the default)")
     sim.add_argument("--input", type=Path, default=None, help="input CSV")
     sim.add_argument("--input-hold", action="store_true",
                      help="hold every input between CSV rows instead of interpolating")
@@ -262,7 +267,7 @@ def _simulate(args) -> int:
         except ValueError:
             raise UsageError(f"--set {item!r}: {value!r} is not a number") from None
     settings = SimulationSettings(args.start_time, args.stop_time, args.step, args.tolerance,
-                                  values, args.input, args.input_hold)
+                                  values, args.input, args.input_hold, args.interface)
     out = args.output or Path(f"{args.fmu.stem}_out.csv")
     if out.is_dir():
         raise UsageError(f"--output {out}: is a directory; give a file name")

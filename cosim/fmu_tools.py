@@ -138,6 +138,8 @@ class SimulationSettings:
     input_csv: Path | None = None
     input_hold: bool = False
     """Hold every input between CSV rows (default: continuous inputs linear, discrete held)."""
+    interface: str = "auto"
+    """"cs", "me" or "auto" (Co-Simulation if the FMU offers it, else Model Exchange)."""
 
 
 def read_description(path: str | Path):
@@ -186,7 +188,7 @@ def simulate(path: str | Path, settings: SimulationSettings
                     parameters=dict(settings.values), feedthrough=True)
     wiring = Wiring()
     try:
-        plant = Plant(path, ports, tolerance=settings.tolerance)
+        plant = Plant(path, ports, tolerance=settings.tolerance, interface=settings.interface)
     except PlantError as exc:
         if exc.variable in settings.values:  # a misspelt --set name: the user's input
             raise UsageError(str(exc)) from None

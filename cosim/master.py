@@ -212,7 +212,7 @@ class Master:
             self.open()
         wall = clock.perf_counter()
         for name, plant in self.plants.items():
-            plant.reset()
+            plant.reset(duration)
         for name, block in self.blocks.items():
             block.reset()
             for port, value in block.initial_outputs().items():
@@ -244,6 +244,9 @@ class Master:
                 "steps": rows - 1, "wall_time_s": clock.perf_counter() - wall}
         if terminated:
             meta["terminated"] = terminated
+        events = {name: plant.events for name, plant in self.plants.items() if plant.events}
+        if events:
+            meta["events"] = events  # ME plants' time, state, step and input events
         result = TrialResult(times[:rows], {spec: r[:rows] for spec, r in records.items()}, meta)
         self.results.trials.append(result)
         return result

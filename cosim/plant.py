@@ -17,9 +17,10 @@ next to the FMU (``MyArm.fmu`` + ``MyArm.toml``)::
 and, optionally at the top, ``feedthrough = false`` to declare that the mapped outputs do
 not depend on the inputs at the same instant when the FMU's ModelStructure does not say.
 
-FMI 2.0 and 3.0 Co-Simulation FMUs work; the archive is extracted once per plant, and a
-trial reset restores the FMU state saved after initialisation (or calls reset and
-initialises again when the FMU cannot save its state).
+FMI 2.0 and 3.0 FMUs work, Co-Simulation and Model Exchange (``interface="auto"``: CS if
+offered, else ME; an ME plant is integrated by :mod:`cosim.model_exchange` with CVODE). The
+archive is extracted once per plant, and a trial reset restores the FMU state saved after
+initialisation (or calls reset and initialises again when the FMU cannot save its state).
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ from pathlib import Path
 import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
+
+from .model_exchange import MEIntegrator, METerminated
 
 __all__ = ["PlantError", "PlantTerminated", "PortMap", "Plant", "expand_names"]
 
@@ -60,6 +63,9 @@ class PlantTerminated(PlantError):
     ``fmi2Terminated``); ``time`` is its last successful time."""
 
 
+INTERFACES = ("auto", "cs", "me")
+_INTERFACE_NAMES = (("Co-Simulation", "coSimulation"), ("Model Exchange", "modelExchange"),
+                    ("Scheduled Execution", "scheduledExecution"))
 _REAL_TYPES = ("Real", "Float64")
 _OTHER_NUMBER_TYPES = ("Integer", "Enumeration", "Boolean", "Float32", "Int8", "UInt8", "Int16",
                        "UInt16", "Int32", "UInt32", "Int64", "UInt64")
@@ -115,14 +121,18 @@ class Plant:
 
     def __init__(self, fmu: str | Path, ports: PortMap | str | Path | None = None,
                  name: str | None = None, tolerance: float | None = None,
-                 max_extract_bytes: int = MAX_EXTRACT_BYTES):
+                 max_extract_bytes: int = MAX_EXTRACT_BYTES, interface: str = "auto",
+                 max_step: float | None = None):
+        """``tolerance``: the FMU's (CS) or CVODE's (ME, default 1e-5) relative tolerance;
+        ``max_step``: CVODE's largest internal step for an ME plant (default: a fiftieth of
+        the trial, as FMPy does)."""
         self.path = Path(fmu)
         self.max_extract_bytes = max_extract_bytes
         self.start_time = 0.0  # set by the master before open()
         if not self.path.exists():
             raise PlantError(f"FMU {self.path} not found")
         self.name = name or self.path.stem
-        self.tolerance = tolerance
+        self.tolerance, self.max_step = tolerance, max_step
         if ports is None:
             toml = self.path.with_suffix(".toml")
             if not toml.exists():
@@ -138,18 +148,15 @@ class Plant:
         if self.version not in (2, 3):
             raise PlantError(f"plant {self.name!r}: {self.path.name} is an FMI {self.md.fmiVersion} "
                              "FMU; rehab-cosim runs FMI 2.0 and 3.0", self.name)
-        if self.md.coSimulation is None:
-            offered = [name for name, kind in (("Model Exchange", "modelExchange"),
-                                               ("Scheduled Execution", "scheduledExecution"))
-                       if getattr(self.md, kind, None) is not None]
-            raise PlantError(f"plant {self.name!r}: {self.path.name} offers "
-                             f"{' and '.join(offered) or 'no interface'} but no Co-Simulation; "
-                             "rehab-cosim runs Co-Simulation FMUs only (Model Exchange is planned)")
+        self.interface = self._choose_interface(interface)
+        self._kind = self.md.coSimulation if self.interface == "cs" else self.md.modelExchange
         self._check_binary()
         self._vars = {v.name: v for v in self.md.modelVariables}
         self.inputs = {p: len(n) for p, n in self.ports.inputs.items()}
         self.outputs = {p: len(n) for p, n in self.ports.outputs.items()}
-        self._in_vr = self._value_refs([n for ns in self.ports.inputs.values() for n in ns], "input")
+        in_names = [n for ns in self.ports.inputs.values() for n in ns]
+        self._in_vr = self._value_refs(in_names, "input")
+        self._discrete_inputs = any(self._vars[n].variability != "continuous" for n in in_names)
         self._out_names = [n for ns in self.ports.outputs.values() for n in ns]
         refs = self._value_refs(self._out_names, "output")
         real = [self._vars[n].type in _REAL_TYPES for n in self._out_names]
@@ -167,15 +174,33 @@ class Plant:
                             else self._has_feedthrough())
         self.log: deque[str] = deque(maxlen=50)
         self._fmu = None
+        self._me: MEIntegrator | None = None
         self._unzip_dir = None
         self._initial_state = None
+
+    def _choose_interface(self, interface: str) -> str:
+        """"cs" or "me": the one asked for, or for "auto" CS if offered, else ME."""
+        if interface not in INTERFACES:
+            raise PlantError(f"plant {self.name!r}: interface must be one of {', '.join(INTERFACES)}, "
+                             f"not {interface!r}", self.name)
+        offered = [label for label, kind in _INTERFACE_NAMES if getattr(self.md, kind, None) is not None]
+        has = {"cs": self.md.coSimulation is not None, "me": self.md.modelExchange is not None}
+        chosen = interface if interface != "auto" else ("cs" if has["cs"] else "me")
+        if not has[chosen]:
+            wanted = "Co-Simulation" if chosen == "cs" else "Model Exchange"
+            if interface == "auto":
+                wanted = "Co-Simulation or Model Exchange"
+            raise PlantError(f"plant {self.name!r}: {self.path.name} offers "
+                             f"{' and '.join(offered) or 'no interface'} but no {wanted}; "
+                             "rehab-cosim runs Co-Simulation and Model Exchange FMUs", self.name)
+        return chosen
 
     def _check_binary(self) -> None:
         """The archive must hold a binary for this platform (sources are not compiled)."""
         import fmpy
 
         folder = fmpy.platform if self.version == 2 else fmpy.platform_tuple
-        identifier = self.md.coSimulation.modelIdentifier
+        identifier = self._kind.modelIdentifier
         with zipfile.ZipFile(self.path) as archive:
             names = archive.namelist()
         if f"binaries/{folder}/{identifier}{fmpy.sharedLibraryExtension}" in names:
@@ -229,15 +254,17 @@ class Plant:
     # --------------------------------------------------------------------- life cycle
     def open(self) -> None:
         """Extract, instantiate and initialise the FMU; save its initial state for resets."""
-        from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-        from fmpy.fmi3 import FMU3Slave
+        from fmpy.fmi2 import (FMU2Model, FMU2Slave, defaultCallbacks, fmi2CallbackFunctions,
+                               fmi2CallbackLoggerTYPE)
+        from fmpy.fmi3 import FMU3Model, FMU3Slave
 
         if self._fmu is not None:
             return
         self._unzip_dir = self._extract()
-        cls = FMU2Slave if self.version == 2 else FMU3Slave
+        cls = {("cs", 2): FMU2Slave, ("cs", 3): FMU3Slave,
+               ("me", 2): FMU2Model, ("me", 3): FMU3Model}[self.interface, self.version]
         self._fmu = cls(guid=self.md.guid, unzipDirectory=self._unzip_dir,
-                        modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+                        modelIdentifier=self._kind.modelIdentifier, instanceName=self.name)
 
         def remember(message: bytes) -> None:
             self.log.append(message.decode(errors="replace"))
@@ -252,10 +279,13 @@ class Plant:
         else:
             self._call("instantiate", lambda: self._fmu.instantiate(
                 logMessage=lambda env, status, cat, msg: remember(msg)), 0.0)
+        if self.interface == "me":
+            self._me = MEIntegrator(self._fmu, self.md, self.tolerance)
         self._prepare_calls()
         self._initialize()
-        if self.md.coSimulation.canGetAndSetFMUstate:  # fmpy's name for both FMI versions
+        if self._kind.canGetAndSetFMUstate:  # fmpy's name for both FMI versions
             self._initial_state = self._call("get FMU state", self._get_state, 0.0)
+            self._initial_event = self._me.next_event if self._me else None
 
     def _extract(self) -> str:
         """Unpack the archive into a fresh folder (fmpy keeps entries inside it), refusing
@@ -270,17 +300,26 @@ class Plant:
 
     def _initialize(self) -> None:
         fmu = self._fmu
+        cs_tolerance = self.tolerance if self.interface == "cs" else None
         if self.version == 2:
             self._call("setup experiment", lambda: fmu.setupExperiment(
-                tolerance=self.tolerance, startTime=self.start_time), self.start_time)
+                tolerance=cs_tolerance, startTime=self.start_time), self.start_time)
             self._call("enter initialization", fmu.enterInitializationMode, 0.0)
         else:
             self._call("enter initialization", lambda: fmu.enterInitializationMode(
-                tolerance=self.tolerance, startTime=self.start_time), self.start_time)
+                tolerance=cs_tolerance, startTime=self.start_time), self.start_time)
         values = {**self.ports.start, **self.ports.parameters}
         if values:
             self._set_values(values)
         self._call("exit initialization", fmu.exitInitializationMode, 0.0)
+        if self._me is not None:
+            try:
+                self._call("initial event iteration", lambda: self._me.start(self.start_time),
+                           self.start_time)
+            except METerminated:
+                raise PlantError(f"plant {self.name!r} asked to terminate during initialisation",
+                                 self.name, "", self.start_time) from None
+            self._last_inputs = None
 
     def _set_values(self, values: dict[str, float]) -> None:
         for name, value in values.items():
@@ -314,7 +353,8 @@ class Plant:
         if self.version == 2:
             self._raw_get = lambda: fmu.fmi2GetReal(fmu.component, self._out_vr_c, n_out, self._out_c)
             self._raw_set = lambda: fmu.fmi2SetReal(fmu.component, self._in_vr_c, n_in, self._in_c)
-            self._raw_step = lambda t, h: fmu.fmi2DoStep(fmu.component, t, h, 1)
+            if self._me is None:
+                self._raw_step = lambda t, h: fmu.fmi2DoStep(fmu.component, t, h, 1)
         else:
             from fmpy.fmi3 import fmi3Boolean, fmi3Float64
 
@@ -324,7 +364,10 @@ class Plant:
             refs = [ctypes.byref(f) for f in flags] + [ctypes.byref(last)]
             self._raw_get = lambda: fmu.fmi3GetFloat64(fmu.component, self._out_vr_c, n_out, self._out_c, n_out)
             self._raw_set = lambda: fmu.fmi3SetFloat64(fmu.component, self._in_vr_c, n_in, self._in_c, n_in)
-            self._raw_step = lambda t, h: fmu.fmi3DoStep(fmu.component, t, h, fmi3Boolean(True), *refs)
+            if self._me is None:
+                self._raw_step = lambda t, h: fmu.fmi3DoStep(fmu.component, t, h, fmi3Boolean(True), *refs)
+        if self._me is not None:
+            self._raw_step = lambda t, h: self._me.advance(t, t + h)
         # Slices of the flat buffers, one per port (views, no copies).
         self.input_ports, self.output_ports = {}, {}
         k = 0
@@ -336,17 +379,29 @@ class Plant:
             self.output_ports[port] = self.output_values[k:k + size]
             k += size
 
-    def reset(self) -> None:
-        """Back to the state right after initialisation, for a new trial."""
+    def reset(self, duration: float | None = None) -> None:
+        """Back to the state right after initialisation, for a new trial (of ``duration``:
+        an ME plant's default largest solver step is a fiftieth of it)."""
         if self._fmu is None:
             self.open()
-            return
-        if self._initial_state is not None:
+        elif self._initial_state is not None:
             restore = self._fmu.setFMUstate if self.version == 2 else self._fmu.setFMUState
             self._call("set FMU state", lambda: restore(self._initial_state), 0.0)
+            if self._me is not None:
+                self._me.next_event, self._me.events = self._initial_event, []
+                self._call("restart the solver", lambda: self._me.restart(self.start_time), 0.0)
+                self._last_inputs = None
         else:
             self._call("reset", self._fmu.reset, 0.0)
             self._initialize()
+        if self._me is not None:
+            max_step = self.max_step or (duration / 50 if duration else float("inf"))
+            self._me.set_max_step(max_step)
+
+    @property
+    def events(self) -> list[tuple[float, str]]:
+        """An ME plant's events this trial, ``(time, kind)``; a CS FMU handles its own: []."""
+        return list(self._me.events) if self._me is not None else []
 
     def close(self) -> None:
         if getattr(self, "_fmu", None) is not None:
@@ -383,13 +438,32 @@ class Plant:
                                  self.name, bad, t)
 
     def write_inputs(self, t: float) -> None:
-        """Send :attr:`input_values` (filled through the port views) to the FMU."""
-        if self._in_vr:
+        """Send :attr:`input_values` (filled through the port views) to the FMU. An ME plant
+        whose inputs changed restarts its solver there (and handles the event a discrete
+        input's change is)."""
+        if not self._in_vr:
+            return
+        if self._me is None:
             self._call("set inputs", self._raw_set, t)
+            return
+        if self._last_inputs is not None and np.array_equal(self._last_inputs, self.input_values):
+            return
+        if self._discrete_inputs:
+            self._call("enter event mode", self._fmu.enterEventMode, t)
+        self._call("set inputs", self._raw_set, t)
+        if self._discrete_inputs:
+            self._me.events.append((t, "input"))
+            self._iterate_or_terminate(lambda: self._me.finish_event(t), t)
+        elif self._last_inputs is not None:
+            self._call("restart the solver", lambda: self._me.restart(t), t)
+        self._last_inputs = self.input_values.copy()
 
     def do_step(self, t: float, h: float) -> None:
         """Step from ``t`` to ``t + h``; :class:`PlantTerminated` if the FMU asks to stop."""
         try:
+            if self._me is not None:
+                self._iterate_or_terminate(lambda: self._raw_step(t, h), t)
+                return
             self._call("do step", lambda: self._raw_step(t, h), t)
         except PlantError as exc:
             if self.version == 2 and exc.status == "discard" and self._fmi2_terminated():
@@ -403,6 +477,14 @@ class Plant:
             last = self._step_flags[3].value
             raise PlantTerminated(f"plant {self.name!r} asked to terminate at t = {last:.9g}",
                                   self.name, "", last)
+
+    def _iterate_or_terminate(self, fn, t: float) -> None:
+        """Run an ME integration or event handling; a requested termination ends the trial."""
+        try:
+            self._call("integrate", fn, t)
+        except METerminated as stop:
+            raise PlantTerminated(f"plant {self.name!r} asked to terminate at t = {stop.time:.9g}",
+                                  self.name, "", stop.time) from None
 
     def _fmi2_terminated(self) -> bool:
         from fmpy.fmi2 import fmi2Terminated
@@ -429,7 +511,7 @@ class Plant:
             message = self.log[-1] if self.log else "no message logged"
             raise PlantError(f"plant {self.name!r}: {what} ({exc.function}) returned {status} at "
                              f"t = {t:.9g}: {message}", self.name, variable, t, status) from None
-        except PlantError:
+        except (PlantError, METerminated):
             raise
         except Exception as exc:
             logged = f" (the FMU logged: {self.log[-1]})" if self.log else ""

@@ -50,7 +50,7 @@ def test_simulate_says_the_fmu_asked_to_terminate(tmp_path, capsys):
 
 
 def test_an_fmu_without_co_simulation_says_what_it_offers():
-    with pytest.raises(PlantError, match="Clocks.fmu offers Scheduled Execution but no Co-Simulation"):
+    with pytest.raises(PlantError, match="Clocks.fmu offers Scheduled Execution but no Co-Simulation or Model Exchange"):
         Plant(REFERENCE / "fmi3" / "Clocks.fmu", ports=PortMap())
 
 
