@@ -113,10 +113,11 @@ def _parser() -> argparse.ArgumentParser:
     inspect.set_defaults(run=_inspect)
 
     build_cmd = sub.add_parser(
-        "build", help="export models as FMI Co-Simulation FMUs",
-        description="Compile Modelica models into FMI Co-Simulation FMUs (generated C code, "
-                    "embedded Dormand-Prince 5(4) / RK4 integrator, C sources included). An FMU "
-                    "is rebuilt only when its Modelica sources or the exporter changed.")
+        "build", help="export models as FMI FMUs (Co-Simulation and Model Exchange)",
+        description="Compile Modelica models into FMI FMUs (generated C code, C sources "
+                    "included): Co-Simulation with an embedded Dormand-Prince 5(4) / RK4 "
+                    "integrator, Model Exchange with directional derivatives from CasADi's AD. "
+                    "An FMU is rebuilt only when its Modelica sources or the exporter changed.")
     build_cmd.add_argument("models", nargs="*", metavar="MODEL",
                            help=f"class names (default: {' '.join(DEFAULT_MODELS)})")
     build_cmd.add_argument("--fmi", type=int, choices=(2, 3), action="append",
@@ -127,6 +128,8 @@ def _parser() -> argparse.ArgumentParser:
     build_cmd.add_argument("--source", type=Path, default=None,
                            help="Modelica file or package directory (default: the shipped RehabLib)")
     build_cmd.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    build_cmd.add_argument("--interface", choices=["cs", "me", "both"], default="both",
+                           help="FMI interfaces the FMU offers (default both)")
     build_cmd.set_defaults(run=_build)
 
     sim = sub.add_parser(
@@ -283,7 +286,8 @@ def _simulate(args) -> int:
 def _build(args) -> int:
     for model in args.models or DEFAULT_MODELS:
         for version in sorted(set(args.fmi or (2, 3))):
-            result = build(model, version, args.out, args.source, args.force)
+            interfaces = ("cs", "me") if args.interface == "both" else (args.interface,)
+            result = build(model, version, args.out, args.source, args.force, interfaces)
             state = f"built in {result.seconds:.1f} s" if result.rebuilt else "up to date"
             print(f"{result.path}  (FMI {version}.0, {state})")
     return 0

@@ -1,12 +1,15 @@
-"""Explicit ODE → FMI 2.0 / 3.0 Co-Simulation FMU.
+"""Explicit ODE → FMI 2.0 / 3.0 FMU, Co-Simulation and Model Exchange.
 
 The model-specific C code is generated (CasADi code generation of f, g, the locals, the
-start values and the calculated parameters, plus ``model.c`` with the variable table and
+start values, the calculated parameters and forward directional derivatives (CasADi's AD,
+behind ``fmi*GetDirectionalDerivative``), plus ``model.c`` with the variable table and
 ``model_config.h`` with the sizes); the FMI functions, the instance core and the integrators
 are hand-written and generic (``cosim/fmi_c``), like the Modelica Association's
 Reference-FMUs separate ``model.c`` from ``fmi2Functions.c``. gcc compiles the lot into the
 FMU's shared library; the C sources travel inside the archive so the FMU can be rebuilt on
-another platform.
+another platform. One binary serves both interfaces; ``interfaces`` decides which the
+model description declares (and which the instantiate functions accept). In Co-Simulation
+the embedded integrator steps; in Model Exchange the importer integrates the derivatives.
 
 Example
 -------
@@ -50,6 +53,8 @@ FMI_HEADERS = {
     2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
     3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),
 }
+INTERFACES = ("cs", "me")
+"""Co-Simulation, Model Exchange: what ``build(interfaces=)`` takes (default both)."""
 #: Python modules whose change changes the FMU (part of the content hash).
 EXPORTER_MODULES = ("modelica.py", "causalize.py", "export.py", "model_description.py", "units.py")
 
@@ -98,7 +103,8 @@ class BuildResult:
 
 
 def build(model: str, fmi_version: int = 2, out_dir: str | Path | None = None,
-          source: str | Path | None = None, force: bool = False) -> BuildResult:
+          source: str | Path | None = None, force: bool = False,
+          interfaces: tuple[str, ...] = INTERFACES) -> BuildResult:
     """Build ``out_dir/fmi<version>/<model>.fmu`` unless an up-to-date one is there.
 
     Up to date means: built from the same Modelica sources, the same exporter code and
@@ -109,7 +115,8 @@ def build(model: str, fmi_version: int = 2, out_dir: str | Path | None = None,
     start = time.perf_counter()
     source = Path(source) if source else library_path()
     identifier = model.split(".")[-1]
-    digest = _content_hash(model, fmi_version, source)
+    interfaces = _check_interfaces(interfaces)
+    digest = _content_hash(model, fmi_version, source, interfaces)
     out_dir = Path(out_dir) if out_dir is not None else default_fmu_dir(digest)
     path = out_dir / f"fmi{fmi_version}" / f"{identifier}.fmu"
     stamp = path.with_name(path.name + ".hash")
@@ -118,7 +125,7 @@ def build(model: str, fmi_version: int = 2, out_dir: str | Path | None = None,
         return BuildResult(model, fmi_version, path, False, time.perf_counter() - start)
     ode = causalize(load(source, model))
     token = "{" + str(uuid.UUID(digest[:32])) + "}"
-    export_fmu(ode, path, fmi_version, identifier, token)
+    export_fmu(ode, path, fmi_version, identifier, token, interfaces)
     write_atomic(path.with_suffix(".toml"), default_port_map(ode))
     write_atomic(stamp, digest + "\n")
     return BuildResult(model, fmi_version, path, True, time.perf_counter() - start)
@@ -129,11 +136,21 @@ def default_fmu_dir(digest: str) -> Path:
     return cache_dir() / "fmu" / digest[:16]
 
 
+def _check_interfaces(interfaces) -> tuple[str, ...]:
+    chosen = tuple(i for i in INTERFACES if i in interfaces)
+    if not chosen or set(interfaces) - set(INTERFACES):
+        raise ValueError(f"interfaces must be some of {INTERFACES}, not {tuple(interfaces)}")
+    return chosen
+
+
 def export_fmu(ode: ExplicitODE, path: str | Path, fmi_version: int = 2,
-               identifier: str | None = None, token: str | None = None) -> Path:
-    """Write ``ode`` as a Co-Simulation FMU to ``path`` (atomically) and return the path."""
+               identifier: str | None = None, token: str | None = None,
+               interfaces: tuple[str, ...] = INTERFACES) -> Path:
+    """Write ``ode`` as an FMU with the given ``interfaces`` ("cs", "me") to ``path``
+    (atomically) and return the path."""
     if fmi_version not in (2, 3):
         raise ValueError(f"FMI version must be 2 or 3, not {fmi_version}")
+    interfaces = _check_interfaces(interfaces)
     path = Path(path)
     identifier = identifier or ode.name.split(".")[-1]
     if not identifier.isidentifier():
@@ -145,12 +162,13 @@ def export_fmu(ode: ExplicitODE, path: str | Path, fmi_version: int = 2,
     with tempfile.TemporaryDirectory(prefix="rehab-cosim-fmu-") as tmp:
         sources = Path(tmp) / "sources"
         sources.mkdir()
-        _write_sources(ode, interface, sources, fmi_version, identifier, token)
+        _write_sources(ode, interface, sources, fmi_version, identifier, token, interfaces)
         binary = Path(tmp) / "binaries" / _platform_dir(fmi_version) / f"{identifier}.so"
         binary.parent.mkdir(parents=True)
         _compile(sources, binary, fmi_version)
         names = sorted(p.name for p in sources.iterdir())
-        xml = model_description_xml(ode, interface, fmi_version, identifier, token, names)
+        xml = model_description_xml(ode, interface, fmi_version, identifier, token, names,
+                                    interfaces)
         (Path(tmp) / "modelDescription.xml").write_bytes(xml)
         if fmi_version == 3:
             (sources / "buildDescription.xml").write_bytes(_build_description(identifier, names))
@@ -208,16 +226,22 @@ def _casadi_functions(ode: ExplicitODE, interface: FmuInterface) -> list[ca.Func
     calculated = ode.dae.calculated
     c_expr = ca.vertcat(*[q.expression for q in calculated]) if calculated else ca.SX(0, 1)
     c = ca.Function("cg_c", [ode.dae.parameter_vector()], [c_expr])
+    dx, du = ca.SX.sym("dx", x.numel()), ca.SX.sym("du", u.numel())
+    known, seed = ca.vertcat(x, u), ca.vertcat(dx, du)
+    y_out = y[interface.output_rows] if interface.output_rows else ca.SX(0, 1)
+    xdot = ode.f(t, x, u, p)
     return [
-        ca.Function("cg_f", [t, x, u, p], [ode.f(t, x, u, p)]),
-        ca.Function("cg_y", [t, x, u, p], [y[interface.output_rows] if interface.output_rows else ca.SX(0, 1)]),
+        ca.Function("cg_f", [t, x, u, p], [xdot]),
+        ca.Function("cg_y", [t, x, u, p], [y_out]),
         ca.Function("cg_z", [t, x, u, p], [z[interface.local_rows] if interface.local_rows else ca.SX(0, 1)]),
         ca.Function("cg_x0", [p], [ode.x0(p)]),
         ca.Function("cg_c", [p], [c(p)]),
+        ca.Function("cg_jvp", [t, x, u, p, dx, du],
+                    [ca.jtimes(xdot, known, seed), ca.jtimes(y_out, known, seed)]),
     ]
 
 
-def _write_sources(ode, interface, sources: Path, fmi_version, identifier, token) -> None:
+def _write_sources(ode, interface, sources: Path, fmi_version, identifier, token, interfaces) -> None:
     functions = _casadi_functions(ode, interface)
     cg = ca.CodeGenerator("model_casadi.c", {"with_header": True, "casadi_int": "long long int",
                                              "casadi_real": "double"})
@@ -231,6 +255,7 @@ def _write_sources(ode, interface, sources: Path, fmi_version, identifier, token
         "SZ_ARG": max(fn.sz_arg() for fn in functions), "SZ_RES": max(fn.sz_res() for fn in functions),
         "SZ_W": max(fn.sz_w() for fn in functions), "SZ_IW": max(fn.sz_iw() for fn in functions),
     }
+    sizes.update(HAS_CS=int("cs" in interfaces), HAS_ME=int("me" in interfaces))
     (sources / "model_config.h").write_text(_model_config(ode, identifier, token, sizes))
     (sources / "model.c").write_text(_model_c(ode, interface))
     for name in GENERIC_SOURCES + (f"fmi{fmi_version}Functions.c",):
@@ -319,6 +344,14 @@ int model_calculated_parameters(const double* p, double* c, double* w, long long
     double* res[MODEL_SZ_RES] = {{c}};
     return cg_c(arg, res, iw, w, 0);
 }}
+
+int model_directional(double t, const double* x, const double* u, const double* p,
+                      const double* dx, const double* du, double* dxdot, double* dy,
+                      double* w, long long* iw) {{
+    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p, dx, du}};
+    double* res[MODEL_SZ_RES] = {{dxdot, dy}};
+    return cg_jvp(arg, res, iw, w, 0);
+}}
 """
 
 
@@ -367,9 +400,10 @@ def _compile(sources: Path, binary: Path, fmi_version: int) -> None:
         raise ExportError(f"gcc failed building {binary.name} (FMI {fmi_version}):\n{result.stderr[-4000:]}")
 
 
-def _content_hash(model: str, fmi_version: int, source: Path) -> str:
+def _content_hash(model: str, fmi_version: int, source: Path, interfaces: tuple[str, ...]) -> str:
     h = hashlib.sha256()
-    h.update(f"{model}\0{fmi_version}\0{ca.__version__}\0{_tool_versions()}\0".encode())
+    h.update(f"{model}\0{fmi_version}\0{'+'.join(interfaces)}\0{ca.__version__}\0"
+             f"{_tool_versions()}\0".encode())
     files = sorted(source.rglob("*.mo")) if source.is_dir() else [source]
     here = Path(__file__).resolve().parent
     files += [here / m for m in EXPORTER_MODULES] + sorted(p for p in C_DIR.rglob("*") if p.is_file())

@@ -186,8 +186,10 @@ def _dependencies(ode: ExplicitODE, variables: list[FmuVariable], output_rows: l
 
 
 def model_description_xml(ode: ExplicitODE, interface: FmuInterface, fmi_version: int,
-                          identifier: str, token: str, source_files: list[str]) -> bytes:
-    """modelDescription.xml for an FMI ``fmi_version`` (2 or 3) Co-Simulation FMU."""
+                          identifier: str, token: str, source_files: list[str],
+                          interfaces: tuple[str, ...] = ("cs", "me")) -> bytes:
+    """modelDescription.xml for an FMI ``fmi_version`` (2 or 3) FMU offering ``interfaces``
+    (Co-Simulation "cs", Model Exchange "me")."""
     if fmi_version not in (2, 3):
         raise ValueError(f"FMI version must be 2 or 3, not {fmi_version}")
     root = ET.Element("fmiModelDescription")
@@ -201,25 +203,10 @@ def model_description_xml(ode: ExplicitODE, interface: FmuInterface, fmi_version
     if fmi_version == 2:
         root.set("numberOfEventIndicators", "0")
 
-    cs = ET.SubElement(root, "CoSimulation", modelIdentifier=identifier)
-    capabilities = {"canHandleVariableCommunicationStepSize": "true"}
-    if fmi_version == 2:
-        capabilities.update(canGetAndSetFMUstate="true", canSerializeFMUstate="true",
-                            canNotUseMemoryManagementFunctions="true",
-                            providesDirectionalDerivative="false", canInterpolateInputs="false",
-                            maxOutputDerivativeOrder="0")
-    else:
-        capabilities.update(canGetAndSetFMUState="true", canSerializeFMUState="true",
-                            providesDirectionalDerivatives="false", hasEventMode="false",
-                            canReturnEarlyAfterIntermediateUpdate="false",
-                            maxOutputDerivativeOrder="0")
-    for key, value in capabilities.items():
-        cs.set(key, value)
-    if fmi_version == 2:
-        files = ET.SubElement(cs, "SourceFiles")
-        for name in source_files:
-            if name.endswith(".c"):
-                ET.SubElement(files, "File", name=name)
+    if "me" in interfaces:  # the schemas order ModelExchange before CoSimulation
+        _interface_element(root, "ModelExchange", fmi_version, identifier, source_files)
+    if "cs" in interfaces:
+        _interface_element(root, "CoSimulation", fmi_version, identifier, source_files)
 
     _unit_definitions(root, interface)
     categories = ET.SubElement(root, "LogCategories")
@@ -233,6 +220,36 @@ def model_description_xml(ode: ExplicitODE, interface: FmuInterface, fmi_version
         _variables_fmi3(root, interface)
     ET.indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+
+
+def _interface_element(root: ET.Element, tag: str, fmi_version: int, identifier: str,
+                       source_files: list[str]) -> None:
+    element = ET.SubElement(root, tag, modelIdentifier=identifier)
+    if fmi_version == 2:
+        capabilities = dict(canGetAndSetFMUstate="true", canSerializeFMUstate="true",
+                            canNotUseMemoryManagementFunctions="true",
+                            providesDirectionalDerivative="true")
+    else:
+        capabilities = dict(canGetAndSetFMUState="true", canSerializeFMUState="true",
+                            providesDirectionalDerivatives="true")
+    if tag == "ModelExchange":
+        if fmi_version == 2:
+            capabilities["completedIntegratorStepNotNeeded"] = "true"
+        else:
+            capabilities["needsCompletedIntegratorStep"] = "false"
+    else:
+        capabilities.update(canHandleVariableCommunicationStepSize="true", maxOutputDerivativeOrder="0")
+        if fmi_version == 2:
+            capabilities["canInterpolateInputs"] = "false"
+        else:
+            capabilities.update(hasEventMode="false", canReturnEarlyAfterIntermediateUpdate="false")
+    for key, value in capabilities.items():
+        element.set(key, value)
+    if fmi_version == 2:
+        files = ET.SubElement(element, "SourceFiles")
+        for name in source_files:
+            if name.endswith(".c"):
+                ET.SubElement(files, "File", name=name)
 
 
 def _unit_definitions(root: ET.Element, interface: FmuInterface) -> None:

@@ -1,4 +1,5 @@
-/* FMI 2.0 Co-Simulation interface of a rehab-cosim FMU: translates FMI calls to fmu_core.h. */
+/* FMI 2.0 Co-Simulation and Model Exchange interface of a rehab-cosim FMU: translates FMI
+ * calls to fmu_core.h. */
 #include <stdlib.h>
 #include <string.h>
 
@@ -10,7 +11,8 @@ typedef struct {
     fmi2CallbackFunctions callbacks;
 } Instance;
 
-#define ALL_MODES (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP | MODE_TERMINATED | MODE_ERROR)
+#define ALL_MODES MODES_ALL
+#define SETTABLE (MODE_INSTANTIATED | MODE_INITIALIZATION | MODES_RUNNING)
 #define CORE(c) (((Instance*)(c))->core)
 #define CHECK(c, modes, fn)                                                 \
     do {                                                                    \
@@ -48,14 +50,15 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst = (Instance*)calloc(1, sizeof(Instance));
     if (!inst) return NULL;
     inst->callbacks = *functions;
-    inst->core = core_new(instanceName, log_to_callback, inst, loggingOn);
+    inst->core = core_new(instanceName, log_to_callback, inst, loggingOn,
+                          fmuType == fmi2ModelExchange);
     if (!inst->core) {
         free(inst);
         return NULL;
     }
-    if (fmuType != fmi2CoSimulation) {
-        core_log(inst->core, CORE_ERROR, "logStatusError", "fmi2Instantiate: this FMU supports "
-                 "Co-Simulation only");
+    if ((fmuType == fmi2CoSimulation && !MODEL_HAS_CS) || (fmuType == fmi2ModelExchange && !MODEL_HAS_ME)) {
+        core_log(inst->core, CORE_ERROR, "logStatusError", "fmi2Instantiate: this FMU was built "
+                 "without %s", fmuType == fmi2CoSimulation ? "Co-Simulation" : "Model Exchange");
     } else if (!fmuGUID || strcmp(fmuGUID, MODEL_INSTANTIATION_TOKEN) != 0) {
         core_log(inst->core, CORE_ERROR, "logStatusError", "fmi2Instantiate: GUID %s does not "
                  "match this FMU (%s)", fmuGUID ? fmuGUID : "(null)", MODEL_INSTANTIATION_TOKEN);
@@ -92,7 +95,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    CHECK(c, MODE_STEP | MODE_ERROR, "fmi2Terminate");
+    CHECK(c, MODES_RUNNING | MODE_ERROR, "fmi2Terminate");
     return (fmi2Status)core_terminate(CORE(c));
 }
 
@@ -129,26 +132,26 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
-    CHECK(c, MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP, "fmi2SetReal");
+    CHECK(c, SETTABLE, "fmi2SetReal");
     return (fmi2Status)core_set_real(CORE(c), vr, nvr, value);
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
-    CHECK(c, MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP, "fmi2SetInteger");
+    CHECK(c, SETTABLE, "fmi2SetInteger");
     return (fmi2Status)core_set_integer(CORE(c), vr, nvr, value);
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
     (void)vr;
     (void)value;
-    CHECK(c, MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP, "fmi2SetBoolean");
+    CHECK(c, SETTABLE, "fmi2SetBoolean");
     return (fmi2Status)core_no_variables(CORE(c), nvr, "Boolean");
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
     (void)vr;
     (void)value;
-    CHECK(c, MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP, "fmi2SetString");
+    CHECK(c, SETTABLE, "fmi2SetString");
     return (fmi2Status)core_no_variables(CORE(c), nvr, "String");
 }
 
@@ -194,10 +197,74 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
                                         size_t nUnknown, const fmi2ValueReference vKnown_ref[],
                                         size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
-    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    CHECK(c, ALL_MODES, "fmi2GetDirectionalDerivative");
-    core_log(CORE(c), CORE_ERROR, "logStatusError", "fmi2GetDirectionalDerivative is not provided");
-    return fmi2Error;
+    CHECK(c, MODE_INITIALIZATION | MODES_RUNNING, "fmi2GetDirectionalDerivative");
+    return (fmi2Status)core_directional_derivative(CORE(c), vUnknown_ref, nUnknown, vKnown_ref,
+                                                   nKnown, dvKnown, dvUnknown);
+}
+
+/* ----------------------------------------------------------------------- model exchange */
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    CHECK(c, MODE_EVENT | MODE_CONTINUOUS, "fmi2EnterEventMode");
+    return (fmi2Status)core_enter_event_mode(CORE(c));
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo* eventInfo) {
+    CHECK(c, MODE_EVENT, "fmi2NewDiscreteStates");
+    eventInfo->newDiscreteStatesNeeded = fmi2False; /* the model has no discrete states */
+    eventInfo->terminateSimulation = fmi2False;
+    eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
+    eventInfo->valuesOfContinuousStatesChanged = fmi2False;
+    eventInfo->nextEventTimeDefined = fmi2False;
+    eventInfo->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    CHECK(c, MODE_EVENT, "fmi2EnterContinuousTimeMode");
+    return (fmi2Status)core_enter_continuous_time_mode(CORE(c));
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean* enterEventMode, fmi2Boolean* terminateSimulation) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    CHECK(c, MODE_CONTINUOUS, "fmi2CompletedIntegratorStep");
+    *enterEventMode = fmi2False;
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    CHECK(c, MODE_EVENT | MODE_CONTINUOUS, "fmi2SetTime");
+    return (fmi2Status)core_set_time(CORE(c), time);
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    CHECK(c, MODE_CONTINUOUS, "fmi2SetContinuousStates");
+    return (fmi2Status)core_set_continuous_states(CORE(c), x, nx);
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
+    CHECK(c, MODE_INITIALIZATION | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR,
+          "fmi2GetDerivatives");
+    return (fmi2Status)core_get_derivatives(CORE(c), derivatives, nx);
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
+    CHECK(c, MODE_INITIALIZATION | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR,
+          "fmi2GetEventIndicators");
+    return (fmi2Status)core_get_event_indicators(CORE(c), eventIndicators, ni);
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    CHECK(c, MODE_INITIALIZATION | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR,
+          "fmi2GetContinuousStates");
+    return (fmi2Status)core_get_continuous_states(CORE(c), x, nx);
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
+    CHECK(c, MODES_ALL, "fmi2GetNominalsOfContinuousStates");
+    return (fmi2Status)core_get_nominals(CORE(c), x_nominal, nx);
 }
 
 /* ------------------------------------------------------------------------ co-simulation */

@@ -1,4 +1,5 @@
-/* FMI 3.0 Co-Simulation interface of a rehab-cosim FMU: translates FMI calls to fmu_core.h. */
+/* FMI 3.0 Co-Simulation and Model Exchange interface of a rehab-cosim FMU: translates FMI
+ * calls to fmu_core.h. */
 #include <stdlib.h>
 #include <string.h>
 
@@ -11,8 +12,8 @@ typedef struct {
     fmi3LogMessageCallback log_message;
 } Instance;
 
-#define ALL_MODES (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP | MODE_TERMINATED | MODE_ERROR)
-#define SETTABLE (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP)
+#define ALL_MODES MODES_ALL
+#define SETTABLE (MODE_INSTANTIATED | MODE_INITIALIZATION | MODES_RUNNING)
 #define CORE(c) (((Instance*)(c))->core)
 #define CHECK(c, modes, fn)                                                 \
     do {                                                                    \
@@ -27,8 +28,7 @@ static void log_to_callback(void* env, CoreStatus status, const char* category, 
 
 static fmi3Status unsupported(fmi3Instance c, const char* function) {
     if (!c) return fmi3Error;
-    core_log(CORE(c), CORE_ERROR, "logStatusError", "%s is not supported by this Co-Simulation FMU",
-             function);
+    core_log(CORE(c), CORE_ERROR, "logStatusError", "%s is not supported by this FMU", function);
     return fmi3Error;
 }
 
@@ -50,6 +50,27 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean loggingOn, size_t nCa
     return fmi3OK;
 }
 
+/* A new instance, or NULL (logged) if the token does not match. */
+static Instance* new_instance(fmi3String name, fmi3String token, fmi3Boolean loggingOn,
+                              int model_exchange, fmi3InstanceEnvironment environment,
+                              fmi3LogMessageCallback logMessage, const char* function) {
+    Instance* inst = (Instance*)calloc(1, sizeof(Instance));
+    if (!inst) return NULL;
+    inst->environment = environment;
+    inst->log_message = logMessage;
+    inst->core = core_new(name, log_to_callback, inst, loggingOn, model_exchange);
+    if (!inst->core) {
+        free(inst);
+        return NULL;
+    }
+    if (token && strcmp(token, MODEL_INSTANTIATION_TOKEN) == 0) return inst;
+    core_log(inst->core, CORE_ERROR, "logStatusError", "%s: instantiation token %s does not "
+             "match this FMU (%s)", function, token ? token : "(null)", MODEL_INSTANTIATION_TOKEN);
+    core_free(inst->core);
+    free(inst);
+    return NULL;
+}
+
 fmi3Instance fmi3InstantiateCoSimulation(
     fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
     fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
@@ -59,19 +80,12 @@ fmi3Instance fmi3InstantiateCoSimulation(
     Instance* inst;
     (void)resourcePath; (void)visible; (void)earlyReturnAllowed;
     (void)requiredIntermediateVariables; (void)intermediateUpdate;
-    inst = (Instance*)calloc(1, sizeof(Instance));
+    inst = new_instance(instanceName, instantiationToken, loggingOn, 0, instanceEnvironment,
+                        logMessage, "fmi3InstantiateCoSimulation");
     if (!inst) return NULL;
-    inst->environment = instanceEnvironment;
-    inst->log_message = logMessage;
-    inst->core = core_new(instanceName, log_to_callback, inst, loggingOn);
-    if (!inst->core) {
-        free(inst);
-        return NULL;
-    }
-    if (!instantiationToken || strcmp(instantiationToken, MODEL_INSTANTIATION_TOKEN) != 0) {
-        core_log(inst->core, CORE_ERROR, "logStatusError", "fmi3InstantiateCoSimulation: "
-                 "instantiation token %s does not match this FMU (%s)",
-                 instantiationToken ? instantiationToken : "(null)", MODEL_INSTANTIATION_TOKEN);
+    if (!MODEL_HAS_CS) {
+        core_log(inst->core, CORE_ERROR, "logStatusError", "fmi3InstantiateCoSimulation: this "
+                 "FMU was built without Co-Simulation");
     } else if (eventModeUsed) {
         core_log(inst->core, CORE_ERROR, "logStatusError", "fmi3InstantiateCoSimulation: this "
                  "FMU has no event mode (hasEventMode is false)");
@@ -90,11 +104,15 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3String resourcePath, fmi3Boolean visible,
                                           fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
-    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible;
-    (void)loggingOn;
-    if (logMessage)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   "fmi3InstantiateModelExchange: this FMU supports Co-Simulation only");
+    Instance* inst;
+    (void)resourcePath; (void)visible;
+    inst = new_instance(instanceName, instantiationToken, loggingOn, 1, instanceEnvironment,
+                        logMessage, "fmi3InstantiateModelExchange");
+    if (!inst || MODEL_HAS_ME) return inst;
+    core_log(inst->core, CORE_ERROR, "logStatusError", "fmi3InstantiateModelExchange: this FMU "
+             "was built without Model Exchange");
+    core_free(inst->core);
+    free(inst);
     return NULL;
 }
 
@@ -107,7 +125,8 @@ fmi3Instance fmi3InstantiateScheduledExecution(
     (void)loggingOn; (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
     if (logMessage)
         logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   "fmi3InstantiateScheduledExecution: this FMU supports Co-Simulation only");
+                   "fmi3InstantiateScheduledExecution: this FMU supports Co-Simulation and "
+                   "Model Exchange, not Scheduled Execution");
     return NULL;
 }
 
@@ -134,10 +153,13 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
     return (fmi3Status)core_exit_initialization(CORE(c));
 }
 
-fmi3Status fmi3EnterEventMode(fmi3Instance c) { return unsupported(c, "fmi3EnterEventMode"); }
+fmi3Status fmi3EnterEventMode(fmi3Instance c) {
+    CHECK(c, MODE_EVENT | MODE_CONTINUOUS, "fmi3EnterEventMode");
+    return (fmi3Status)core_enter_event_mode(CORE(c));
+}
 
 fmi3Status fmi3Terminate(fmi3Instance c) {
-    CHECK(c, MODE_STEP | MODE_ERROR, "fmi3Terminate");
+    CHECK(c, MODES_RUNNING | MODE_ERROR, "fmi3Terminate");
     return (fmi3Status)core_terminate(CORE(c));
 }
 
@@ -288,9 +310,15 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference
                                         size_t nUnknowns, const fmi3ValueReference knowns[],
                                         size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
                                         fmi3Float64 sensitivity[], size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
-    (void)sensitivity; (void)nSensitivity;
-    return unsupported(c, "fmi3GetDirectionalDerivative");
+    CHECK(c, MODE_INITIALIZATION | MODES_RUNNING, "fmi3GetDirectionalDerivative");
+    if (nSeed != nKnowns || nSensitivity != nUnknowns) {
+        core_log(CORE(c), CORE_ERROR, "logStatusError", "fmi3GetDirectionalDerivative: %u seeds "
+                 "for %u knowns, %u sensitivities for %u unknowns (the model has no arrays)",
+                 (unsigned)nSeed, (unsigned)nKnowns, (unsigned)nSensitivity, (unsigned)nUnknowns);
+        return fmi3Error;
+    }
+    return (fmi3Status)core_directional_derivative(CORE(c), unknowns, nUnknowns, knowns, nKnowns,
+                                                   seed, sensitivity);
 }
 
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference unknowns[],
@@ -302,7 +330,7 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference unk
     return unsupported(c, "fmi3GetAdjointDerivative");
 }
 
-/* -------------------------------------------- clocks, events, Model Exchange: not provided */
+/* ----------------------------------------------------- clocks, configuration: not provided */
 
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance c) { return unsupported(c, "fmi3EnterConfigurationMode"); }
 fmi3Status fmi3ExitConfigurationMode(fmi3Instance c) { return unsupported(c, "fmi3ExitConfigurationMode"); }
@@ -358,62 +386,80 @@ fmi3Status fmi3SetShiftFraction(fmi3Instance c, const fmi3ValueReference vr[], s
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance c) { return unsupported(c, "fmi3EvaluateDiscreteStates"); }
 
+/* ----------------------------------------------------------------------- model exchange */
+
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean* discreteStatesNeedUpdate,
                                     fmi3Boolean* terminateSimulation,
                                     fmi3Boolean* nominalsOfContinuousStatesChanged,
                                     fmi3Boolean* valuesOfContinuousStatesChanged,
                                     fmi3Boolean* nextEventTimeDefined, fmi3Float64* nextEventTime) {
-    (void)discreteStatesNeedUpdate; (void)terminateSimulation; (void)nominalsOfContinuousStatesChanged;
-    (void)valuesOfContinuousStatesChanged; (void)nextEventTimeDefined; (void)nextEventTime;
-    return unsupported(c, "fmi3UpdateDiscreteStates");
+    CHECK(c, MODE_EVENT, "fmi3UpdateDiscreteStates");
+    /* The model has no discrete states; the FMI 3 arguments may be NULL. */
+    if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
+    if (terminateSimulation) *terminateSimulation = fmi3False;
+    if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;
+    if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = fmi3False;
+    if (nextEventTimeDefined) *nextEventTimeDefined = fmi3False;
+    if (nextEventTime) *nextEventTime = 0.0;
+    return fmi3OK;
 }
 
-fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance c) { return unsupported(c, "fmi3EnterContinuousTimeMode"); }
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance c) {
+    CHECK(c, MODE_EVENT, "fmi3EnterContinuousTimeMode");
+    return (fmi3Status)core_enter_continuous_time_mode(CORE(c));
+}
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean* enterEventMode, fmi3Boolean* terminateSimulation) {
-    (void)noSetFMUStatePriorToCurrentPoint; (void)enterEventMode; (void)terminateSimulation;
-    return unsupported(c, "fmi3CompletedIntegratorStep");
+    (void)noSetFMUStatePriorToCurrentPoint;
+    CHECK(c, MODE_CONTINUOUS, "fmi3CompletedIntegratorStep");
+    *enterEventMode = fmi3False;
+    *terminateSimulation = fmi3False;
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetTime(fmi3Instance c, fmi3Float64 time) {
-    (void)time;
-    return unsupported(c, "fmi3SetTime");
+    CHECK(c, MODE_EVENT | MODE_CONTINUOUS, "fmi3SetTime");
+    return (fmi3Status)core_set_time(CORE(c), time);
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 x[], size_t nx) {
-    (void)x; (void)nx;
-    return unsupported(c, "fmi3SetContinuousStates");
+    CHECK(c, MODE_CONTINUOUS, "fmi3SetContinuousStates");
+    return (fmi3Status)core_set_continuous_states(CORE(c), x, nx);
 }
 
+#define ME_READABLE (MODE_INITIALIZATION | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR)
+
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 dx[], size_t nx) {
-    (void)dx; (void)nx;
-    return unsupported(c, "fmi3GetContinuousStateDerivatives");
+    CHECK(c, ME_READABLE, "fmi3GetContinuousStateDerivatives");
+    return (fmi3Status)core_get_derivatives(CORE(c), dx, nx);
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance c, fmi3Float64 z[], size_t nz) {
-    (void)z; (void)nz;
-    return unsupported(c, "fmi3GetEventIndicators");
+    CHECK(c, ME_READABLE, "fmi3GetEventIndicators");
+    return (fmi3Status)core_get_event_indicators(CORE(c), z, nz);
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t nx) {
-    (void)x; (void)nx;
-    return unsupported(c, "fmi3GetContinuousStates");
+    CHECK(c, ME_READABLE, "fmi3GetContinuousStates");
+    return (fmi3Status)core_get_continuous_states(CORE(c), x, nx);
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 nominals[], size_t nx) {
-    (void)nominals; (void)nx;
-    return unsupported(c, "fmi3GetNominalsOfContinuousStates");
+    CHECK(c, ALL_MODES, "fmi3GetNominalsOfContinuousStates");
+    return (fmi3Status)core_get_nominals(CORE(c), nominals, nx);
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance c, size_t* n) {
-    (void)n;
-    return unsupported(c, "fmi3GetNumberOfEventIndicators");
+    CHECK(c, ALL_MODES, "fmi3GetNumberOfEventIndicators");
+    *n = 0;
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t* n) {
-    (void)n;
-    return unsupported(c, "fmi3GetNumberOfContinuousStates");
+    CHECK(c, ALL_MODES, "fmi3GetNumberOfContinuousStates");
+    *n = MODEL_NX;
+    return fmi3OK;
 }
 
 /* ------------------------------------------------------------------------ co-simulation */

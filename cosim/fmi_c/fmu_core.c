@@ -34,7 +34,8 @@ static void set_defaults(Core* core) {
     }
 }
 
-Core* core_new(const char* name, CoreLogger logger, void* logger_env, int logging_on) {
+Core* core_new(const char* name, CoreLogger logger, void* logger_env, int logging_on,
+               int model_exchange) {
     Core* core = (Core*)calloc(1, sizeof(Core));
     if (!core) return NULL;
     core->name = (char*)malloc(strlen(name ? name : "") + 1);
@@ -46,6 +47,7 @@ Core* core_new(const char* name, CoreLogger logger, void* logger_env, int loggin
     core->logger = logger;
     core->logger_env = logger_env;
     core->logging_on = logging_on;
+    core->model_exchange = model_exchange;
     set_defaults(core);
     return core;
 }
@@ -90,6 +92,8 @@ static const char* mode_name(Mode mode) {
         case MODE_INITIALIZATION: return "initialization mode";
         case MODE_STEP: return "step mode";
         case MODE_TERMINATED: return "terminated";
+        case MODE_EVENT: return "event mode";
+        case MODE_CONTINUOUS: return "continuous-time mode";
         default: return "error state (call reset or set a saved FMU state)";
     }
 }
@@ -132,7 +136,7 @@ CoreStatus core_exit_initialization(Core* core) {
     }
     s->h = 0.0;
     s->last_successful_time = s->time;
-    s->mode = MODE_STEP;
+    s->mode = core->model_exchange ? MODE_EVENT : MODE_STEP;
     core->cache_valid = 0;
     return CORE_OK;
 }
@@ -207,8 +211,8 @@ static CoreStatus check_settable(Core* core, const VarInfo* v, unsigned int vr) 
     int before_step = core->s.mode & (MODE_INSTANTIATED | MODE_INITIALIZATION);
     int allowed;
     switch (v->kind) {
-        case VAR_INPUT: allowed = core->s.mode & (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP); break;
-        case VAR_PARAMETER: allowed = before_step || (v->tunable && core->s.mode == MODE_STEP); break;
+        case VAR_INPUT: allowed = core->s.mode & (MODE_INSTANTIATED | MODE_INITIALIZATION | MODES_RUNNING); break;
+        case VAR_PARAMETER: allowed = before_step || (v->tunable && (core->s.mode & (MODE_STEP | MODE_EVENT))); break;
         case VAR_STATE: allowed = before_step; break;
         case VAR_SOLVER:
         case VAR_SUBSTEPS: allowed = before_step || core->s.mode == MODE_STEP; break;
@@ -310,6 +314,103 @@ CoreStatus core_do_step(Core* core, double t, double h) {
     return status;
 }
 
+/* ------------------------------------------------------------------------- Model Exchange */
+
+CoreStatus core_enter_event_mode(Core* core) {
+    core->s.mode = MODE_EVENT;
+    return CORE_OK;
+}
+
+CoreStatus core_enter_continuous_time_mode(Core* core) {
+    core->s.mode = MODE_CONTINUOUS;
+    return CORE_OK;
+}
+
+CoreStatus core_set_time(Core* core, double t) {
+    if (!isfinite(t)) return FAIL(core, CORE_ERROR, "set time: %g is not finite", t);
+    core->s.time = t;
+    core->s.last_successful_time = t;
+    core->cache_valid = 0;
+    return CORE_OK;
+}
+
+static CoreStatus check_count(Core* core, size_t n, size_t expected, const char* what) {
+    if (n == expected) return CORE_OK;
+    return FAIL(core, CORE_ERROR, "%s: %u values given, the model has %u", what, (unsigned)n,
+                (unsigned)expected);
+}
+
+CoreStatus core_set_continuous_states(Core* core, const double x[], size_t n) {
+    if (check_count(core, n, MODEL_NX, "set continuous states") != CORE_OK) return CORE_ERROR;
+    for (size_t i = 0; i < n; ++i)
+        if (!isfinite(x[i]))
+            return FAIL(core, CORE_ERROR, "set continuous states: state %u is %g at t = %.17g",
+                        (unsigned)i, x[i], core->s.time);
+    memcpy(core->s.x, x, n * sizeof(double));
+    core->cache_valid = 0;
+    return CORE_OK;
+}
+
+CoreStatus core_get_continuous_states(Core* core, double x[], size_t n) {
+    if (check_count(core, n, MODEL_NX, "get continuous states") != CORE_OK) return CORE_ERROR;
+    memcpy(x, core->s.x, n * sizeof(double));
+    return CORE_OK;
+}
+
+CoreStatus core_get_derivatives(Core* core, double dx[], size_t n) {
+    if (check_count(core, n, MODEL_NX, "get derivatives") != CORE_OK) return CORE_ERROR;
+    if (refresh(core, CACHE_XDOT) != CORE_OK) return CORE_ERROR;
+    for (size_t i = 0; i < n; ++i)
+        if (!isfinite(core->xdot[i]))
+            return FAIL(core, CORE_ERROR, "the derivative of state %u is %g at t = %.17g",
+                        (unsigned)i, core->xdot[i], core->s.time);
+    memcpy(dx, core->xdot, n * sizeof(double));
+    return CORE_OK;
+}
+
+CoreStatus core_get_nominals(Core* core, double nominals[], size_t n) {
+    if (check_count(core, n, MODEL_NX, "get nominals") != CORE_OK) return CORE_ERROR;
+    for (size_t i = 0; i < n; ++i) nominals[i] = 1.0;
+    return CORE_OK;
+}
+
+CoreStatus core_get_event_indicators(Core* core, double z[], size_t n) {
+    (void)z;
+    return check_count(core, n, 0, "get event indicators");
+}
+
+CoreStatus core_directional_derivative(Core* core, const unsigned int unknowns[], size_t n_unknown,
+                                       const unsigned int knowns[], size_t n_known,
+                                       const double seed[], double sensitivity[]) {
+    CoreState* s = &core->s;
+    double dx[MODEL_NX + 1] = {0}, du[MODEL_NU + 1] = {0}, dxdot[MODEL_NX + 1], dy[MODEL_NY + 1];
+    for (size_t k = 0; k < n_unknown; ++k) {
+        const VarInfo* v = lookup(core, unknowns[k], "directional derivative");
+        if (!v) return CORE_ERROR;
+        if (v->kind != VAR_DERIVATIVE && v->kind != VAR_OUTPUT && v->kind != VAR_STATE)
+            return FAIL(core, CORE_ERROR, "directional derivative: unknown %s is not a derivative "
+                        "or an output", v->name);
+    }
+    for (size_t k = 0; k < n_known; ++k) {
+        const VarInfo* v = lookup(core, knowns[k], "directional derivative");
+        if (!v) return CORE_ERROR;
+        if (v->kind == VAR_STATE) dx[v->index] += seed[k];
+        else if (v->kind == VAR_INPUT) du[v->index] += seed[k];
+        else return FAIL(core, CORE_ERROR, "directional derivative: known %s is not a state or "
+                         "an input", v->name);
+    }
+    if (model_directional(s->time, s->x, s->u, s->p, dx, du, dxdot, dy, core->w, core->iw) != 0)
+        return FAIL(core, CORE_ERROR, "directional derivatives could not be evaluated at t = %.17g",
+                    s->time);
+    for (size_t k = 0; k < n_unknown; ++k) {
+        const VarInfo* v = &model_variables[unknowns[k]];
+        /* A state as unknown is an output that is a state: its derivative is its seed. */
+        sensitivity[k] = v->kind == VAR_DERIVATIVE ? dxdot[v->index]
+                       : v->kind == VAR_OUTPUT ? dy[v->index] : dx[v->index];
+    }
+    return CORE_OK;
+}
+
 /* ------------------------------------------------------------------------------ FMU state */
 
 CoreStatus core_get_state(Core* core, void** state) {
@@ -362,7 +463,7 @@ static const char* invalid_field(const CoreState* s) {
     if (!(s->tolerance > 0.0) || !isfinite(s->tolerance)) return "tolerance";
     if (!(s->h >= 0.0) || !isfinite(s->h)) return "step size";
     if (s->mode != MODE_INSTANTIATED && s->mode != MODE_INITIALIZATION && s->mode != MODE_STEP &&
-        s->mode != MODE_TERMINATED)
+        s->mode != MODE_TERMINATED && s->mode != MODE_EVENT && s->mode != MODE_CONTINUOUS)
         return "mode";
     return NULL;
 }

@@ -38,12 +38,21 @@ int model_locals(double t, const double* x, const double* u, const double* p, do
                  double* w, long long* iw);
 int model_start_states(const double* p, double* x0, double* w, long long* iw);
 int model_calculated_parameters(const double* p, double* c, double* w, long long* iw);
+/* Forward directional derivatives (CasADi AD): dxdot = df/dx dx + df/du du, dy likewise. */
+int model_directional(double t, const double* x, const double* u, const double* p,
+                      const double* dx, const double* du, double* dxdot, double* dy,
+                      double* w, long long* iw);
 
 /* ---- the instance ---- */
+/* MODE_STEP is Co-Simulation's step mode; MODE_EVENT and MODE_CONTINUOUS are Model
+ * Exchange's Event Mode and Continuous-Time Mode. */
 typedef enum {
     MODE_INSTANTIATED = 1, MODE_INITIALIZATION = 2, MODE_STEP = 4, MODE_TERMINATED = 8,
-    MODE_ERROR = 16
+    MODE_ERROR = 16, MODE_EVENT = 32, MODE_CONTINUOUS = 64
 } Mode;
+
+#define MODES_RUNNING (MODE_STEP | MODE_EVENT | MODE_CONTINUOUS)
+#define MODES_ALL (MODE_INSTANTIATED | MODE_INITIALIZATION | MODES_RUNNING | MODE_TERMINATED | MODE_ERROR)
 
 enum { SOLVER_DOPRI5 = 1, SOLVER_RK4 = 2 };
 
@@ -69,6 +78,7 @@ typedef void (*CoreLogger)(void* env, CoreStatus status, const char* category, c
 
 typedef struct {
     CoreState s;
+    int model_exchange; /* instantiated for Model Exchange (else Co-Simulation) */
     char* name;
     int logging_on;
     CoreLogger logger;
@@ -85,7 +95,8 @@ typedef struct {
     long long iw[MODEL_SZ_IW + 1];
 } Core;
 
-Core* core_new(const char* name, CoreLogger logger, void* logger_env, int logging_on);
+Core* core_new(const char* name, CoreLogger logger, void* logger_env, int logging_on,
+               int model_exchange);
 void core_free(Core* core);
 void core_reset(Core* core);
 void core_log(Core* core, CoreStatus status, const char* category, const char* fmt, ...);
@@ -106,6 +117,22 @@ CoreStatus core_set_integer(Core* core, const unsigned int vr[], size_t n, const
 CoreStatus core_no_variables(Core* core, size_t n, const char* type);
 
 CoreStatus core_do_step(Core* core, double t, double h);
+
+/* ---- Model Exchange (the model has no events: event iteration is trivial) ---- */
+CoreStatus core_enter_event_mode(Core* core);
+CoreStatus core_enter_continuous_time_mode(Core* core);
+CoreStatus core_set_time(Core* core, double t);
+CoreStatus core_set_continuous_states(Core* core, const double x[], size_t n);
+CoreStatus core_get_continuous_states(Core* core, double x[], size_t n);
+CoreStatus core_get_derivatives(Core* core, double dx[], size_t n);
+CoreStatus core_get_nominals(Core* core, double nominals[], size_t n);
+CoreStatus core_get_event_indicators(Core* core, double z[], size_t n);
+
+/* Directional derivatives of derivatives and outputs (unknowns) with respect to states and
+ * inputs (knowns), at the current time, states and inputs. */
+CoreStatus core_directional_derivative(Core* core, const unsigned int unknowns[], size_t n_unknown,
+                                       const unsigned int knowns[], size_t n_known,
+                                       const double seed[], double sensitivity[]);
 
 CoreStatus core_get_state(Core* core, void** state);
 CoreStatus core_set_state(Core* core, const void* state);
