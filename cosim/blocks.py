@@ -5,7 +5,8 @@ of the master's base step), whether its outputs depend on its inputs at the same
 (direct feedthrough), keeps its own state, and exposes :meth:`Block.reset` for a new trial.
 The master calls :meth:`Block.update` once per sample with the current input values and
 holds the returned outputs until the next sample. Blocks never touch FMUs, so they can be
-tested alone.
+tested alone. Ports carry floats unless ``input_types`` / ``output_types`` say otherwise
+("int", "bool", "string", "binary"; :mod:`cosim.port_types`).
 
 Example
 -------
@@ -26,6 +27,8 @@ from typing import Mapping
 
 import numpy as np
 
+from .port_types import KINDS, VALUE_TYPES, canonical_type, dtype_of, empty, kind_of
+
 __all__ = ["Block", "PDController", "Constant", "Signal", "Table", "Sum"]
 
 
@@ -33,7 +36,9 @@ class Block:
     """Base class of controller blocks. Subclasses implement :meth:`update` (and :meth:`reset`)."""
 
     def __init__(self, inputs: Mapping[str, int], outputs: Mapping[str, int],
-                 sample_time: float, feedthrough: bool = True):
+                 sample_time: float, feedthrough: bool = True,
+                 input_types: Mapping[str, str] | None = None,
+                 output_types: Mapping[str, str] | None = None):
         if not sample_time > 0:
             raise ValueError(f"{type(self).__name__}: sample time must be positive, not {sample_time}")
         for kind, ports in (("input", inputs), ("output", outputs)):
@@ -43,9 +48,19 @@ class Block:
                                      f"integer size, not {size!r}")
         self.inputs = dict(inputs)
         self.outputs = dict(outputs)
+        self.input_types = self._types(inputs, input_types or {}, "input")
+        self.output_types = self._types(outputs, output_types or {}, "output")
         self.sample_time = float(sample_time)
         self.feedthrough = feedthrough
         """True if the outputs at a sample depend on the inputs at that same sample."""
+
+    def _types(self, ports, types, direction) -> dict[str, str]:
+        for name, spec in types.items():
+            if name not in ports or spec not in (*KINDS, *VALUE_TYPES):
+                raise ValueError(f"{type(self).__name__}: {direction} type {name!r}: {spec!r} "
+                                 f"(ports: {', '.join(ports)}; kinds: {', '.join(KINDS)}, or "
+                                 "an FMI type)")
+        return {name: types.get(name, "float") for name in ports}
 
     def reset(self) -> None:
         """Prepare for a new trial (clear per-trial state; learning blocks keep what they learnt)."""
@@ -55,8 +70,9 @@ class Block:
         raise NotImplementedError
 
     def initial_outputs(self) -> dict[str, np.ndarray]:
-        """Outputs before the first sample (zeros by default)."""
-        return {name: np.zeros(size) for name, size in self.outputs.items()}
+        """Outputs before the first sample (zeros, False or empty by default)."""
+        return {name: empty(size, canonical_type(self.output_types[name]))
+                for name, size in self.outputs.items()}
 
 
 class PDController(Block):
@@ -111,18 +127,21 @@ class Table(Block):
     ``interpolation="hold"``: the row with the largest time <= ``t``. ``"linear"``: linear
     between rows, as the FMI cross-check rules read an input CSV (a repeated time is a step:
     from that time on, the later row applies). Before the first row and after the last, the
-    end values are held."""
+    end values are held. A table of another ``kind`` than "float" (int, bool, string,
+    binary) is held: there is nothing to interpolate between."""
 
     def __init__(self, times, values, sample_time: float, name: str = "y",
-                 interpolation: str = "hold"):
+                 interpolation: str = "hold", kind: str = "float"):
+        """``kind``: a port kind or an FMI type (e.g. "UInt64"), as block ports take."""
         times = np.asarray(times, float)
-        values = np.asarray(values, float).reshape(len(times), -1)
+        values = np.asarray(values, dtype=dtype_of(canonical_type(kind))).reshape(len(times), -1)
         if times.ndim != 1 or len(times) == 0 or np.any(np.diff(times) < 0):
             raise ValueError("table times must be a non-empty, non-decreasing 1-D array")
-        if interpolation not in ("hold", "linear"):
-            raise ValueError(f"interpolation must be 'hold' or 'linear', not {interpolation!r}")
+        if interpolation not in ("hold", "linear") or (interpolation == "linear" and kind_of(kind) != "float"):
+            raise ValueError(f"interpolation must be 'hold' or (for floats) 'linear', not "
+                             f"{interpolation!r} for a {kind} table")
         super().__init__(inputs={}, outputs={name: values.shape[1]}, sample_time=sample_time,
-                         feedthrough=False)
+                         feedthrough=False, output_types={name: kind})
         self.times, self.values, self.name = times, values, name
         self.interpolation = interpolation
 

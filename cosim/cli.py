@@ -274,12 +274,13 @@ def _simulate(args) -> int:
     out = args.output or Path(f"{args.fmu.stem}_out.csv")
     if out.is_dir():
         raise UsageError(f"--output {out}: is a directory; give a file name")
-    names, time, data, terminated = simulate(args.fmu, settings)
-    write_csv(out, names, time, data)
-    print(f"{out}: {len(time)} rows, {len(names)} outputs, t = {time[0]:g} .. {time[-1]:g}")
-    if terminated:
-        print(f"note: the FMU asked to terminate: the run ends at t = {terminated['time']:g} "
-              f"({terminated['reason']})")
+    result = simulate(args.fmu, settings)
+    write_csv(out, result.names, result.time, result.columns, result.types)
+    time = result.time
+    print(f"{out}: {len(time)} rows, {len(result.names)} outputs, t = {time[0]:g} .. {time[-1]:g}")
+    if result.terminated:
+        print(f"note: the FMU asked to terminate: the run ends at t = {result.terminated['time']:g} "
+              f"({result.terminated['reason']})")
     return 0
 
 

@@ -21,10 +21,11 @@ from .atomic import write_atomic
 from .blocks import Table
 from .errors import UsageError
 from .master import Master, Wiring
-from .plant import NUMBER_TYPES, Plant, PlantError, PortMap
+from .plant import Plant, PlantError, PortMap
+from .port_types import VALUE_TYPES, dtype_of, from_text, kind_of, to_text
 
-__all__ = ["fmu_summary", "format_fmu_summary", "start_values", "joint_limits", "SimulationSettings", "simulate",
-           "read_csv", "write_csv"]
+__all__ = ["fmu_summary", "format_fmu_summary", "start_values", "joint_limits", "SimulationSettings",
+           "SimulationResult", "simulate", "read_csv", "read_csv_cells", "write_csv"]
 
 
 def fmu_summary(path: str | Path) -> dict:
@@ -90,41 +91,72 @@ def format_fmu_summary(s: dict) -> str:
     return "\n".join(lines)
 
 
-def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
-    """Names (without 'time') and rows (time first) of a cross-check CSV file: UTF-8, finite
-    numbers, time non-decreasing (a repeated time marks a step)."""
+def read_csv_cells(path: str | Path) -> tuple[list[str], np.ndarray, list[list[str]]]:
+    """Names (without 'time'), times and the text of every other cell (by column) of a
+    cross-check CSV file: UTF-8, time finite and non-decreasing (a repeated time is a step)."""
     try:
         with open(path, newline="", encoding="utf-8") as f:
-            rows = list(csv.reader(f))
+            rows = [row for row in csv.reader(f) if row]
     except UnicodeDecodeError as exc:
         raise UsageError(f"{path}: not a UTF-8 text file (byte {exc.start})") from None
     except OSError as exc:
         raise UsageError(f"{path}: cannot read: {exc.strerror}") from None
-    if not rows or not rows[0] or rows[0][0].strip() != "time":
+    if not rows or rows[0][0].strip() != "time":
         raise UsageError(f"{path}: the first column must be 'time'")
-    try:
-        data = np.array([[float(x) for x in row] for row in rows[1:] if row], dtype=float)
-    except ValueError as exc:
-        raise UsageError(f"{path}: not a numeric table: {exc}") from None
-    if data.ndim != 2 or data.shape[1] != len(rows[0]) or not len(data):
+    if len(rows) < 2 or any(len(row) != len(rows[0]) for row in rows):
         raise UsageError(f"{path}: needs at least one row, every row with {len(rows[0])} values")
-    if not np.isfinite(data).all():
-        row, column = np.argwhere(~np.isfinite(data))[0]
-        raise UsageError(f"{path}: row {row + 2}, column {rows[0][column].strip()!r} is {data[row, column]}")
-    backwards = np.flatnonzero(np.diff(data[:, 0]) < 0)
+    try:
+        time = np.array([float(row[0]) for row in rows[1:]])
+    except ValueError as exc:
+        raise UsageError(f"{path}: a time is not a number: {exc}") from None
+    if not np.isfinite(time).all():
+        row = int(np.flatnonzero(~np.isfinite(time))[0])
+        raise UsageError(f"{path}: row {row + 2}, column 'time' is {time[row]}")
+    backwards = np.flatnonzero(np.diff(time) < 0)
     if len(backwards):
         row = int(backwards[0]) + 1
-        raise UsageError(f"{path}: time goes back at row {row + 2} ({data[row - 1, 0]:g} -> {data[row, 0]:g})")
-    return [n.strip() for n in rows[0][1:]], data
+        raise UsageError(f"{path}: time goes back at row {row + 2} ({time[row - 1]:g} -> {time[row]:g})")
+    columns = [[row[k] for row in rows[1:]] for k in range(1, len(rows[0]))]
+    return [n.strip() for n in rows[0][1:]], time, columns
 
 
-def write_csv(path: str | Path, names: list[str], time: np.ndarray, values: np.ndarray) -> None:
-    """Cross-check CSV: quoted header, ``time`` first; written atomically."""
+def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
+    """Names (without 'time') and rows (time first) of a numeric cross-check CSV file."""
+    names, time, columns = read_csv_cells(path)
+    data = [time]
+    for name, column in zip(names, columns):
+        data.append(parse_column(path, name, column, "Float64")[:, 0])
+    return names, np.column_stack(data)
+
+
+def parse_column(path, name: str, cells: list[str], fmi_type: str) -> np.ndarray:
+    """A CSV column as rows x elements values of the FMI type (an array's elements are
+    space-separated, as many in every row as in the first)."""
+    values = []
+    count = len(cells[0].split()) if kind_of(fmi_type) != "string" else 1
+    for row, text in enumerate(cells):
+        items = text.split() if count > 1 else [text]
+        try:
+            if len(items) != count:
+                raise ValueError(f"{count} values expected, {len(items)} given")
+            values.append([from_text(fmi_type, item) for item in items])
+        except ValueError as exc:
+            raise UsageError(f"{path}: row {row + 2}, column {name!r} ({fmi_type}): {exc}") from None
+    return np.array(values, dtype=dtype_of(fmi_type)).reshape(len(cells), count)
+
+
+def write_csv(path: str | Path, names: list[str], time: np.ndarray, columns: list[np.ndarray],
+              types: list[str] | None = None) -> None:
+    """Cross-check CSV: quoted header, ``time`` first, one column per variable (rows x count;
+    an array's elements space-separated); values written by their FMI type; atomically."""
+    types = types or ["Float64"] * len(names)
     text = io.StringIO(newline="")
     text.write(",".join(f'"{n}"' for n in ["time", *names]) + "\n")
     writer = csv.writer(text, quoting=csv.QUOTE_MINIMAL)
-    for t, row in zip(time, values):
-        writer.writerow([repr(float(t)), *[repr(float(v)) for v in row]])
+    columns = [np.asarray(c).reshape(len(time), -1) for c in columns]
+    for k, t in enumerate(time):
+        writer.writerow([repr(float(t)), *[" ".join(to_text(ty, v) for v in c[k])
+                                          for ty, c in zip(types, columns)]])
     write_atomic(path, text.getvalue())
 
 
@@ -157,10 +189,23 @@ def read_description(path: str | Path):
         raise UsageError(f"{path}: unreadable modelDescription.xml: {exc}") from None
 
 
-def simulate(path: str | Path, settings: SimulationSettings
-             ) -> tuple[list[str], np.ndarray, np.ndarray, dict | None]:
-    """Run one FMU alone through the master; returns output names, time, values, and
-    ``{"plant", "time", "reason"}`` if the FMU asked to terminate early (else None)."""
+@dataclass
+class SimulationResult:
+    """Every output of an FMU run alone: names, FMI types, time, one rows x elements array
+    per output, and ``{"plant", "time", "reason"}`` if the FMU asked to terminate early."""
+
+    names: list[str]
+    types: list[str]
+    time: np.ndarray
+    columns: list[np.ndarray]
+    terminated: dict | None
+
+    def column(self, name: str) -> np.ndarray:
+        return self.columns[self.names.index(name)]
+
+
+def simulate(path: str | Path, settings: SimulationSettings) -> SimulationResult:
+    """Run one FMU alone through the master, recording every output."""
     md = read_description(path)
     de = md.defaultExperiment
     start = settings.start_time if settings.start_time is not None else float(getattr(de, "startTime", 0) or 0)
@@ -171,20 +216,16 @@ def simulate(path: str | Path, settings: SimulationSettings
         float(getattr(de, "stepSize", None) or (stop - start) / 500)
     if not (np.isfinite(step) and step > 0):
         raise UsageError(f"the step must be a positive number, not {step}")
-    outputs = [v.name for v in md.modelVariables
-               if v.causality == "output" and v.type in NUMBER_TYPES]  # String, Binary: left out
-    inputs, table = ([], None)
-    if settings.input_csv:
-        inputs, table = read_csv(settings.input_csv)
-    variability = {v.name: v.variability for v in md.modelVariables}
-    groups = {}  # interpolation -> (CSV columns, input names), as the cross-check rules read inputs
-    for k, name in enumerate(inputs):
-        linear = variability.get(name) == "continuous" and not settings.input_hold
-        columns, names = groups.setdefault("linear" if linear else "hold", ([], []))
-        columns.append(k + 1)
-        names.append(name)
-    ports = PortMap(inputs={f"in_{kind}": names for kind, (_, names) in groups.items()},
-                    outputs={"out": outputs} if outputs else {},
+    outputs = [v for v in md.modelVariables if v.causality == "output" and v.type in VALUE_TYPES]
+    by_name = {v.name: v for v in md.modelVariables}
+    names, times, cells = read_csv_cells(settings.input_csv) if settings.input_csv else ([], None, [])
+    for name in names:
+        if name not in by_name:
+            raise UsageError(f"{settings.input_csv}: column {name!r} is not a variable of {Path(path).name}")
+    tables = [parse_column(settings.input_csv, n, c, by_name[n].type) for n, c in zip(names, cells)]
+    # One port per variable, so that each has its own type and interpolation.
+    ports = PortMap(inputs={f"in{k}": [n] for k, n in enumerate(names)},
+                    outputs={f"out{k}": [v.name] for k, v in enumerate(outputs)},
                     parameters=dict(settings.values), feedthrough=True)
     wiring = Wiring()
     try:
@@ -194,16 +235,23 @@ def simulate(path: str | Path, settings: SimulationSettings
             raise UsageError(str(exc)) from None
         raise
     wiring.add("fmu", plant)
-    for kind, (columns, _) in groups.items():
-        wiring.add(f"input_{kind}", Table(table[:, 0], table[:, columns], step, interpolation=kind))
-        wiring.connect(f"input_{kind}.y", f"fmu.in_{kind}")
+    for k, (name, values) in enumerate(zip(names, tables)):
+        v = by_name[name]
+        if values.shape[1] != plant.inputs[f"in{k}"]:
+            raise UsageError(f"{settings.input_csv}: column {name!r} has {values.shape[1]} "
+                             f"value(s) per row; {name} has {plant.inputs[f'in{k}']}")
+        linear = v.variability == "continuous" and kind_of(v.type) == "float" and not settings.input_hold
+        wiring.add(f"input{k}", Table(times, values, step, interpolation="linear" if linear else "hold",
+                                      kind=v.type))
+        wiring.connect(f"input{k}.y", f"fmu.in{k}")
     steps = round((stop - start) / step)
     if steps < 1 or abs(steps * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
         raise UsageError(f"the interval {start}..{stop} is not a whole number of steps of {step}")
-    master = Master(wiring, step, record=["fmu.out"] if outputs else [], start_time=start)
+    master = Master(wiring, step, record=[f"fmu.out{k}" for k in range(len(outputs))], start_time=start)
     try:
         result = master.run_trial(steps * step)
     finally:
         master.close()
-    values = result["fmu.out"] if outputs else np.zeros((len(result.time), 0))
-    return outputs, result.time, values, result.metadata.get("terminated")
+    columns = [result[f"fmu.out{k}"] for k in range(len(outputs))]
+    return SimulationResult([v.name for v in outputs], [v.type for v in outputs], result.time,
+                            columns, result.metadata.get("terminated"))

@@ -38,6 +38,7 @@ from typing import Callable, Iterable, Union
 import numpy as np
 
 from .blocks import Block
+from .port_types import can_connect, canonical_type, empty, kind_of
 from .plant import Plant, PlantError, PlantTerminated
 from .results import Results, TrialResult
 
@@ -109,6 +110,12 @@ class Wiring:
         if self.size(src, "outputs") != self.size(dst, "inputs"):
             raise WiringError(f"{src} has size {self.size(src, 'outputs')} but {dst} has size "
                               f"{self.size(dst, 'inputs')}")
+        source_type = self.components[src.component].output_types[src.port]
+        destination_type = self.components[dst.component].input_types[dst.port]
+        if not can_connect(kind_of(source_type), kind_of(destination_type)):
+            raise WiringError(f"{src} carries {source_type} but {dst} takes {destination_type}: "
+                              f"a {kind_of(source_type)} cannot drive a {kind_of(destination_type)} "
+                              "port (int and bool widen to float, bool to int; convert in a block)")
         self.sources[dst] = src
 
     def unconnected_inputs(self) -> list[str]:
@@ -190,8 +197,9 @@ class Master:
         self._buffers = {}
         for name, c in self.wiring.components.items():
             for port, size in c.outputs.items():
-                self._buffers[_End(name, port)] = (c.output_ports[port] if isinstance(c, Plant)
-                                                   else np.zeros(size))
+                self._buffers[_End(name, port)] = (
+                    c.output_ports[port] if isinstance(c, Plant)
+                    else empty(size, canonical_type(c.output_types[port])))
         self._opened = True
 
     def close(self) -> None:
@@ -217,7 +225,8 @@ class Master:
             block.reset()
             for port, value in block.initial_outputs().items():
                 _store(self._buffers[_End(name, port)], value, name, port, self.start_time)
-        records = {spec: np.empty((n + 1, len(self._buffers[end]))) for spec, end in self.record}
+        records = {spec: np.empty((n + 1, len(self._buffers[end])), dtype=self._buffers[end].dtype)
+                   for spec, end in self.record}
         times = self.start_time + self.step * np.arange(n + 1)
         evaluate, step_plants = self._compile_step()
         pairs = [(records[spec], self._buffers[end]) for spec, end in self.record]
@@ -383,17 +392,25 @@ def _read_only(buffer: np.ndarray) -> np.ndarray:
 
 
 def _store(buffer: np.ndarray, value, name: str, port: str, t: float) -> None:
-    """Copy a block's output into its buffer: exactly its size (no broadcasting), finite."""
+    """Copy a block's output into its buffer: exactly its size (no broadcasting), finite
+    (floats), of the port's type (an int or bool port takes integers only, within range)."""
     try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+        array = np.asarray(value, dtype=buffer.dtype if buffer.dtype.kind in "fO" else None)
+        if buffer.dtype.kind in "iub":
+            if array.dtype.kind not in "iub":
+                raise TypeError(f"a {buffer.dtype} port takes integers, not {array.dtype}")
+            if buffer.dtype.kind in "iu" and array.size and (
+                    array.min() < np.iinfo(buffer.dtype).min or array.max() > np.iinfo(buffer.dtype).max):
+                raise OverflowError(f"out of the {buffer.dtype} range")
+    except (TypeError, ValueError, OverflowError):
         array = None
     if array is None or array.ndim > 1 or array.size != buffer.size:
         got = f"shape {array.shape}" if array is not None else type(value).__name__
         raise CosimulationError(f"block {name!r}: output {port!r} at t = {t:.9g} must be "
-                                f"{buffer.size} number(s), got {got}: {value!r:.80}", name, port, t)
+                                f"{buffer.size} value(s) of its type ({buffer.dtype}), got {got}: "
+                                f"{value!r:.80}", name, port, t)
     buffer[:] = array
-    if not np.isfinite(buffer).all():
+    if buffer.dtype.kind == "f" and not np.isfinite(buffer).all():
         i = int(np.flatnonzero(~np.isfinite(buffer))[0])
         raise CosimulationError(f"block {name!r}: output {port}[{i + 1}] is {buffer[i]} "
                                 f"at t = {t:.9g}", name, f"{port}[{i + 1}]", t)

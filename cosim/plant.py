@@ -40,6 +40,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 
 from .model_exchange import MEIntegrator, METerminated
+from .port_types import VALUE_TYPES, empty, kind_of, to_fmi
 
 __all__ = ["PlantError", "PlantTerminated", "PortMap", "Plant", "expand_names"]
 
@@ -67,10 +68,28 @@ INTERFACES = ("auto", "cs", "me")
 _INTERFACE_NAMES = (("Co-Simulation", "coSimulation"), ("Model Exchange", "modelExchange"),
                     ("Scheduled Execution", "scheduledExecution"))
 _REAL_TYPES = ("Real", "Float64")
-_OTHER_NUMBER_TYPES = ("Integer", "Enumeration", "Boolean", "Float32", "Int8", "UInt8", "Int16",
-                       "UInt16", "Int32", "UInt32", "Int64", "UInt64")
-NUMBER_TYPES = _REAL_TYPES + _OTHER_NUMBER_TYPES
-"""FMI 2 and 3 variable types an output port carries (as floats) and ``--set`` can set."""
+
+
+@dataclass
+class _Port:
+    """One port: FMU variables of one FMI type; an FMI 3 array variable gives ``count`` values."""
+
+    fmi_type: str
+    names: list[str]
+    refs: list[int]
+    counts: list[int]
+
+    @property
+    def size(self) -> int:
+        return sum(self.counts)
+
+    @property
+    def kind(self) -> str:
+        return kind_of(self.fmi_type)
+
+    def element_names(self) -> list[str]:
+        return [n if c == 1 else f"{n}[{i + 1}]" for n, c in zip(self.names, self.counts)
+                for i in range(c)]
 
 
 def expand_names(spec: str | list[str]) -> list[str]:
@@ -152,24 +171,17 @@ class Plant:
         self._kind = self.md.coSimulation if self.interface == "cs" else self.md.modelExchange
         self._check_binary()
         self._vars = {v.name: v for v in self.md.modelVariables}
-        self.inputs = {p: len(n) for p, n in self.ports.inputs.items()}
-        self.outputs = {p: len(n) for p, n in self.ports.outputs.items()}
-        in_names = [n for ns in self.ports.inputs.values() for n in ns]
-        self._in_vr = self._value_refs(in_names, "input")
-        self._discrete_inputs = any(self._vars[n].variability != "continuous" for n in in_names)
-        self._out_names = [n for ns in self.ports.outputs.values() for n in ns]
-        refs = self._value_refs(self._out_names, "output")
-        real = [self._vars[n].type in _REAL_TYPES for n in self._out_names]
-        self._out_vr = [r for r, is_real in zip(refs, real) if is_real]
-        self._real_positions = np.flatnonzero(real)
-        self._other_out: dict[str, tuple[list[int], list[int]]] = {}  # type -> (refs, positions)
-        for k, (name, ref) in enumerate(zip(self._out_names, refs)):
-            if not real[k]:
-                group = self._other_out.setdefault(self._vars[name].type, ([], []))
-                group[0].append(ref)
-                group[1].append(k)
         for name in [*self.ports.parameters, *self.ports.start]:
             self._variable(name)
+        self._in = {p: self._port(p, names, "input") for p, names in self.ports.inputs.items()}
+        self._out = {p: self._port(p, names, "output") for p, names in self.ports.outputs.items()}
+        self.inputs = {p: port.size for p, port in self._in.items()}
+        self.outputs = {p: port.size for p, port in self._out.items()}
+        self.input_types = {p: port.fmi_type for p, port in self._in.items()}
+        self.output_types = {p: port.fmi_type for p, port in self._out.items()}
+        self._discrete_inputs = any(self._vars[n].variability != "continuous"
+                                    for port in self._in.values() for n in port.names)
+        self._out_names = [n for port in self._out.values() for n in port.names]
         self.feedthrough = (self.ports.feedthrough if self.ports.feedthrough is not None
                             else self._has_feedthrough())
         self.log: deque[str] = deque(maxlen=50)
@@ -221,21 +233,37 @@ class Plant:
                              self.name, name)
         return self._vars[name]
 
-    def _value_refs(self, names: list[str], kind: str) -> list[int]:
-        refs = []
-        allowed = NUMBER_TYPES if kind == "output" else _REAL_TYPES
-        for name in names:
-            v = self._variable(name)
-            if v.type not in allowed:
-                raise PlantError(f"plant {self.name!r}: {kind} {name!r} is {v.type}; "
-                                 + ("input ports carry Real (Float64) variables" if kind == "input"
-                                    else "output ports carry numbers (no String or Binary)"),
-                                 self.name, name)
-            if kind == "input" and v.causality not in ("input", "parameter"):
-                raise PlantError(f"plant {self.name!r}: {name!r} has causality {v.causality!r} "
-                                 "and cannot be an input", self.name, name)
-            refs.append(v.valueReference)
-        return refs
+    def _port(self, port: str, names: list[str], direction: str) -> _Port:
+        """The variables of one port, checked: they exist, have one FMI type, can be set
+        (inputs); each FMI 3 array variable gives as many values as it has elements."""
+        variables = [self._variable(name) for name in names]
+        for v in variables:
+            if v.type not in VALUE_TYPES:
+                raise PlantError(f"plant {self.name!r}: {direction} {v.name!r} is a {v.type}; "
+                                 "ports carry values, not clocks", self.name, v.name)
+            if direction == "input" and v.causality not in ("input", "parameter"):
+                raise PlantError(f"plant {self.name!r}: {v.name!r} has causality {v.causality!r} "
+                                 "and cannot be an input", self.name, v.name)
+        types = sorted({v.type for v in variables})
+        if len(types) > 1:
+            listed = ", ".join(f"{v.name} ({v.type})" for v in variables)
+            raise PlantError(f"plant {self.name!r}: {direction} port {port!r} mixes FMI types: "
+                             f"{listed}; a port carries variables of one type (make one port "
+                             "per type)", self.name, variables[0].name)
+        return _Port(types[0] if types else "Float64", list(names),
+                     [v.valueReference for v in variables], [self._count(v) for v in variables])
+
+    def _count(self, v) -> int:
+        """Elements of a variable: 1, or the product of an FMI 3 array's dimensions (fixed,
+        or the value of a structural parameter: its override in the port map, else its start)."""
+        count = 1
+        for dim in getattr(v, "dimensions", []):
+            if dim.start is not None:
+                count *= int(dim.start)
+            else:
+                size = self.ports.parameters.get(dim.variable.name, dim.variable.start)
+                count *= int(size)
+        return count
 
     def _has_feedthrough(self) -> bool:
         """Do the mapped outputs depend on the inputs at the same instant (ModelStructure)?"""
@@ -300,6 +328,14 @@ class Plant:
 
     def _initialize(self) -> None:
         fmu = self._fmu
+        values = {**self.ports.start, **self.ports.parameters}
+        structural = {n: v for n, v in values.items()
+                      if self._vars[n].causality == "structuralParameter"}
+        if structural:  # FMI 3: set in Configuration Mode, before initialisation
+            self._call("enter configuration mode", fmu.enterConfigurationMode, self.start_time)
+            self._set_values(structural)
+            self._call("exit configuration mode", fmu.exitConfigurationMode, self.start_time)
+        values = {n: v for n, v in values.items() if n not in structural}
         cs_tolerance = self.tolerance if self.interface == "cs" else None
         if self.version == 2:
             self._call("setup experiment", lambda: fmu.setupExperiment(
@@ -308,7 +344,6 @@ class Plant:
         else:
             self._call("enter initialization", lambda: fmu.enterInitializationMode(
                 tolerance=cs_tolerance, startTime=self.start_time), self.start_time)
-        values = {**self.ports.start, **self.ports.parameters}
         if values:
             self._set_values(values)
         self._call("exit initialization", fmu.exitInitializationMode, 0.0)
@@ -321,35 +356,45 @@ class Plant:
                                  self.name, "", self.start_time) from None
             self._last_inputs = None
 
-    def _set_values(self, values: dict[str, float]) -> None:
+    def _set_values(self, values: dict) -> None:
+        """Start and parameter values, each through its type's setter; an array variable takes
+        a list or a space-separated string (as in a cross-check CSV)."""
         for name, value in values.items():
             v = self._vars[name]
-            if v.type not in NUMBER_TYPES:
-                raise PlantError(f"plant {self.name!r}: {name!r} is {v.type}; only numbers and "
-                                 "Booleans can be set", self.name, name)
+            count = self._count(v)
+            items = list(value) if isinstance(value, (list, tuple)) else \
+                value.split() if isinstance(value, str) and count > 1 else [value]
+            try:
+                if v.type not in VALUE_TYPES:
+                    raise ValueError(f"a {v.type} cannot be set")
+                if len(items) != count:
+                    raise ValueError(f"it has {count} element(s), {len(items)} given")
+                converted = to_fmi(v.type, items)
+            except ValueError as exc:
+                raise PlantError(f"plant {self.name!r}: cannot set {name!r} ({v.type}) to "
+                                 f"{value!r}: {exc}", self.name, name) from None
             setter = self._accessor("set", v.type)
-            value = bool(value) if v.type == "Boolean" else \
-                float(value) if v.type in (*_REAL_TYPES, "Float32") else int(value)
-            self._call(f"set {name}", lambda: setter([v.valueReference], [value]), 0.0, name)
+            self._call(f"set {name}", lambda: setter([v.valueReference], converted), 0.0, name)
 
     def _get_state(self):
         return self._fmu.getFMUstate() if self.version == 2 else self._fmu.getFMUState()
 
     def _prepare_calls(self) -> None:
-        """ctypes buffers and the raw FMI functions for the per-step hot path."""
+        """Port buffers, and the raw FMI calls of the per-step hot path: the Real (Float64)
+        ports of each direction share one ctypes buffer that one FMI call fills or sends, and
+        the ports are views into it; a port of another type has its own array and getter."""
         fmu = self._fmu
-        n_in, n_out = len(self._in_vr), len(self._out_vr)
-        self._in_vr_c = (ctypes.c_uint32 * max(n_in, 1))(*self._in_vr)
-        self._out_vr_c = (ctypes.c_uint32 * max(n_out, 1))(*self._out_vr)
-        self._in_c = (ctypes.c_double * max(n_in, 1))()
-        self._out_c = (ctypes.c_double * max(n_out, 1))()
-        self.input_values = np.ctypeslib.as_array(self._in_c)[:n_in]
-        self._real_out = np.ctypeslib.as_array(self._out_c)[:n_out]
-        # All outputs Real: the FMI call writes straight into output_values; else they are
-        # gathered from the Real buffer and one getter call per other type.
-        self.output_values = self._real_out if not self._other_out else np.zeros(len(self._out_names))
-        self._other_getters = [(kind, self._accessor("get", kind), refs, positions)
-                               for kind, (refs, positions) in self._other_out.items()]
+        self.input_ports, self._in_c, self._in_vr_c, n_in, v_in = self._buffers(self._in)
+        self.output_ports, self._out_c, self._out_vr_c, n_out, v_out = self._buffers(self._out)
+        self._real_in, self._real_out = n_in > 0, n_out > 0
+        self._real_out_names = [n for port in self._out.values() if port.fmi_type in _REAL_TYPES
+                                for n in port.element_names()]
+        self._real_out_values = np.ctypeslib.as_array(self._out_c)[:v_out]
+        self._typed_in = [(port, self.input_ports[p], self._accessor("set", port.fmi_type))
+                          for p, port in self._in.items() if port.fmi_type not in _REAL_TYPES]
+        self._typed_out = [(port, self.output_ports[p], self._accessor("get", port.fmi_type))
+                           for p, port in self._out.items() if port.fmi_type not in _REAL_TYPES]
+        self._has_inputs = bool(self._in)
         if self.version == 2:
             self._raw_get = lambda: fmu.fmi2GetReal(fmu.component, self._out_vr_c, n_out, self._out_c)
             self._raw_set = lambda: fmu.fmi2SetReal(fmu.component, self._in_vr_c, n_in, self._in_c)
@@ -362,22 +407,31 @@ class Plant:
             last = fmi3Float64()
             self._step_flags = (*flags, last)  # event, terminate, early return, last time
             refs = [ctypes.byref(f) for f in flags] + [ctypes.byref(last)]
-            self._raw_get = lambda: fmu.fmi3GetFloat64(fmu.component, self._out_vr_c, n_out, self._out_c, n_out)
-            self._raw_set = lambda: fmu.fmi3SetFloat64(fmu.component, self._in_vr_c, n_in, self._in_c, n_in)
+            self._raw_get = lambda: fmu.fmi3GetFloat64(fmu.component, self._out_vr_c, n_out, self._out_c, v_out)
+            self._raw_set = lambda: fmu.fmi3SetFloat64(fmu.component, self._in_vr_c, n_in, self._in_c, v_in)
             if self._me is None:
                 self._raw_step = lambda t, h: fmu.fmi3DoStep(fmu.component, t, h, fmi3Boolean(True), *refs)
         if self._me is not None:
             self._raw_step = lambda t, h: self._me.advance(t, t + h)
-        # Slices of the flat buffers, one per port (views, no copies).
-        self.input_ports, self.output_ports = {}, {}
-        k = 0
-        for port, size in self.inputs.items():
-            self.input_ports[port] = self.input_values[k:k + size]
-            k += size
-        k = 0
-        for port, size in self.outputs.items():
-            self.output_ports[port] = self.output_values[k:k + size]
-            k += size
+
+    @staticmethod
+    def _buffers(ports: dict[str, _Port]):
+        """Port arrays (Real ones as views into one ctypes buffer), that buffer, its value
+        references, their number and the number of values."""
+        real = [port for port in ports.values() if port.fmi_type in _REAL_TYPES]
+        refs = [r for port in real for r in port.refs]
+        n_values = sum(port.size for port in real)
+        values_c = (ctypes.c_double * max(n_values, 1))()
+        flat = np.ctypeslib.as_array(values_c)
+        arrays, k = {}, 0
+        for name, port in ports.items():
+            if port.fmi_type in _REAL_TYPES:
+                arrays[name] = flat[k:k + port.size]
+                k += port.size
+            else:
+                arrays[name] = empty(port.size, port.fmi_type)
+        refs_c = (ctypes.c_uint32 * max(len(refs), 1))(*refs)
+        return arrays, values_c, refs_c, len(refs), n_values
 
     def reset(self, duration: float | None = None) -> None:
         """Back to the state right after initialisation, for a new trial (of ``duration``:
@@ -423,40 +477,60 @@ class Plant:
 
     # ----------------------------------------------------------------------- stepping
     def read_outputs(self, t: float) -> None:
-        """Fill :attr:`output_values` (and the port views) with the outputs at ``t``."""
-        if self._out_vr:
+        """Fill :attr:`output_ports` with the outputs at ``t``."""
+        if self._real_out:
             self._call("get outputs", self._raw_get, t)
-        if self._other_getters:
-            self.output_values[self._real_positions] = self._real_out
-            for kind, get, refs, positions in self._other_getters:
-                self.output_values[positions] = self._call(f"get {kind} outputs", lambda: get(refs), t)
-        if self._out_names:
-            if not np.isfinite(self.output_values).all():
-                bad = self._out_names[int(np.flatnonzero(~np.isfinite(self.output_values))[0])]
-                value = self.output_values[self._out_names.index(bad)]
-                raise PlantError(f"plant {self.name!r}: output {bad} is {value} at t = {t:.9g}",
+            values = self._real_out_values
+            if not np.isfinite(values).all():
+                k = int(np.flatnonzero(~np.isfinite(values))[0])
+                bad = self._real_out_names[k]
+                raise PlantError(f"plant {self.name!r}: output {bad} is {values[k]} at t = {t:.9g}",
+                                 self.name, bad, t)
+        for port, array, get in self._typed_out:
+            array[:] = self._call(f"get {port.fmi_type} outputs", lambda: self._get(get, port), t)
+        for port, array, _ in self._typed_out:
+            if port.fmi_type == "Float32" and not np.isfinite(array).all():
+                k = int(np.flatnonzero(~np.isfinite(array))[0])
+                bad = port.element_names()[k]
+                raise PlantError(f"plant {self.name!r}: output {bad} is {array[k]} at t = {t:.9g}",
                                  self.name, bad, t)
 
+    def _get(self, get, port: _Port) -> list:
+        if self.version == 3:
+            return get(port.refs, port.size)
+        values = get(port.refs)
+        if port.fmi_type == "String":  # fmpy's FMI 2 getString returns bytes
+            values = [v.decode("utf-8") if isinstance(v, bytes) else v for v in values]
+        return values
+
     def write_inputs(self, t: float) -> None:
-        """Send :attr:`input_values` (filled through the port views) to the FMU. An ME plant
-        whose inputs changed restarts its solver there (and handles the event a discrete
-        input's change is)."""
-        if not self._in_vr:
+        """Send :attr:`input_ports` to the FMU. An ME plant whose inputs changed restarts its
+        solver there (and handles the event a discrete input's change is)."""
+        if not self._has_inputs:
             return
         if self._me is None:
-            self._call("set inputs", self._raw_set, t)
+            self._send_inputs(t)
             return
-        if self._last_inputs is not None and np.array_equal(self._last_inputs, self.input_values):
+        snapshot = [a.copy() for a in self.input_ports.values()]
+        if self._last_inputs is not None and all(
+                np.array_equal(a, b) for a, b in zip(self._last_inputs, snapshot)):
             return
         if self._discrete_inputs:
             self._call("enter event mode", self._fmu.enterEventMode, t)
-        self._call("set inputs", self._raw_set, t)
+        self._send_inputs(t)
         if self._discrete_inputs:
             self._me.events.append((t, "input"))
             self._iterate_or_terminate(lambda: self._me.finish_event(t), t)
         elif self._last_inputs is not None:
             self._call("restart the solver", lambda: self._me.restart(t), t)
-        self._last_inputs = self.input_values.copy()
+        self._last_inputs = snapshot
+
+    def _send_inputs(self, t: float) -> None:
+        if self._real_in:
+            self._call("set inputs", self._raw_set, t)
+        for port, array, set_ in self._typed_in:
+            self._call(f"set {port.fmi_type} inputs",
+                       lambda: set_(port.refs, to_fmi(port.fmi_type, array)), t)
 
     def do_step(self, t: float, h: float) -> None:
         """Step from ``t`` to ``t + h``; :class:`PlantTerminated` if the FMU asks to stop."""
@@ -498,7 +572,7 @@ class Plant:
         """fmpy's get/set function for variables of ``fmi_type`` (FMI 3: its own type;
         enumerations are Int64)."""
         if self.version == 2:
-            suffix = fmi_type if fmi_type in ("Real", "Boolean") else "Integer"
+            suffix = fmi_type if fmi_type in ("Real", "Boolean", "String") else "Integer"
         else:
             suffix = "Int64" if fmi_type == "Enumeration" else fmi_type
         return getattr(self._fmu, verb + suffix)

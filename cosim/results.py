@@ -64,7 +64,7 @@ class Results:
         with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as zf:
             for name, values in arrays.items():
                 buffer = io.BytesIO()
-                np.lib.format.write_array(buffer, np.ascontiguousarray(values), allow_pickle=False)
+                np.lib.format.write_array(buffer, _storable(values), allow_pickle=False)
                 zf.writestr(name + ".npy", buffer.getvalue())
             zf.writestr("metadata.json", json.dumps(meta, indent=1, default=_json_default))
         return write_atomic(path, archive.getvalue())
@@ -79,6 +79,20 @@ class Results:
                                                         allow_pickle=False)
                 trials.append(TrialResult(read("time"), {n: read(n) for n in names}, trial_meta))
         return cls(trials, meta["run"])
+
+
+def _storable(values: np.ndarray) -> np.ndarray:
+    """String and Binary signals (object arrays) as unicode arrays, Binary in hex: .npy files
+    hold no Python objects (they would need pickle to load)."""
+    if values.dtype != object:
+        return np.ascontiguousarray(values)
+
+    def text(value) -> str:
+        if isinstance(value, (str, bytes)):
+            return value if isinstance(value, str) else value.hex()
+        raise ValueError(f"a signal value {value!r:.40} is neither a string nor bytes")
+
+    return np.vectorize(text, otypes=[str])(values) if values.size else values.astype(str)
 
 
 def _json_default(value):

@@ -141,7 +141,7 @@ def test_bad_options_and_csv_files_are_named(fmus, tmp_path, capsys):
     assert "the stop time 1.0 must be after the start time 2.0" in one_line_error(capsys)
     csvs = {"latin1.csv": ("time,tau[1]\n0,1\n".encode() + b"\xe9\n", "not a UTF-8 text file"),
             "back.csv": (b"time,tau[1]\n0,1\n1,2\n0.5,3\n", "time goes back at row 4 (1 -> 0.5)"),
-            "nan.csv": (b"time,tau[1]\n0,1\n1,nan\n", "row 3, column 'tau[1]' is nan"),
+            "nan.csv": (b"time,tau[1]\n0,1\n1,nan\n", "row 3, column 'tau[1]' (Real): 'nan' is not finite"),
             "empty.csv": (b"time,tau[1]\n", "needs at least one row")}
     for name, (data, message) in csvs.items():
         (tmp_path / name).write_bytes(data)

@@ -348,7 +348,7 @@ def test_a_block_output_of_the_wrong_shape_is_named(value, got):
     with pytest.raises(CosimulationError) as info:
         master.run_trial(0.05)
     message = str(info.value)
-    assert "block 'writer': output 'y' at t = 0 must be 5 number(s), got" in message
+    assert "block 'writer': output 'y' at t = 0 must be 5 value(s) of its type (float64), got" in message
     assert got in message and info.value.component == "writer"
 
 
@@ -368,5 +368,5 @@ def test_table_interpolates_linearly_and_steps_at_a_repeated_time():
         assert table.update(t, {})["y"] == pytest.approx([value], rel=1e-12), t
     held = Table([0.0, 1.0, 1.0, 2.0], [[0.0], [10.0], [20.0], [40.0]], 0.1)
     assert held.update(0.999, {})["y"] == [0.0] and held.update(1.5, {})["y"] == [20.0]
-    with pytest.raises(ValueError, match="interpolation must be 'hold' or 'linear', not 'cubic'"):
+    with pytest.raises(ValueError, match=r"interpolation must be 'hold' or \(for floats\) 'linear', not 'cubic'"):
         Table([0.0], [[0.0]], 0.1, interpolation="cubic")

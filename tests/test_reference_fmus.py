@@ -27,14 +27,14 @@ def reference_csv(path):
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("model", MODELS)
 def test_reference_fmu_matches_its_reference_result(version, model):
-    names, time, values, terminated = simulate(REFERENCE / f"fmi{version}" / f"{model}.fmu",
-                                               SimulationSettings())
+    result = simulate(REFERENCE / f"fmi{version}" / f"{model}.fmu", SimulationSettings())
+    time, terminated = result.time, result.terminated
     header, expected = reference_csv(REFERENCE / f"fmi{version}" / f"{model}_out.csv")
     # The reference's rows are a subset of ours (Resource's CSV has t = 0 and 1 only).
     rows = [int(np.argmin(np.abs(time - t))) for t in expected[:, 0]]
     np.testing.assert_allclose(time[rows], expected[:, 0], atol=1e-9)
     for j, name in enumerate(header[1:], start=1):
-        np.testing.assert_allclose(values[rows, names.index(name)], expected[:, j], atol=1e-6,
+        np.testing.assert_allclose(result.column(name)[rows, 0], expected[:, j], atol=1e-6,
                                    rtol=0, err_msg=f"{model} FMI {version}: {name}")
     assert time[-1] == pytest.approx(expected[-1, 0])  # Stair: ends at 9, not at 10
     assert (terminated is not None) == (model == "Stair")
@@ -46,7 +46,7 @@ def test_simulate_says_the_fmu_asked_to_terminate(tmp_path, capsys):
     out = tmp_path / "stair.csv"
     assert main(["simulate", str(REFERENCE / "fmi2" / "Stair.fmu"), "--output", str(out)]) == 0
     assert "note: the FMU asked to terminate: the run ends at t = 9" in capsys.readouterr().out
-    assert out.read_text().splitlines()[-1] == "9.0,10.0"
+    assert out.read_text().splitlines()[-1] == "9.0,10"  # an Integer is written as one
 
 
 def test_an_fmu_without_co_simulation_says_what_it_offers():
@@ -82,13 +82,14 @@ def test_set_uses_each_variables_own_type(tmp_path):
                  "--set", "Int8_input=-7", "--set", "UInt64_input=18446744073709551615",
                  "--set", "Boolean_input=1", "--set", "Float32_continuous_input=0.5",
                  "--output", str(out)]) == 0
-    header, rows = reference_csv(out)
-    first = dict(zip(header, rows[0]))
-    assert first["Int8_output"] == -7.0 and first["Boolean_output"] == 1.0
-    assert first["Float32_continuous_output"] == 0.5
-    assert first["UInt64_output"] == float(2 ** 64 - 1)  # outputs are floats: exact to 2^53
+    rows = [r for r in csv.reader(out.open()) if r]
+    first = dict(zip([h.strip() for h in rows[0]], rows[1]))
+    assert first["Int8_output"] == "-7" and first["Boolean_output"] == "true"
+    assert first["Float32_continuous_output"] == "0.5"
+    assert first["UInt64_output"] == str(2 ** 64 - 1)  # exactly, not through a float
     out2 = tmp_path / "ft2.csv"
     assert main(["simulate", str(REFERENCE / "fmi2" / "Feedthrough.fmu"), "--stop-time", "0.1",
                  "--set", "Int32_input=-7", "--output", str(out2)]) == 0
-    header, rows = reference_csv(out2)
-    assert dict(zip(header, rows[0]))["Int32_output"] == -7.0
+    rows = [r for r in csv.reader(out2.open()) if r]
+    first = dict(zip([h.strip() for h in rows[0]], rows[1]))
+    assert first["Int32_output"] == "-7" and first["String_output"] == "Set me!"
