@@ -402,13 +402,15 @@ def _store(buffer: np.ndarray, value, name: str, port: str, t: float) -> None:
             if buffer.dtype.kind in "iu" and array.size and (
                     array.min() < np.iinfo(buffer.dtype).min or array.max() > np.iinfo(buffer.dtype).max):
                 raise OverflowError(f"out of the {buffer.dtype} range")
-    except (TypeError, ValueError, OverflowError):
-        array = None
+    except (TypeError, ValueError, OverflowError) as exc:
+        array, reason = None, f" ({exc})"
+    else:
+        reason = ""
     if array is None or array.ndim > 1 or array.size != buffer.size:
         got = f"shape {array.shape}" if array is not None else type(value).__name__
         raise CosimulationError(f"block {name!r}: output {port!r} at t = {t:.9g} must be "
                                 f"{buffer.size} value(s) of its type ({buffer.dtype}), got {got}: "
-                                f"{value!r:.80}", name, port, t)
+                                f"{value!r:.80}{reason}", name, port, t)
     buffer[:] = array
     if buffer.dtype.kind == "f" and not np.isfinite(buffer).all():
         i = int(np.flatnonzero(~np.isfinite(buffer))[0])

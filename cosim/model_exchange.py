@@ -25,6 +25,11 @@ from __future__ import annotations
 __all__ = ["MEIntegrator", "METerminated"]
 
 
+MAX_STEPS = 100_000
+"""CVODE's limit of internal steps within one communication step (FMPy's is 500 per output
+interval; a communication step of a slow, stiff model can need more)."""
+
+
 class METerminated(Exception):
     """The FMU set terminateSimulation; ``time`` is when."""
 
@@ -52,7 +57,10 @@ class MEIntegrator:
     def __init__(self, fmu, model_description, tolerance: float | None = None):
         self.fmu, self.md = fmu, model_description
         self.version = int(model_description.fmiVersion[0])
-        self.tolerance = 1e-5 if tolerance is None else float(tolerance)  # FMPy's default
+        if tolerance is None:  # as FMPy: the FMU's default experiment, else 1e-5
+            de = model_description.defaultExperiment
+            tolerance = de.tolerance if de is not None and de.tolerance is not None else 1e-5
+        self.tolerance = float(tolerance)
         self.max_step = float("inf")
         self.next_event: float | None = None
         self.events: list[tuple[float, str]] = []
@@ -105,7 +113,7 @@ class MEIntegrator:
             get_dx=fmu.getDerivatives if self.version == 2 else fmu.getContinuousStateDerivatives,
             get_z=fmu.getEventIndicators, get_nominals=fmu.getNominalsOfContinuousStates,
             set_time=fmu.setTime, input=_HeldInputs(), startTime=t,
-            maxStep=self.max_step, relativeTolerance=self.tolerance)
+            maxStep=self.max_step, relativeTolerance=self.tolerance, maxNumSteps=MAX_STEPS)
 
     def set_max_step(self, max_step: float) -> None:
         """Largest internal CVODE step (FMPy uses a fiftieth of the run: a step that long

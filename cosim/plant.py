@@ -142,7 +142,8 @@ class Plant:
                  name: str | None = None, tolerance: float | None = None,
                  max_extract_bytes: int = MAX_EXTRACT_BYTES, interface: str = "auto",
                  max_step: float | None = None):
-        """``tolerance``: the FMU's (CS) or CVODE's (ME, default 1e-5) relative tolerance;
+        """``tolerance``: the FMU's (CS) or CVODE's (ME; default the FMU's default experiment
+        tolerance, else 1e-5) relative tolerance;
         ``max_step``: CVODE's largest internal step for an ME plant (default: a fiftieth of
         the trial, as FMPy does)."""
         self.path = Path(fmu)

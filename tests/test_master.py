@@ -370,3 +370,67 @@ def test_table_interpolates_linearly_and_steps_at_a_repeated_time():
     assert held.update(0.999, {})["y"] == [0.0] and held.update(1.5, {})["y"] == [20.0]
     with pytest.raises(ValueError, match=r"interpolation must be 'hold' or \(for floats\) 'linear', not 'cubic'"):
         Table([0.0], [[0.0]], 0.1, interpolation="cubic")
+
+
+# ------------------------------------------------------------------------- typed ports
+
+def test_connect_checks_port_types(tmp_path):
+    """Reference-FMU Feedthrough has ports of every FMI type: connect checks kinds as it
+    checks sizes, and values keep their type end to end."""
+    from conformance import REFERENCE
+
+    fmu3 = REFERENCE / "fmi3" / "Feedthrough.fmu"
+    ports = PortMap(inputs={"i": ["Int8_input"], "u": ["UInt64_input"], "b": ["Boolean_input"],
+                            "s": ["String_input"], "f": ["Float64_continuous_input"]},
+                    outputs={"i": ["Int8_output"], "u": ["UInt64_output"], "b": ["Boolean_output"],
+                             "s": ["String_output"], "f": ["Float64_continuous_output"]})
+    w = Wiring()
+    w.add("ft", Plant(fmu3, ports))
+    w.add("float", Constant([0.5], 0.1))
+    with pytest.raises(WiringError, match=r"float.y carries float but ft.i takes Int8: a float cannot "
+                                          r"drive a int port"):
+        w.connect("float.y", "ft.i")
+    w.add("ints", Table([0.0, 0.15], [[-7], [9]], 0.1, kind="int"))
+    w.add("big", Table([0.0], [[2 ** 64 - 1]], 0.1, kind="UInt64"))
+    w.add("flag", Table([0.0], [[True]], 0.1, kind="bool"))
+    w.add("text", Table([0.0], [["hello, FMU"]], 0.1, kind="string"))
+    for src, dst in (("ints.y", "ft.i"), ("big.y", "ft.u"), ("flag.y", "ft.b"), ("text.y", "ft.s"),
+                     ("flag.y", "ft.f")):  # a bool widens into a float port
+        w.connect(src, dst)
+    master = Master(w, 0.1, record=["ft.i", "ft.u", "ft.b", "ft.s", "ft.f"])
+    result = master.run_trial(0.3)
+    master.close()
+    assert result["ft.i"][:, 0].tolist() == [-7, -7, 9, 9] and result["ft.i"].dtype == np.int64
+    assert result["ft.u"][0, 0] == 2 ** 64 - 1 and result["ft.u"].dtype == np.uint64
+    assert result["ft.b"].all() and result["ft.f"][0, 0] == 1.0
+    assert result["ft.s"][-1, 0] == "hello, FMU"
+    loaded = Results(trials=[result]).save(tmp_path / "typed.npz")
+    again = Results.load(loaded)[0]
+    assert again["ft.u"][0, 0] == 2 ** 64 - 1 and again["ft.s"][0, 0] == "hello, FMU"
+
+
+def test_a_port_mixing_fmi_types_is_refused():
+    from conformance import REFERENCE
+
+    with pytest.raises(PlantError, match=r"output port 'out' mixes FMI types: Int8_output \(Int8\), "
+                                         r"Float64_continuous_output \(Float64\)"):
+        Plant(REFERENCE / "fmi3" / "Feedthrough.fmu",
+              PortMap(outputs={"out": ["Int8_output", "Float64_continuous_output"]}))
+
+
+def test_an_int_block_output_must_be_integers():
+    class Half(Block):
+        def __init__(self):
+            super().__init__(inputs={}, outputs={"n": 1}, sample_time=0.1, feedthrough=False,
+                             output_types={"n": "int"})
+
+        def update(self, t, inputs):
+            return {"n": [0.5]}
+
+    w = Wiring()
+    w.add("half", Half())
+    master = Master(w, 0.1, record=["half.n"])
+    with pytest.raises(CosimulationError, match=r"output 'n' at t = 0 must be 1 value\(s\) of its "
+                                                r"type \(int64\), got list: \[0.5\] \(a int64 port "
+                                                r"takes integers, not float64\)"):
+        master.run_trial(0.2)

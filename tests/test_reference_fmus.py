@@ -1,45 +1,57 @@
-"""The Modelica Association Reference-FMUs through the Co-Simulation interface: each matches
-the reference result shipped with its sources at the default experiment (those CSVs are the
-FMUs' own fixed-step results, so the match is to round-off), Stair ends at t = 9 where it
-asks to, and an FMU with no Co-Simulation interface gets a message saying what it offers."""
+"""The Modelica Association Reference-FMUs through both interfaces (tests/conformance.py: each
+against its reference result or FMPy), Stair ends at t = 9 where it asks to, typed --set
+values, and the refusals: Scheduled Execution, no binary, FMI 1.0."""
 
 import csv
+import os
 import zipfile
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from cosim.cli import main
 from cosim.fmu_tools import SimulationSettings, simulate
 from cosim.plant import Plant, PlantError, PortMap
+import conformance
 from fmu_archive import copy_fmu
 
-REFERENCE = Path(__file__).parent / "data" / "reference-fmus"
-MODELS = ["BouncingBall", "Dahlquist", "VanDerPol", "Resource", "Stair"]
+REFERENCE = conformance.REFERENCE
+DOC = Path(__file__).parent.parent / "docs" / "fmu.md"
+BEGIN, END = "<!-- conformance table: begin -->", "<!-- conformance table: end -->"
 
 
-def reference_csv(path):
-    rows = [r for r in csv.reader(path.open()) if r]
-    return [h.strip() for h in rows[0]], np.array([[float(x) for x in r] for r in rows[1:]])
+CELLS = [(v, m, i) for m in conformance.ALL_MODELS for v in (2, 3) for i in ("cs", "me")
+         if m in conformance.MODELS[v]]
 
 
-@pytest.mark.parametrize("version", [2, 3])
-@pytest.mark.parametrize("model", MODELS)
-def test_reference_fmu_matches_its_reference_result(version, model):
-    result = simulate(REFERENCE / f"fmi{version}" / f"{model}.fmu", SimulationSettings())
-    time, terminated = result.time, result.terminated
-    header, expected = reference_csv(REFERENCE / f"fmi{version}" / f"{model}_out.csv")
-    # The reference's rows are a subset of ours (Resource's CSV has t = 0 and 1 only).
-    rows = [int(np.argmin(np.abs(time - t))) for t in expected[:, 0]]
-    np.testing.assert_allclose(time[rows], expected[:, 0], atol=1e-9)
-    for j, name in enumerate(header[1:], start=1):
-        np.testing.assert_allclose(result.column(name)[rows, 0], expected[:, j], atol=1e-6,
-                                   rtol=0, err_msg=f"{model} FMI {version}: {name}")
-    assert time[-1] == pytest.approx(expected[-1, 0])  # Stair: ends at 9, not at 10
-    assert (terminated is not None) == (model == "Stair")
-    if terminated:
-        assert terminated["time"] == 9.0 and terminated["plant"] == model
+@pytest.mark.parametrize("version, model, interface", CELLS)
+def test_reference_fmu_conforms(version, model, interface):
+    """Each cell of the conformance table (tests/conformance.py says against what)."""
+    expected = conformance.NOT_RUN.get((model, interface),
+                                       "refused: Scheduled Execution only" if model == "Clocks" else "pass")
+    assert conformance.check(version, model, interface) == expected
+
+
+def test_stair_ends_where_it_asks_to():
+    for interface in ("cs", "me"):
+        result = simulate(REFERENCE / "fmi3" / "Stair.fmu", SimulationSettings(interface=interface))
+        assert result.time[-1] == 9.0 and result.terminated["time"] == 9.0
+        assert result.terminated["plant"] == "Stair"
+
+
+def test_the_conformance_table_in_the_docs_is_the_measured_one():
+    """docs/fmu.md carries the table conformance.table() measures; REHAB_COSIM_REGENERATE=1
+    rewrites it."""
+    measured = conformance.table()
+    doc = DOC.read_text()
+    begin, end = doc.index(BEGIN) + len(BEGIN), doc.index(END)
+    if os.environ.get("REHAB_COSIM_REGENERATE") == "1":
+        DOC.write_text(doc[:begin] + "\n" + measured + "\n" + doc[end:])
+        doc = DOC.read_text()
+        begin, end = doc.index(BEGIN) + len(BEGIN), doc.index(END)
+    assert doc[begin:end].strip() == measured, \
+        "docs/fmu.md's conformance table is stale: run REHAB_COSIM_REGENERATE=1 pytest " \
+        "tests/test_reference_fmus.py"
 
 
 def test_simulate_says_the_fmu_asked_to_terminate(tmp_path, capsys):
