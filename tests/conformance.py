@@ -5,18 +5,18 @@ Oracles: through Co-Simulation, the reference CSV shipped with the model (the FM
 fixed-step results: floats to 1e-6, everything else exactly); through Model Exchange,
 fmpy.simulate_fmu(fmi_type="ModelExchange") with the same CVODE tolerance (the FMU's default
 experiment's, else 1e-5, on both sides) and output grid (floats to 1e-6 of each signal's
-range). Feedthrough has no applicable CSV: it passes
-its inputs through, so its outputs must equal the input CSV (held between rows, exactly),
+range). Feedthrough has no applicable CSV: it passes its inputs through, so its outputs must equal the input CSV (held between rows, exactly),
 and fmpy's run with the same input; fmpy reads input CSVs as float64, which cannot hold
 Int64/UInt64 extremes, so those two columns are checked against the CSV only; and fmpy's
 CS loop records a CS FMU's outputs at t before it sets the inputs of t, so a feedthrough
 output lags one step behind the input there (at t = 1 s: -128 where the input is already
-127) — through CS, with an input, the input CSV is the oracle.
+127): through CS, the rows at an input change are compared with the input CSV only.
 """
 
 from __future__ import annotations
 
 import csv
+import warnings
 from pathlib import Path
 
 import fmpy
@@ -61,8 +61,7 @@ def check(version: int, model: str, interface: str) -> str:
     try:
         if model == "Feedthrough":
             _compare_with_inputs(ours, version)
-            if interface == "me" or input_csv(version, model) is None:
-                _compare_with_fmpy(ours, version, model, "ModelExchange" if interface == "me" else "CoSimulation")
+            _compare_with_fmpy(ours, version, model, "ModelExchange" if interface == "me" else "CoSimulation")
         elif interface == "cs":
             _compare_with_csv(ours, REFERENCE / f"fmi{version}" / f"{model}_out.csv")
         else:
@@ -105,15 +104,22 @@ def _compare_with_inputs(ours, version: int) -> None:
 def _compare_with_fmpy(ours, version: int, model: str, fmi_type: str) -> None:
     step = float(ours.time[1] - ours.time[0])
     path = input_csv(version, model)
-    theirs = fmpy.simulate_fmu(str(fmu(version, model)), fmi_type=fmi_type, output_interval=step, output=ours.names, record_events=False,
-                               input=fmpy_read_csv(str(path)) if path else None)
+    with warnings.catch_warnings():  # fmpy casting the 64-bit extremes of an input CSV
+        warnings.simplefilter("ignore", RuntimeWarning)
+        theirs = fmpy.simulate_fmu(str(fmu(version, model)), fmi_type=fmi_type, output_interval=step,
+                                   output=ours.names, record_events=False,
+                                   input=fmpy_read_csv(str(path)) if path else None)
     n = min(len(theirs), len(ours.time))  # fmpy leaves out Stair's row at its termination
     assert np.allclose(ours.time[:n], theirs["time"][:n], atol=1e-9), "time grid differs from fmpy's"
+    rows = np.arange(n)
+    if path and fmi_type == "CoSimulation":  # fmpy's CS outputs lag at an input change
+        changes = np.array([float(r.split(",")[0]) for r in path.read_text().splitlines()[2:]])
+        rows = rows[~np.isin(np.round(ours.time[:n], 9), np.round(changes, 9))]
     for name, fmi_type_ in zip(ours.names, ours.types):
         if name not in theirs.dtype.names or (path and fmi_type_ in ("Int64", "UInt64")):
             continue  # fmpy records no String/Binary; see the module docstring for the 64-bit ones
-        expected = np.asarray(theirs[name][:n]).reshape(n, -1)
-        _same(name, fmi_type_, ours.column(name)[:n], expected, rtol_range=1e-6)
+        expected = np.asarray(theirs[name][:n]).reshape(n, -1)[rows]
+        _same(name, fmi_type_, ours.column(name)[rows], expected, rtol_range=1e-6)
 
 
 def _same(name, fmi_type, got, expected, atol=0.0, rtol_range=None) -> None:
