@@ -265,10 +265,7 @@ def _simulate(args) -> int:
         name, sep, value = item.partition("=")
         if not sep:
             raise UsageError(f"--set {item!r}: expected NAME=VALUE")
-        try:  # integers exactly (a UInt64 does not survive a float)
-            values[name.strip()] = int(value) if value.strip().lstrip("+-").isdigit() else float(value)
-        except ValueError:
-            raise UsageError(f"--set {item!r}: {value!r} is not a number") from None
+        values[name.strip()] = value  # converted by the variable's type (integers exactly)
     settings = SimulationSettings(args.start_time, args.stop_time, args.step, args.tolerance,
                                   values, args.input, args.input_hold, args.interface)
     out = args.output or Path(f"{args.fmu.stem}_out.csv")

@@ -40,7 +40,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 
 from .model_exchange import MEIntegrator, METerminated
-from .port_types import VALUE_TYPES, empty, kind_of, to_fmi
+from .port_types import VALUE_TYPES, empty, to_fmi
 
 __all__ = ["PlantError", "PlantTerminated", "PortMap", "Plant", "expand_names"]
 
@@ -82,10 +82,6 @@ class _Port:
     @property
     def size(self) -> int:
         return sum(self.counts)
-
-    @property
-    def kind(self) -> str:
-        return kind_of(self.fmi_type)
 
     def element_names(self) -> list[str]:
         return [n if c == 1 else f"{n}[{i + 1}]" for n, c in zip(self.names, self.counts)
@@ -172,8 +168,8 @@ class Plant:
         self._kind = self.md.coSimulation if self.interface == "cs" else self.md.modelExchange
         self._check_binary()
         self._vars = {v.name: v for v in self.md.modelVariables}
-        for name in [*self.ports.parameters, *self.ports.start]:
-            self._variable(name)
+        self._values = {name: self._converted(name, value)  # checked before anything runs
+                        for name, value in {**self.ports.start, **self.ports.parameters}.items()}
         self._in = {p: self._port(p, names, "input") for p, names in self.ports.inputs.items()}
         self._out = {p: self._port(p, names, "output") for p, names in self.ports.outputs.items()}
         self.inputs = {p: port.size for p, port in self._in.items()}
@@ -329,7 +325,7 @@ class Plant:
 
     def _initialize(self) -> None:
         fmu = self._fmu
-        values = {**self.ports.start, **self.ports.parameters}
+        values = self._values
         structural = {n: v for n, v in values.items()
                       if self._vars[n].causality == "structuralParameter"}
         if structural:  # FMI 3: set in Configuration Mode, before initialisation
@@ -357,23 +353,26 @@ class Plant:
                                  self.name, "", self.start_time) from None
             self._last_inputs = None
 
-    def _set_values(self, values: dict) -> None:
-        """Start and parameter values, each through its type's setter; an array variable takes
-        a list or a space-separated string (as in a cross-check CSV)."""
-        for name, value in values.items():
+    def _converted(self, name: str, value) -> list:
+        """A start or parameter value as the list of values its type's setter takes; an array
+        variable takes a list or a space-separated string (as in a cross-check CSV)."""
+        v = self._variable(name)
+        count = self._count(v)
+        items = list(value) if isinstance(value, (list, tuple)) else \
+            value.split() if isinstance(value, str) and count > 1 else [value]
+        try:
+            if v.type not in VALUE_TYPES:
+                raise ValueError(f"a {v.type} cannot be set")
+            if len(items) != count:
+                raise ValueError(f"it has {count} element(s), {len(items)} given")
+            return to_fmi(v.type, items)
+        except ValueError as exc:
+            raise PlantError(f"plant {self.name!r}: cannot set {name!r} ({v.type}) to "
+                             f"{value!r}: {exc}", self.name, name) from None
+
+    def _set_values(self, values: dict[str, list]) -> None:
+        for name, converted in values.items():
             v = self._vars[name]
-            count = self._count(v)
-            items = list(value) if isinstance(value, (list, tuple)) else \
-                value.split() if isinstance(value, str) and count > 1 else [value]
-            try:
-                if v.type not in VALUE_TYPES:
-                    raise ValueError(f"a {v.type} cannot be set")
-                if len(items) != count:
-                    raise ValueError(f"it has {count} element(s), {len(items)} given")
-                converted = to_fmi(v.type, items)
-            except ValueError as exc:
-                raise PlantError(f"plant {self.name!r}: cannot set {name!r} ({v.type}) to "
-                                 f"{value!r}: {exc}", self.name, name) from None
             setter = self._accessor("set", v.type)
             self._call(f"set {name}", lambda: setter([v.valueReference], converted), 0.0, name)
 

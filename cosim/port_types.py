@@ -17,17 +17,18 @@ binary  Binary                                      object (bytes)
 ======  ==========================================  ==========================
 
 A block declares a port's type by kind, or by an FMI type where the storage matters (a
-"UInt64" port holds values beyond 2^63). A connection needs the same kind at both ends, or a widening the values survive: int or
-bool into float (exact up to 2^53), bool into int. Float into int or bool is refused (the
-rounding would be silent); string and binary connect only to their own kind.
+"UInt64" port holds values beyond 2^63). A connection needs the same kind at both ends, or
+a widening the values survive: int or bool into float (exact up to 2^53), bool into int.
+Float into int or bool is refused (the rounding would be silent); string and binary
+connect only to their own kind.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["KINDS", "VALUE_TYPES", "kind_of", "canonical_type", "dtype_of", "can_connect", "empty", "to_fmi",
-           "from_text", "to_text"]
+__all__ = ["KINDS", "VALUE_TYPES", "kind_of", "canonical_type", "dtype_of", "can_connect", "empty",
+           "to_fmi", "from_text", "to_text"]
 
 KINDS = ("float", "int", "bool", "string", "binary")
 VALUE_TYPES = ("Real", "Integer", "Enumeration", "Boolean", "String", "Float64", "Float32",
@@ -75,7 +76,10 @@ def to_fmi(fmi_type: str, values) -> list:
     """Python values of the FMI type, for fmpy's setters (raises on an impossible value)."""
     kind = kind_of(fmi_type)
     if kind == "float":
-        return [float(v) for v in values]
+        floats = [float(v) for v in values]
+        if not all(np.isfinite(floats)):
+            raise ValueError("not finite")
+        return floats
     if kind == "bool":
         return [_boolean(v) for v in values]
     if kind == "string":

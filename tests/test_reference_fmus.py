@@ -93,15 +93,26 @@ def test_set_uses_each_variables_own_type(tmp_path):
     assert main(["simulate", str(REFERENCE / "fmi3" / "Feedthrough.fmu"), "--stop-time", "0.1",
                  "--set", "Int8_input=-7", "--set", "UInt64_input=18446744073709551615",
                  "--set", "Boolean_input=1", "--set", "Float32_continuous_input=0.5",
-                 "--output", str(out)]) == 0
+                 "--set", "String_input=a, b", "--output", str(out)]) == 0
     rows = [r for r in csv.reader(out.open()) if r]
     first = dict(zip([h.strip() for h in rows[0]], rows[1]))
     assert first["Int8_output"] == "-7" and first["Boolean_output"] == "true"
     assert first["Float32_continuous_output"] == "0.5"
     assert first["UInt64_output"] == str(2 ** 64 - 1)  # exactly, not through a float
+    assert first["String_output"] == "a, b"
     out2 = tmp_path / "ft2.csv"
     assert main(["simulate", str(REFERENCE / "fmi2" / "Feedthrough.fmu"), "--stop-time", "0.1",
                  "--set", "Int32_input=-7", "--output", str(out2)]) == 0
     rows = [r for r in csv.reader(out2.open()) if r]
     first = dict(zip([h.strip() for h in rows[0]], rows[1]))
     assert first["Int32_output"] == "-7" and first["String_output"] == "Set me!"
+
+
+def test_a_set_value_its_type_cannot_take_is_a_usage_error(capsys):
+    fmu = str(REFERENCE / "fmi3" / "Feedthrough.fmu")
+    for setting, message in (("Int8_input=1.5", "invalid literal for int"),
+                             ("Float64_continuous_input=nan", "not finite"),
+                             ("Boolean_input=maybe", "is not a Boolean")):
+        assert main(["simulate", fmu, "--stop-time", "0.1", "--set", setting]) == 2, setting
+        error = capsys.readouterr().err
+        assert f"cannot set {setting.split('=')[0]!r}" in error and message in error, error
