@@ -28,7 +28,7 @@ from scipy.sparse.csgraph import maximum_bipartite_matching
 
 from .modelica import DAE, ModelicaError
 
-__all__ = ["CausalizationError", "Block", "ExplicitODE", "causalize"]
+__all__ = ["CausalizationError", "BLTBlock", "ExplicitODE", "causalize"]
 
 
 class CausalizationError(ModelicaError):
@@ -36,7 +36,7 @@ class CausalizationError(ModelicaError):
 
 
 @dataclass(frozen=True)
-class Block:
+class BLTBlock:
     """One block of the block-lower-triangular form."""
 
     kind: str
@@ -63,7 +63,7 @@ class ExplicitODE:
     """Every algebraic variable, ``z = algebraics(t, x, u, p)``."""
     x0: ca.Function
     """Start values of the states as a function of the parameters."""
-    blocks: list[Block] = field(default_factory=list)
+    blocks: list[BLTBlock] = field(default_factory=list)
 
     @property
     def name(self) -> str:
@@ -174,7 +174,7 @@ class _Assign:
 
     symbols: list[ca.SX]
     definitions: list[ca.SX]
-    block: Block
+    block: BLTBlock
 
 
 @dataclass
@@ -184,7 +184,7 @@ class _Implicit:
     symbols: list[ca.SX]
     residual: ca.SX
     guess: list[float]
-    block: Block
+    block: BLTBlock
 
 
 def _algebraic_guesses(dae: DAE) -> dict[str, float]:
@@ -203,10 +203,10 @@ def _solve_block(r, w, names, eqs, cols, n_derivatives, guesses):
     jac = ca.jacobian(res, ca.vertcat(*unknowns))
     if ca.depends_on(jac, ca.vertcat(*unknowns)):
         guess = [guesses.get(n, 0.0) for n in var_names]
-        return _Implicit(unknowns, res, guess, Block("nonlinear", var_names))
+        return _Implicit(unknowns, res, guess, BLTBlock("nonlinear", var_names))
     if len(cols) == 1:
         definition = -ca.substitute(res, unknowns[0], 0) / jac
-        return _Assign(unknowns, [ca.simplify(definition)], Block("explicit", var_names))
+        return _Assign(unknowns, [ca.simplify(definition)], BLTBlock("explicit", var_names))
     return _tear(res, unknowns, jac, var_names, is_derivative=[c < n_derivatives for c in cols])
 
 
@@ -254,7 +254,7 @@ def _tear(res, unknowns, jac, var_names, is_derivative):
     matrix = ca.jacobian(torn, t_vec)
     offset = ca.substitute(torn, t_vec, ca.DM.zeros(len(t_syms)))
     solution = -offset / matrix if len(t_syms) == 1 else ca.solve(matrix, -offset)
-    block = Block("linear", var_names, tuple(var_names[v] for v in tears))
+    block = BLTBlock("linear", var_names, tuple(var_names[v] for v in tears))
     return _Assign([*t_syms, *a_syms], [*ca.vertsplit(solution), *a_defs], block)
 
 

@@ -30,6 +30,7 @@ Example
 
 from __future__ import annotations
 
+import math
 import time as clock
 from dataclasses import dataclass
 from collections.abc import Mapping
@@ -158,11 +159,13 @@ class Master:
     """Runs a wiring with a fixed base communication step, one trial at a time."""
 
     def __init__(self, wiring: Wiring, step: float, record: Iterable[str] = (),
-                 start_time: float = 0.0, progress: bool | None = None):
+                 start_time: float = 0.0, progress: bool | None = None, keep_trials: bool = True):
+        """``keep_trials=False``: :meth:`run_trial` returns each trial's result without keeping
+        it in :attr:`results` (a long study then holds one trial at a time)."""
         if not step > 0:
             raise WiringError(f"the base step must be positive, not {step}")
         self.wiring, self.step, self.start_time = wiring, float(step), float(start_time)
-        self.progress = progress
+        self.progress, self.keep_trials = progress, keep_trials
         missing = wiring.unconnected_inputs()
         if missing:
             raise WiringError(f"unconnected input port(s): {', '.join(missing)}")
@@ -178,6 +181,7 @@ class Master:
             self._ratio[name] = int(round(ratio))
         self.record = [self._recorded(spec) for spec in record]
         self.results = Results(metadata={"step": self.step, "order": self.order})
+        self._trials_run = 0
         self._opened = False
 
     def _recorded(self, spec: str) -> tuple[str, _End]:
@@ -249,7 +253,7 @@ class Master:
                     break
                 if progress is not None and k % every == 0:
                     progress(t - self.start_time)
-        meta = {"trial": len(self.results), "duration": float(duration), "step": self.step,
+        meta = {"trial": self._trials_run, "duration": float(duration), "step": self.step,
                 "steps": rows - 1, "wall_time_s": clock.perf_counter() - wall}
         if terminated:
             meta["terminated"] = terminated
@@ -257,7 +261,9 @@ class Master:
         if events:
             meta["events"] = events  # ME plants' time, state, step and input events
         result = TrialResult(times[:rows], {spec: r[:rows] for spec, r in records.items()}, meta)
-        self.results.trials.append(result)
+        self._trials_run += 1
+        if self.keep_trials:
+            self.results.trials.append(result)
         return result
 
     def _terminate(self, stop: PlantTerminated, times, k, sample):
@@ -371,7 +377,7 @@ class Master:
                     if "read-only" in str(exc) else ""
                 raise CosimulationError(f"block {name!r} raised {type(exc).__name__} at t = {t:.9g}: "
                                         f"{exc}{hint}", name, "", t) from exc
-            if not isinstance(values, Mapping):
+            if type(values) is not dict and not isinstance(values, Mapping):
                 raise CosimulationError(f"block {name!r}: update returned {type(values).__name__}, "
                                         f"not a mapping of its outputs, at t = {t:.9g}", name, "", t)
             for port, buf in outputs.items():
@@ -394,6 +400,11 @@ def _read_only(buffer: np.ndarray) -> np.ndarray:
 def _store(buffer: np.ndarray, value, name: str, port: str, t: float) -> None:
     """Copy a block's output into its buffer: exactly its size (no broadcasting), finite
     (floats), of the port's type (an int or bool port takes integers only, within range)."""
+    if (type(value) is np.ndarray and value.dtype == buffer.dtype == np.float64
+            and value.shape == buffer.shape):  # the usual case, checked cheaply
+        buffer[:] = value
+        if math.isfinite(buffer.sum()):  # NaN or Inf make the sum non-finite
+            return
     try:
         array = np.asarray(value, dtype=buffer.dtype if buffer.dtype.kind in "fO" else None)
         if buffer.dtype.kind in "iub":
@@ -412,7 +423,7 @@ def _store(buffer: np.ndarray, value, name: str, port: str, t: float) -> None:
                                 f"{buffer.size} value(s) of its type ({buffer.dtype}), got {got}: "
                                 f"{value!r:.80}{reason}", name, port, t)
     buffer[:] = array
-    if buffer.dtype.kind == "f" and not np.isfinite(buffer).all():
+    if buffer.dtype.kind == "f" and not np.isfinite(buffer).all():  # (a sum can overflow: look)
         i = int(np.flatnonzero(~np.isfinite(buffer))[0])
         raise CosimulationError(f"block {name!r}: output {port}[{i + 1}] is {buffer[i]} "
                                 f"at t = {t:.9g}", name, f"{port}[{i + 1}]", t)

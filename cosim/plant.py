@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import ctypes
 import difflib
+import math
 import re
 import shutil
 import tomllib
@@ -481,7 +482,7 @@ class Plant:
         if self._real_out:
             self._call("get outputs", self._raw_get, t)
             values = self._real_out_values
-            if not np.isfinite(values).all():
+            if not math.isfinite(values.sum()) and not np.isfinite(values).all():
                 k = int(np.flatnonzero(~np.isfinite(values))[0])
                 bad = self._real_out_names[k]
                 raise PlantError(f"plant {self.name!r}: output {bad} is {values[k]} at t = {t:.9g}",

@@ -131,10 +131,10 @@ def run_controller(config: StudyConfig, kind: str, progress=None) -> dict:
         arm, patient, paths = _plants(config)
         q_min, q_max = joint_limits(start_values(paths["Exoskeleton5DOF"]), N)
         wiring, supervisor, q_d = _wiring(config, controller, arm, patient, q_min, q_max)
-        master = Master(wiring, config.step, record=["arm.q", "safety.u"], progress=False)
+        master = Master(wiring, config.step, record=["arm.q", "safety.u"], progress=False,
+                        keep_trials=False)
         for iteration in range(1, config.iterations + 1):
             result = master.run_trial(config.duration)
-            master.results.trials.clear()
             if "terminated" in result.metadata:  # a swapped-in plant may end a trial early
                 stop = result.metadata["terminated"]
                 raise CosimulationError(f"iteration {iteration} ended early at t = {stop['time']:g} "

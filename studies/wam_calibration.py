@@ -29,25 +29,16 @@ from cosim.atomic import read_json, write_atomic
 from cosim.paths import package_path
 
 from .wam_assessment import assess_movement
+from .wam_protocol import CYCLES, SECTIONS_PER_DAY, TABLE3, training_days
 from .wam_patients import PATIENTS, PatientPreset
 from .wam_training import N0, R_MIN, impulse_response
 
-__all__ = ["TABLE3", "CALIBRATION", "REFERENCE_LOAD", "calibrate", "load_calibration"]
+__all__ = ["CALIBRATION", "REFERENCE_LOAD", "calibrate", "load_calibration"]
 
 #: The shipped calibration (package data; never written: ``calibrate`` writes elsewhere).
 CALIBRATION = package_path("studies", "data", "wam_patients.json")
 REFERENCE_LOAD = 0.65
 
-TABLE3 = {  # (mean, s.e.): S_m, speed cm/s, max force N; pre and post (SPEC study B)
-    "R1": {"pre": {"S_m": (258, 32.24), "speed_cm_s": (18, 3.269), "max_force_N": (22, 3.57)},
-           "post": {"S_m": (103, 21.57), "speed_cm_s": (32, 1.97), "max_force_N": (67.6, 3.65)}},
-    "R2": {"pre": {"S_m": (722, 76.11), "speed_cm_s": (11, 1.379), "max_force_N": (15, 2.25)},
-           "post": {"S_m": (214, 35.24), "speed_cm_s": (25, 3.16), "max_force_N": (52.8, 2.78)}},
-    "R3": {"pre": {"S_m": (847, 83.90), "speed_cm_s": (9, 2.325), "max_force_N": (9, 1.21)},
-           "post": {"S_m": (291, 29.23), "speed_cm_s": (18, 1.59), "max_force_N": (39, 4.47)}},
-    "R4": {"pre": {"S_m": (695, 52.26), "speed_cm_s": (10, 2.38), "max_force_N": (12, 2.36)},
-           "post": {"S_m": (196, 30.14), "speed_cm_s": (26, 3.16), "max_force_N": (45, 4.74)}},
-}
 
 
 def _fit_state(preset: PatientPreset, target: dict, arm, fmu_dir: str | None, log) -> tuple[PatientPreset, dict]:
@@ -71,7 +62,6 @@ def _fit_state(preset: PatientPreset, target: dict, arm, fmu_dir: str | None, lo
 def reference_impulse_factor(weeks: int = 16) -> tuple[float, int]:
     """sum_i w_i (exp(-D_i/tau1) - k2/k1 exp(-D_i/tau2)) per unit k1 for the reference dose,
     seen on the post-assessment day, and the reference programme's reaches."""
-    from .wam_programme import CYCLES, SECTIONS_PER_DAY, training_days
 
     days = training_days(weeks)
     reaches = 2 * CYCLES * SECTIONS_PER_DAY

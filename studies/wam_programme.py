@@ -29,6 +29,9 @@ from controllers.progressive import ProgressiveResistance, first_section_resista
 from cosim.atomic import read_json, write_atomic
 
 from .wam_assessment import assess
+from .wam_calibration import load_calibration
+from .wam_programme_report import write_report
+from .wam_protocol import CYCLES, FIRST_FRACTION, MAX_TESTS, REST_S, SECTIONS_PER_DAY, training_days
 from .wam_section import SectionConfig, _arm, maximal_resistance, run_section
 from .wam_training import TrainingState
 
@@ -36,19 +39,6 @@ __all__ = ["CONTROLLERS", "CYCLES", "SECTIONS_PER_DAY", "ProgrammeConfig", "trai
            "run_programme"]
 
 CONTROLLERS = ("hierarchical", "constant")
-CYCLES = 15
-SECTIONS_PER_DAY = 2
-MAX_TESTS = 10
-FIRST_FRACTION = 0.6
-REST_S = 180.0
-"""Rest between a day's two sections (2-3 min between sets: ACSM position stand 2009)."""
-
-
-def training_days(weeks: int) -> list[int]:
-    """Every other day over ``weeks`` weeks, from day 0."""
-    return list(range(0, 7 * weeks, 2))
-
-
 @dataclass
 class ProgrammeConfig:
     patient: str
@@ -262,8 +252,6 @@ def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | 
 
     from cosim.export import build
 
-    from .wam_calibration import load_calibration
-    from .wam_programme_report import write_report
 
     calibration = {name: load_calibration(name, calibration_file) for name in patients}  # fails before any cluster starts
     for model in ("WAM4DOF", "VirtualPatient"):

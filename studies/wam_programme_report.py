@@ -15,7 +15,7 @@ from cosim.atomic import write_atomic
 
 from .figures import FigureWriter
 
-from .wam_calibration import TABLE3
+from .wam_protocol import TABLE3
 
 __all__ = ["outcome_table", "write_report"]
 

@@ -31,7 +31,7 @@ from controllers import ImpedanceRLS, SafetySupervisor
 from controllers.arm import ArmModel, ForcePerturbation, GravityCompensation, NullSpaceHold, ResistanceController
 from controllers.cue import ReachingCue
 from controllers.fuzzy import trigger_controller
-from controllers.progressive import ImpedanceTrigger
+from controllers.progressive import ONSET, ImpedanceTrigger
 from cosim.analysis.movement import ldlj, smoothness_sm, sparc
 from cosim.atomic import write_atomic, write_npz
 from cosim.blocks import Constant, Sum
@@ -55,8 +55,6 @@ REACH_DIRECTION = np.array([0.0, np.cos(np.pi / 6), np.sin(np.pi / 6)])
 TAU_MAX = np.array([25.0, 20.0, 15.0, 15.0])
 TARGET_TOLERANCE = 0.03
 """A reach is complete when the hand gets this close (m) to its target."""
-ONSET = 0.02
-"""Hand speed (m/s) that marks the start and end of a movement."""
 
 
 @dataclass

@@ -1,0 +1,346 @@
+"""The studies' commands (cosim.study plug-ins, registered in pyproject.toml): options with
+their defaults from each study's config, the run, the printed summary. The studies
+themselves are imported when a command runs, so ``rehab-cosim --help`` stays quick."""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import MISSING, fields
+from pathlib import Path
+
+from cosim.arguments import finite_float, positive_float, positive_int
+from cosim.atomic import write_atomic
+from cosim.errors import UsageError
+from cosim.study import Command
+
+__all__ = ["EXO_NILC", "WAM_SECTION", "WAM_PROGRAMME", "CALIBRATE", "CHECK_GAINS", "REPORT"]
+
+
+def _defaults(config_class) -> dict:
+    """A config dataclass's declared defaults, by field name (the one place they are written;
+    before __post_init__ resolves any, e.g. a patient-dependent resistance)."""
+    return {f.name: f.default_factory() if f.default is MISSING else f.default
+            for f in fields(config_class)}
+
+
+def _names(text: str, allowed, what: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in allowed]
+    if unknown or not names:
+        raise UsageError(f"unknown {what} {', '.join(unknown) or '(none given)'}; choose from {', '.join(allowed)}")
+    return names
+
+
+def _gains(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise UsageError(f"gains must be comma-separated numbers, not {text!r}") from None
+    if len(values) != 5:
+        raise UsageError(f"need 5 gains, got {len(values)} in {text!r}")
+    return values
+
+
+class ExoNilc(Command):
+    name = "exo-nilc"
+    help = "study A: NILC vs PID-type ILC on the exoskeleton"
+    description = "Study A: nonlinear ILC versus PID-type ILC on the 5-DOF exoskeleton under patient spasm."
+
+    def add_arguments(self, parser):
+        from studies.exo_nilc import StudyConfig
+
+        d = _defaults(StudyConfig)
+        parser.add_argument("--iterations", type=positive_int, default=d["iterations"],
+                            help=f"ILC iterations (default {d['iterations']})")
+        parser.add_argument("--start", choices=["paper", "aligned", "both"], default="both",
+                            help="initial state: the paper's q0 = 0, q0' = 2 pi, or on the trajectory "
+                                 "(Assumption 1); default both")
+        parser.add_argument("--duration", type=positive_float, default=d["duration"],
+                            help=f"trial length in s (default {d['duration']:g})")
+        parser.add_argument("--spasm", choices=["slow", "sudden", "none"], default=d["spasm"],
+                            help="spasm onset: slow (sigma 0.1/s, the paper's), sudden (50/s), none")
+        parser.add_argument("--drive-inertia", type=finite_float, default=d["drive_inertia"],
+                            help=f"reflected drive inertia per joint, kg m2 (default {d['drive_inertia']:g}; "
+                                 "see docs/study_a.md)")
+        parser.add_argument("--q-filter", type=positive_float, default=d["q_filter_hz"], metavar="HZ",
+                            help="zero-phase Q-filter cut-off of the learning (not in the paper; default off)")
+        parser.add_argument("--out", type=Path, default=Path("out/exo-nilc"), help="output directory")
+
+    def config_from_args(self, args):
+        from studies.exo_nilc import StudyConfig
+
+        return StudyConfig(iterations=args.iterations, duration=args.duration, spasm=args.spasm,
+                           drive_inertia=args.drive_inertia, q_filter_hz=args.q_filter)
+
+    def run(self, config, args):
+        from studies.exo_nilc import main
+
+        return main(config, ["aligned", "paper"] if args.start == "both" else [args.start], args.out)
+
+    def print_summary(self, summary, args):
+        per_start = summary.get("starts", {summary.get("start"): summary})
+        for start, s in per_start.items():
+            print(f"\nstart = {start}: RMS error per joint (rad), first -> last iteration")
+            for kind, c in s["controllers"].items():
+                if not c["rms_error"]:
+                    continue
+                first, last = c["rms_error"][0], c["rms_error"][-1]
+                print(f"  {kind:5s} " + "  ".join(f"{a:.2e}->{b:.2e}" for a, b in zip(first, last)))
+            if "final_rms_ratio_nilc_over_ilc" in s:
+                print("  final RMS NILC / ILC: " + "  ".join(f"{r:.2f}" for r in s["final_rms_ratio_nilc_over_ilc"]))
+            trips = {k: sum(e["controller"] == k for e in s["limit_events"]) for k in s["controllers"]}
+            print("  limit-switch trips: " + ", ".join(f"{k} {n}" for k, n in trips.items()))
+        if summary.get("interrupted"):
+            print(f"\ninterrupted: the finished iterations are in {args.out / 'summary.json'} "
+                  "(marked \"interrupted\": true)", file=sys.stderr)
+            return 130
+        print(f"\nwrote {args.out / 'summary.json'} and figures in {args.out}; wall time "
+              f"{summary.get('wall_time_s'):.1f} s")
+        return 0
+
+
+class WamSection(Command):
+    name = "wam-section"
+    help = "study B: one resistance-training section on the WAM"
+    description = ("Study B, one training section (15 cycles) on the Barrett WAM: a virtual patient "
+                   "reaches back and forth against constant resistance while the limb's "
+                   "bio-impedance is estimated online.")
+
+    def add_arguments(self, parser):
+        from studies.wam_section import SectionConfig
+
+        d = _defaults(SectionConfig)
+        parser.add_argument("--patient", choices=["R1", "R2", "R3", "R4"], default=d["patient"],
+                            help=f"virtual patient (Table 2; default {d['patient']})")
+        parser.add_argument("--resistance", type=finite_float, default=d["resistance"], metavar="N",
+                            help="constant resistance in N (default 60%% of the patient's strength)")
+        parser.add_argument("--gravity", choices=["full", "zero", "both"], default=d["gravity"],
+                            help=f"gravity compensation of the WAM (default {d['gravity']}); both runs "
+                                 "one section each and compares the estimated impedance (SPEC Fig. 7)")
+        parser.add_argument("--cycles", type=positive_int, default=d["cycles"],
+                            help=f"repetition cycles (default {d['cycles']})")
+        parser.add_argument("--perturbation", type=finite_float, default=d["perturbation"], metavar="N",
+                            help="RMS of a 2-8 Hz multisine force that excites the limb for the impedance "
+                                 f"estimator (default {d['perturbation']:g}, as the paper; 4 N makes the "
+                                 "damping identifiable)")
+        parser.add_argument("--out", type=Path, default=Path("out/wam-section"), help="output directory")
+
+    def config_from_args(self, args):
+        from studies.wam_section import SectionConfig
+
+        return SectionConfig(patient=args.patient, resistance=args.resistance, cycles=args.cycles,
+                             perturbation=args.perturbation)
+
+    def run(self, config, args):
+        from studies.wam_section import main
+
+        return main(config, ["full", "zero"] if args.gravity == "both" else [args.gravity], args.out)
+
+    def print_summary(self, summary, args):
+        gravities = ["full", "zero"] if args.gravity == "both" else [args.gravity]
+        sections = summary.get("sections", {gravities[0]: summary})
+        first = next(iter(sections.values()))
+        print(f"\npatient {args.patient}, resistance {first['config']['resistance']:g} N, cued reach "
+              f"{first['cued_reach_duration_s']:.2f} s")
+        for gravity, s in sections.items():
+            z = s["mean_impedance_while_moving"]
+            speed = "n/a" if s["mean_speed_cm_s"] is None else f"{s['mean_speed_cm_s']:.1f} cm/s"
+            m = s["model_impedance_while_moving"]
+            model = "" if m["K_N_m"] is None else f" (model: {m['B_N_s_m']:.1f}, {m['K_N_m']:.0f})"
+            estimate = "" if z["k_e_N_m"] is None else f", b_e {z['b_e_N_s_m']:.1f} N s/m, k_e {z['k_e_N_m']:.0f} N/m"
+            print(f"  {gravity:4s} gravity: {s['completed_cycles']}/{args.cycles} cycles completed, "
+                  f"mean speed {speed}{estimate}{model}")
+            if "warning" in s:
+                print(f"  warning: {s['warning']}")
+        if "gravity_comparison" in summary:
+            comparison = summary["gravity_comparison"]
+            if comparison["comparable"]:
+                print("  zero vs full compensation: " + ", ".join(
+                    f"{k.split('_')[0]} {'higher' if v else 'NOT higher'}"
+                    for k, v in comparison["higher_with_zero"].items()))
+            else:
+                print(f"  zero vs full compensation not comparable: {comparison['why_not']} "
+                      "(try a lower --resistance)")
+        if summary.get("interrupted"):
+            print(f"interrupted: the finished sections ({', '.join(sections)}) are in "
+                  f"{args.out / 'summary.json'} (marked \"interrupted\": true)", file=sys.stderr)
+            return 130
+        print(f"wrote {args.out / 'summary.json'} and figures in {args.out}")
+        return 0
+
+
+class WamProgramme(Command):
+    name = "wam-programme"
+    help = "study B: the 16-week programme, hierarchical vs constant"
+    description = ("Study B's 16-week training programme for the virtual patients under the "
+                   "hierarchical fuzzy controller and the constant-resistance baseline, fanned out "
+                   "over Dask; resumes an interrupted run. Needs the patients' calibration "
+                   "(rehab-cosim calibrate; shipped).")
+
+    def add_arguments(self, parser):
+        parser.add_argument("--patients", default="R1,R2,R3,R4", help="comma-separated (default R1,R2,R3,R4)")
+        parser.add_argument("--controllers", default="hierarchical,constant",
+                            help="comma-separated: hierarchical, constant (default both)")
+        parser.add_argument("--weeks", type=positive_int, default=16, help="programme length (default 16)")
+        parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                            help="Dask scheduler (tcp://host:8786); default: a local cluster")
+        parser.add_argument("--workers", type=positive_int, default=2, help="local cluster workers (default 2)")
+        parser.add_argument("--calibration", type=Path, default=None, metavar="FILE",
+                            help="patients' calibration (default: the shipped one; see calibrate)")
+        parser.add_argument("--out", type=Path, default=Path("out/wam-programme"), help="output directory")
+
+    def config_from_args(self, args):
+        from studies.wam_patients import PATIENTS
+        from studies.wam_programme import CONTROLLERS
+
+        return (_names(args.patients, PATIENTS, "patient"),
+                _names(args.controllers, CONTROLLERS, "controller"))
+
+    def run(self, config, args):
+        from studies.wam_programme import main
+
+        patients, controllers = config
+        try:
+            return main(patients, args.weeks, args.out, args.scheduler, args.workers, controllers,
+                        calibration_file=args.calibration)
+        except KeyboardInterrupt:
+            kept = len(list(Path(args.out).glob("*/*/section_*.json")))
+            if not kept:
+                raise
+            return {"interrupted": True, "sections_kept": kept}
+
+    def print_summary(self, summary, args):
+        if summary.get("interrupted"):
+            print(f"\ninterrupted: {summary['sections_kept']} finished sections are kept in {args.out}; "
+                  "the same command resumes after them", file=sys.stderr)
+            return 130
+        print(f"\n{'patient':8s}{'controller':14s}{'measure':14s}{'pre':>8s}{'post':>8s}{'paper post':>12s}  improved")
+        for r in summary["table3"]:
+            fmt = lambda v: "n/a" if v is None else f"{v:.1f}"
+            print(f"{r['patient']:8s}{r['controller']:14s}{r['measure']:14s}{fmt(r['pre']):>8s}{fmt(r['post']):>8s}"
+                  f"{r['paper_post']:>12g}  {r['improved']}")
+        for c in summary["controller_comparison"]:
+            print(f"{c['patient']} {c['measure']}: hierarchical {c['hierarchical']:.1f} vs constant "
+                  f"{c['constant']:.1f} -> hierarchical {'better' if c['hierarchical_better'] else 'not better'}")
+        wall = summary["wall_time_s"]
+        for name, seconds in wall["baseline_per_patient"].items():
+            print(f"wall time {name} pre assessment and maximal tests (shared by its programmes): {seconds:.0f} s")
+        for name, seconds in wall["per_programme"].items():
+            print(f"wall time {name}: {seconds:.0f} s ({wall['sections_run'][name]} sections run now; "
+                  f"any others were resumed from {args.out})")
+        print(f"wall time, all {len(wall['per_programme'])} programmes: {wall['total']:.0f} s")
+        print(f"wrote {args.out / 'summary.json'}, table3.md and figures in {args.out}")
+        return 0
+
+
+class Calibrate(Command):
+    name = "calibrate"
+    help = "calibrate study B's virtual patients to Table 3"
+    description = ("Fit the virtual patients' pre-training state and adaptation rates "
+                   "(studies/wam_calibration.py) and write them to --out; wam-programme "
+                   "--calibration FILE uses them.")
+
+    def add_arguments(self, parser):
+        parser.add_argument("--patients", default="R1,R2,R3,R4", help="comma-separated (default all)")
+        parser.add_argument("--out", type=Path, default=Path("out/calibration/wam_patients.json"),
+                            help="calibration file to write (default out/calibration/wam_patients.json); "
+                                 "patients not refitted keep their entries")
+
+    def config_from_args(self, args):
+        from studies.wam_patients import PATIENTS
+
+        return _names(args.patients, PATIENTS, "patient")
+
+    def run(self, patients, args):
+        from studies.wam_calibration import calibrate
+        from studies.wam_section import _arm
+
+        return calibrate(_arm(), None, args.out, patients)
+
+    def print_summary(self, result, args):
+        for name, entry in result["patients"].items():
+            print(f"{name}: pre {entry['pre']}, adaptation {entry['adaptation']}")
+        print(f"wrote {args.out}; use it with: rehab-cosim study wam-programme --calibration {args.out}")
+        return 0
+
+
+class CheckGains(Command):
+    name = "check-gains"
+    help = "check Theorem 1's gain conditions (study A)"
+    description = ("Evaluate the sufficient conditions (15), (17), (18) of study A's Theorem 1 for "
+                   "given gains, with lambda(M) and C_M bounded over the exoskeleton's joint "
+                   "workspace from its CasADi model.")
+
+    def add_arguments(self, parser):
+        from studies.exo_nilc import StudyConfig
+
+        d = _defaults(StudyConfig)
+        for name in ("kp", "ki", "kd"):
+            default = ",".join(f"{g:g}" for g in d[name])
+            parser.add_argument(f"--{name}", default=default, help=f"diagonal gains (default {default})")
+        for name in ("alpha", "beta", "delta"):
+            parser.add_argument(f"--{name}", type=finite_float, default=d[name],
+                                help=f"saturation parameter (default {d[name]:g})")
+        parser.add_argument("--drive-inertia", type=finite_float, default=d["drive_inertia"],
+                            help=f"kg m2 per joint (default {d['drive_inertia']:g})")
+        parser.add_argument("--out", type=Path, default=None, help="write the result as JSON here")
+
+    def config_from_args(self, args):
+        return _gains(args.kp), _gains(args.ki), _gains(args.kd)
+
+    def run(self, gains, args):
+        from controllers import Saturation
+        from studies.theorem1 import check_exoskeleton
+
+        return check_exoskeleton(*gains, Saturation(args.alpha, args.beta, args.delta), args.drive_inertia)
+
+    def print_summary(self, result, args):
+        b = result["bounds"]
+        print(f"lambda_m(M) = {b['lambda_m']:.4g}, lambda_M(M) = {b['lambda_M']:.4g} kg m2, "
+              f"C_M = {b['C_M']:.4g} kg m2, kappa_1 = {result['kappa1']:.4g}")
+        for name, c in result["conditions"].items():
+            verdict = "  ".join(f"{'ok ' if ok else 'VIOLATED'}({m:+.3g})" for ok, m in zip(c["satisfied"], c["margin"]))
+            print(f"({name}) {c['text']}\n      required {c['required']:.4g}: {verdict}")
+        print("all conditions satisfied" if result["all_satisfied"] else "some conditions are violated")
+        if args.out:
+            write_atomic(args.out, json.dumps(result, indent=1, default=float))
+            print(f"wrote {args.out}")
+        return 0
+
+
+class Report(Command):
+    name = "report"
+    help = "write an analysis report (convergence: ILC convergence)"
+    description = ("Per joint: the learning law's error operator T = 1 - L P over frequency and its "
+                   "Nyquist curve, lifted-system verdicts, and the predicted error norm over "
+                   "iterations beside the co-simulated one; report.html and summary.json.")
+
+    def add_arguments(self, parser):
+        parser.add_argument("kind", choices=["convergence"])
+        parser.add_argument("--study", choices=["exo-nilc"], default="exo-nilc")
+        parser.add_argument("--study-dir", type=Path, default=Path("out/exo-nilc"),
+                            help="a study run to compare with (default out/exo-nilc; co-simulated if absent)")
+        parser.add_argument("--out", type=Path, default=Path("out/convergence"), help="output directory")
+
+    def config_from_args(self, args):
+        from studies.exo_nilc import StudyConfig
+
+        return StudyConfig()
+
+    def run(self, config, args):
+        from studies.convergence_report import analyse_study, write_report
+
+        return write_report(analyse_study(config, args.study_dir), args.out)
+
+    def print_summary(self, summary, args):
+        for kind, joints in summary["laws"].items():
+            print(f"{kind}:")
+            for j in joints:
+                print(f"  joint {j['joint']}: {j['verdict']}")
+        print(f"wrote {args.out / 'report.html'} and summary.json (analysis {summary['analysis_time_s']:.1f} s)")
+        return 0
+
+
+EXO_NILC, WAM_SECTION, WAM_PROGRAMME = ExoNilc(), WamSection(), WamProgramme()
+CALIBRATE, CHECK_GAINS, REPORT = Calibrate(), CheckGains(), Report()
