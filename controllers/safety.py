@@ -21,6 +21,7 @@ class SafetySupervisor(Block):
         self.q_min, self.q_max = np.asarray(q_min, float), np.asarray(q_max, float)
         n = self.q_min.size
         self.u_max = np.broadcast_to(np.asarray(u_max, float), (n,)).copy()
+        self._u_min = -self.u_max
         super().__init__(inputs={"u": n, "q": n}, outputs={"u": n}, sample_time=sample_time)
         self.events: list[dict] = []
         """Limit-switch trips of the running trial."""
@@ -34,13 +35,14 @@ class SafetySupervisor(Block):
         self._tripped[:] = False
 
     def update(self, t, inputs):
-        q = inputs["q"]
+        q, command = inputs["q"], inputs["u"]
         outside = (q < self.q_min) | (q > self.q_max)
-        for j in np.flatnonzero(outside & ~self._tripped):
-            self.events.append({"time": float(t), "joint": int(j + 1), "angle": float(q[j]),
-                                "limit": "lower" if q[j] < self.q_min[j] else "upper"})
+        if outside.any():
+            for j in np.flatnonzero(outside & ~self._tripped):
+                self.events.append({"time": float(t), "joint": int(j + 1), "angle": float(q[j]),
+                                    "limit": "lower" if q[j] < self.q_min[j] else "upper"})
         self._tripped = outside
-        u = np.clip(inputs["u"], -self.u_max, self.u_max)
-        if np.any(u != inputs["u"]):
+        u = np.minimum(np.maximum(command, self._u_min), self.u_max)  # np.clip, without its overhead
+        if (u != command).any():
             self.saturated += 1
-        return {"u": np.where(outside, 0.0, u)}
+        return {"u": np.where(outside, 0.0, u) if outside.any() else u}

@@ -41,12 +41,11 @@ class Saturation:
                              f"delta={self.delta}, beta={self.beta}")
 
     def f(self, x):
-        """Eq. 9, element-wise."""
+        """Eq. 9, element-wise. (min(|x|, beta)^alpha covers both outer pieces at once.)"""
         x = np.asarray(x, dtype=float)
-        a, d, b = self.alpha, self.delta, self.beta
         ax = np.abs(x)
-        return np.where(ax <= d, d ** (a - 1) * x,
-                        np.where(ax < b, np.sign(x) * ax ** a, np.sign(x) * b ** a))
+        return np.where(ax <= self.delta, self.slope_at_zero * x,
+                        np.sign(x) * np.minimum(ax, self.beta) ** self.alpha)
 
     def F(self, x):
         """The antiderivative of f with F(0) = 0 (corrected eq. 8), element-wise."""

@@ -144,9 +144,21 @@ class Table(Block):
                          feedthrough=False, output_types={name: kind})
         self.times, self.values, self.name = times, values, name
         self.interpolation = interpolation
+        self._row = 0  # where the last sample was: time only moves forward within a trial
+
+    def _row_at(self, t: float) -> int:
+        """The last row with time <= t (within round-off); 0 before the first."""
+        t_eps = t + 1e-12 * max(1.0, abs(t))
+        row, times, last = self._row, self.times, len(self.times) - 1
+        if times[row] > t_eps:  # time went back (a new trial): search from the start
+            row = 0
+        while row < last and times[row + 1] <= t_eps:
+            row += 1
+        self._row = row
+        return row
 
     def update(self, t, inputs):
-        row = max(int(np.searchsorted(self.times, t + 1e-12 * max(1.0, abs(t)), side="right")) - 1, 0)
+        row = self._row_at(t)
         if self.interpolation == "hold" or row + 1 >= len(self.times) or t <= self.times[row]:
             return {self.name: self.values[row]}
         t0, t1 = self.times[row], self.times[row + 1]
