@@ -89,7 +89,10 @@ class ImpedanceTrigger(Block):
     estimator's outputs) and ``v`` (hand velocity); output ``f_cmd`` = f_ini + f_trig, N.
 
     ``cycle`` is the duration of one training cycle; a window is ``window_cycles`` cycles
-    from the section's start. :attr:`events` lists every window comparison of the section."""
+    from the section's start, closed at the sample nearest its end (so a section of whole
+    windows, 15 cycles = 3 windows, compares 2 + 1 = all three: the first against nothing,
+    then two comparisons); a trailing partial window is not compared. :attr:`events` lists
+    every window comparison of the section."""
 
     def __init__(self, controller: FuzzyMap, f_ini: float, cycle: float, sample_time: float,
                  window_cycles: int = 5, u_v: float = 0.0, b_band=B_BAND, k_band=K_BAND):
@@ -129,7 +132,10 @@ class ImpedanceTrigger(Block):
         self._index += 1
 
     def update(self, t, inputs):
-        if int(t // self.window) > self._index:
+        # A window ends at the sample nearest its end time: half a sample of slack, so that
+        # round-off in t (a section of 15 cycles ends at 3 windows "minus 1e-15") cannot
+        # drop the last window's comparison.
+        if int((t + 0.5 * self.sample_time) // self.window) > self._index:
             self._close_window(t)
         self._sums += (inputs["b_e"][0], inputs["k_e"][0], 1)
         speed = float(np.linalg.norm(inputs["v"]))

@@ -103,3 +103,21 @@ def test_first_section_is_60_to_65_percent_of_the_best_maximal_test():
     assert first_section_resistance([10, 12, 11.5], 0.65) == pytest.approx(7.8)
     with pytest.raises(ValueError, match="60-65"):
         first_section_resistance([10], 0.7)
+
+
+def test_every_whole_window_of_a_section_is_compared_whatever_its_length():
+    """15 cycles are 3 windows, 2 comparisons, for any cycle duration: the section's last
+    sample (t = 3 windows, up to round-off) closes the third window. Before the fix,
+    int(t // window) rounded down at that sample for 36 % of these lengths."""
+    h = 2e-3
+    for cycle in np.linspace(1.9, 2.6, 71):
+        duration = round(15 * cycle / h) * h  # as a section's trial length
+        trigger = ImpedanceTrigger(trigger_controller(), f_ini=10.0, cycle=cycle, sample_time=h)
+        inputs = {"b_e": np.array([10.0]), "k_e": np.array([300.0]), "v": np.array([0.0, 0.1, 0.0])}
+        for k in range(round(duration / h) + 1):
+            trigger.update(k * h, inputs)
+        assert [e["window"] for e in trigger.events] == [2, 3], cycle
+        # A trailing partial window (here half a window more) is not compared.
+        for k in range(round(duration / h) + 1, round((duration + 2.5 * cycle) / h) + 1):
+            trigger.update(k * h, inputs)
+        assert len(trigger.events) == 2, cycle
