@@ -5,8 +5,11 @@
 discretised with the bilinear (Tustin) transform at the sample time. It differentiates
 below the cut-off and rolls off measurement noise above it; its lag is about 1/wc.
 The default cut-off, 30 Hz, is well above the 0.16-0.48 Hz of study A's trajectory and well
-below the 500 Hz Nyquist frequency of 1 ms sampling. On reset the filter starts at rest at
-the first measured angle, so a trial does not start with a derivative kick.
+below the 500 Hz Nyquist frequency of 1 ms sampling. On reset the filter starts at the first
+measured angle with the arm's known initial velocity (``initial_velocity``; zero if not
+given): its first output is that velocity, so a trial that starts on the trajectory
+(Assumption 1) starts with no velocity error and no derivative kick K_d q_d'(0) for a
+learning law to store.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ __all__ = ["VelocityEstimator"]
 class VelocityEstimator(Block):
     """Input ``q`` (n), output ``qd`` (n): the filtered derivative of ``q``."""
 
-    def __init__(self, n: int, sample_time: float, cutoff_hz: float = 30.0):
+    def __init__(self, n: int, sample_time: float, cutoff_hz: float = 30.0, initial_velocity=None):
         super().__init__(inputs={"q": n}, outputs={"qd": n}, sample_time=sample_time)
         if not 0 < cutoff_hz < 0.5 / sample_time:
             raise ValueError(f"cut-off {cutoff_hz} Hz must lie below the Nyquist frequency "
@@ -32,17 +35,20 @@ class VelocityEstimator(Block):
         num, den, _ = cont2discrete(([1.0, 0.0], [1.0 / wc, 1.0]), sample_time, method="bilinear")
         self.b = np.ravel(num) / den[0]
         self.a = np.ravel(den) / den[0]
+        self.initial_velocity = np.zeros(n) if initial_velocity is None else \
+            np.broadcast_to(np.asarray(initial_velocity, float), (n,)).copy()
         self._q_prev = None
-        self._v_prev = np.zeros(n)
+        self._v_prev = self.initial_velocity.copy()
 
     def reset(self) -> None:
         self._q_prev = None
-        self._v_prev[:] = 0.0
+        self._v_prev = self.initial_velocity.copy()
 
     def update(self, t, inputs):
         q = np.asarray(inputs["q"], dtype=float)
-        if self._q_prev is None:
+        if self._q_prev is None:  # the first sample: the known initial velocity
             self._q_prev = q.copy()
+            return {"qd": self._v_prev.copy()}
         v = self.b[0] * q + self.b[1] * self._q_prev - self.a[1] * self._v_prev
         self._q_prev = q.copy()
         self._v_prev = v

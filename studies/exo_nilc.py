@@ -75,14 +75,21 @@ def desired_trajectory(t, omega: float = 1.0):
     return q, qd
 
 
+def initial_state(config: StudyConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The arm's q(0), q'(0): on the trajectory ("aligned", Assumption 1) or the paper's
+    q0 = 0, q0' = 2 pi."""
+    if config.start == "paper":
+        return np.zeros(N), np.full(N, 2 * np.pi)
+    if config.start != "aligned":
+        raise ValueError(f"start must be 'paper' or 'aligned', not {config.start!r}")
+    q0, qd0 = desired_trajectory(0.0, config.omega)
+    return q0.ravel(), qd0.ravel()
+
+
 def _plants(config: StudyConfig):
     paths = {m: build(m, config.fmi_version, config.fmu_dir).path for m in ("Exoskeleton5DOF", "PatientLimb5")}
     arm_ports = PortMap.from_toml(paths["Exoskeleton5DOF"].with_suffix(".toml"))
-    q0, qd0 = desired_trajectory(0.0, config.omega)
-    if config.start == "paper":
-        q0, qd0 = np.zeros(N), np.full(N, 2 * np.pi)
-    elif config.start != "aligned":
-        raise ValueError(f"start must be 'paper' or 'aligned', not {config.start!r}")
+    q0, qd0 = initial_state(config)
     arm_ports.start.update({f"q[{i + 1}]": float(np.ravel(q0)[i]) for i in range(N)})
     arm_ports.start.update({f"qd[{i + 1}]": float(np.ravel(qd0)[i]) for i in range(N)})
     arm_ports.parameters.update({f"J_drive[{i + 1}]": config.drive_inertia for i in range(N)})
@@ -107,7 +114,7 @@ def _wiring(config: StudyConfig, controller, arm: Plant, patient: Plant, q_min, 
     w.add("patient", patient)
     w.add("ref", Table(times, q_d, h))
     w.add("ref_rate", Table(times, qd_d, h))
-    w.add("velocity", VelocityEstimator(N, h, config.cutoff_hz))
+    w.add("velocity", VelocityEstimator(N, h, config.cutoff_hz, initial_state(config)[1]))
     w.add("ilc", controller)
     supervisor = w.add("safety", SafetySupervisor(q_min, q_max, config.u_max, h))
     for src, dst in (("ref.y", "ilc.q_d"), ("ref_rate.y", "ilc.qd_d"), ("arm.q", "ilc.q"),

@@ -130,3 +130,12 @@ def test_convergence_report_against_a_study_run(fmus, tmp_path, capsys):
             assert not j["monotonic"] and j["q_cutoff_hz"]  # |T| > 1 in a band (docs/study_a.md)
         assert "study run in" in html and html.count("<img") >= 10
     assert "joint 1:" in printed and "analysis" in printed
+
+
+def test_a_trial_on_the_trajectory_starts_without_a_derivative_kick(fmus):
+    """Aligned start: the arm starts at q_d(0), q_d'(0) and so does the velocity estimate,
+    so the first command is the stored feed-forward alone (0 in trial 1, u_1(0) = 0 after)."""
+    config = StudyConfig(iterations=2, duration=0.5, fmu_dir=str(fmus[("Exoskeleton5DOF", 2)].path.parent.parent))
+    run = run_controller(config, "nilc")
+    for iteration in (1, 2):
+        assert np.max(np.abs(run["traces"][iteration]["u"][0])) <= 1e-9, iteration
