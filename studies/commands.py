@@ -303,6 +303,14 @@ class CheckGains(Command):
             verdict = "  ".join(f"{'ok ' if ok else 'VIOLATED'}({m:+.3g})" for ok, m in zip(c["satisfied"], c["margin"]))
             print(f"({name}) {c['text']}\n      required {c['required']:.4g}: {verdict}")
         print("all conditions satisfied" if result["all_satisfied"] else "some conditions are violated")
+        sens = result["sensitivity"]
+        print(f"\n(divergence) {sens['text']}; J = M_jj along the trajectory:")
+        print("      J range (kg m2): " + "  ".join(f"{a:.3g}-{b:.3g}" for a, b in
+                                                zip(sens["inertia_min"], sens["inertia_max"])))
+        for law, c in sens["laws"].items():
+            verdict = "  ".join(f"{'DIVERGES' if bad else 'ok'}({m:+.3g})" for bad, m in zip(c["diverges"], c["margin"]))
+            peaks = "  ".join(f"{row[0]:.2f}-{row[1]:.2f}" for row in c["peak_S"])
+            print(f"  {law:5s} K_d^2 - 2 K_P' J_min: {verdict}\n        peak |S| at J_min-J_max: {peaks}")
         if args.out:
             write_atomic(args.out, json.dumps(result, indent=1, default=float))
             print(f"wrote {args.out}")

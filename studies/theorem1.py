@@ -10,6 +10,18 @@ workspace (Property 1), ``C_M`` bounds the Coriolis matrix, ||C(q, v)|| <= C_M |
 inverse of d q''/d u, C from the Christoffel symbols of M; each bound is the best of a
 sampling of the workspace refined by local optimisation, with its worst configuration.
 Condition (16) involves the potential energy along the trajectory and is not checked.
+
+Beside the theorem, :func:`sensitivity_condition` checks what decides convergence of the
+current-trial law in practice (docs/study_a.md derives it): per joint, with the decoupled
+plant P = 1/(J s^2) and the law's PID C = K_P' + K_I'/s + K_d s, the trial-to-trial error
+operator is S = 1/(1 + P C), and
+
+    |S(jw)|^2 > 1  <=>  (K_d^2 - 2 K_P' J) w^4 + (K_P'^2 - 2 K_I' K_d) w^2 + K_I'^2 < 0,
+
+so |S| > 1 at high frequencies whenever K_d^2 < 2 K_P' J: the error there grows every
+iteration. K_P' = K_p + K_i, K_I' = K_i for the PID-type law; for NILC at small errors
+(slope s0 = delta^(alpha-1) of f) K_P' = s0 K_p + K_i, K_I' = s0 K_i. J is the joint's
+diagonal inertia M_jj(q) along the desired trajectory (drive inertia included).
 The paper's (17) uses C_M as a torque-per-velocity gain, i.e. it presumes ||q'|| <= 1 rad/s;
 we evaluate it as written and also report C_M times the largest reference speed.
 """
@@ -24,7 +36,8 @@ from scipy.optimize import minimize
 
 from controllers import Saturation
 
-__all__ = ["MassMatrixModel", "workspace_bounds", "check_conditions", "check_exoskeleton"]
+__all__ = ["MassMatrixModel", "workspace_bounds", "check_conditions", "sensitivity_condition",
+           "check_exoskeleton"]
 
 
 class MassMatrixModel:
@@ -134,6 +147,48 @@ def check_conditions(kp, ki, kd, saturation: Saturation, bounds: dict, max_speed
     return out
 
 
+def law_gains(kp, ki, kd, saturation: Saturation | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(K_P', K_I', K_d) of the small-error linear law: PID-type (saturation None) or NILC."""
+    kp, ki, kd = (np.asarray(g, float) for g in (kp, ki, kd))
+    s0 = 1.0 if saturation is None else saturation.slope_at_zero
+    return s0 * kp + ki, s0 * ki, kd
+
+
+def sensitivity_peak(p_gain, i_gain, d_gain, inertia, frequencies=np.logspace(-2, 3, 4000)):
+    """max |S(jw)| of S = J s^3 / (J s^3 + K_d s^2 + K_P' s + K_I') and where (Hz)."""
+    s = 2j * np.pi * frequencies
+    S = np.abs(inertia * s ** 3 / (inertia * s ** 3 + d_gain * s ** 2 + p_gain * s + i_gain))
+    k = int(np.argmax(S))
+    return float(S[k]), float(frequencies[k])
+
+
+def sensitivity_condition(kp, ki, kd, saturation: Saturation, inertia_range) -> dict:
+    """Per law and joint: the margin K_d^2 - 2 K_P' J_min (negative: |S| > 1 at high
+    frequencies for every J on the trajectory), the inertia above which it fails, and the
+    peak |S| at J_min and J_max."""
+    j_min, j_max = (np.asarray(v, float) for v in inertia_range)
+    out = {"text": "|S| = |1/(1 + P C)| > 1 at high frequencies whenever K_d^2 < 2 K_P' J",
+           "inertia_min": j_min.tolist(), "inertia_max": j_max.tolist(), "laws": {}}
+    for law, sat in (("ilc", None), ("nilc", saturation)):
+        p_gain, i_gain, d_gain = law_gains(kp, ki, kd, sat)
+        margin = d_gain ** 2 - 2 * p_gain * j_min
+        peaks = [[sensitivity_peak(p_gain[j], i_gain[j], d_gain[j], J) for J in (j_min[j], j_max[j])]
+                 for j in range(len(d_gain))]
+        out["laws"][law] = {
+            "K_P": p_gain.tolist(), "K_I": i_gain.tolist(), "margin": margin.tolist(),
+            "fails_above_inertia": (d_gain ** 2 / (2 * p_gain)).tolist(),
+            "diverges": (margin < 0).tolist(),
+            "peak_S": [[pk for pk, _ in row] for row in peaks],
+            "peak_hz": [[hz for _, hz in row] for row in peaks]}
+    return out
+
+
+def trajectory_inertia(model: MassMatrixModel, q_trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """min and max over the trajectory of each joint's diagonal inertia M_jj(q)."""
+    diagonals = np.array([np.diag(model.M(q)) for q in q_trajectory])
+    return diagonals.min(axis=0), diagonals.max(axis=0)
+
+
 def check_exoskeleton(kp, ki, kd, saturation: Saturation, drive_inertia: float = 0.05) -> dict:
     """Theorem 1 for study A's exoskeleton (Exoskeleton5DOF with the given drive inertia)."""
     from cosim.causalize import causalize
@@ -144,9 +199,11 @@ def check_exoskeleton(kp, ki, kd, saturation: Saturation, drive_inertia: float =
     ode = causalize(load(library_path(), "Exoskeleton5DOF"))
     p = ode.parameters(**{f"J_drive[{i + 1}]": drive_inertia for i in range(N)})
     limits = [[ode.dae.parameter(f"{b}[{i + 1}]").value for i in range(N)] for b in ("q_min", "q_max")]
-    bounds = workspace_bounds(MassMatrixModel(ode, p, N), *limits)
-    _, qd = desired_trajectory(np.linspace(0, 2 * np.pi, 2001))
+    model = MassMatrixModel(ode, p, N)
+    bounds = workspace_bounds(model, *limits)
+    q, qd = desired_trajectory(np.linspace(0, 2 * np.pi, 2001))
     result = check_conditions(kp, ki, kd, saturation, bounds, float(np.max(np.linalg.norm(qd, axis=1))))
+    result["sensitivity"] = sensitivity_condition(kp, ki, kd, saturation, trajectory_inertia(model, q[::10]))
     result["gains"] = {"kp": list(kp), "ki": list(ki), "kd": list(kd)}
     result["drive_inertia"] = drive_inertia
     return result

@@ -139,3 +139,24 @@ def test_a_trial_on_the_trajectory_starts_without_a_derivative_kick(fmus):
     run = run_controller(config, "nilc")
     for iteration in (1, 2):
         assert np.max(np.abs(run["traces"][iteration]["u"][0])) <= 1e-9, iteration
+
+
+def test_the_divergence_condition_is_where_the_sensitivity_exceeds_one():
+    """K_d^2 < 2 K_P' J  =>  max |S| > 1 (hand case and random gains), and the quartic's sign
+    decides |S| > 1 at every frequency (checked on a grid against S computed directly)."""
+    from studies.theorem1 import sensitivity_peak
+
+    peak, hz = sensitivity_peak(15.0, 5.0, 3.0, 0.5)  # 9 < 15: high-frequency amplification
+    assert peak > 1.05
+    peak, _ = sensitivity_peak(15.0, 5.0, 3.0, 0.2)  # 9 > 6 and 225 > 30: |S| <= 1 everywhere
+    assert peak <= 1.0 + 1e-12
+    rng = np.random.default_rng(1)
+    w = 2 * np.pi * np.logspace(-2, 3, 2000)
+    for _ in range(200):
+        P, I, D, J = rng.uniform(0.1, 30), rng.uniform(0.1, 10), rng.uniform(0.1, 6), rng.uniform(0.01, 1.5)
+        s = 1j * w
+        above = np.abs(J * s ** 3 / (J * s ** 3 + D * s ** 2 + P * s + I)) > 1
+        quartic = (D ** 2 - 2 * P * J) * w ** 4 + (P ** 2 - 2 * I * D) * w ** 2 + I ** 2
+        assert np.array_equal(above, quartic < 0)
+        if D ** 2 < 2 * P * J:
+            assert sensitivity_peak(P, I, D, J)[0] > 1
