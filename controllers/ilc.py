@@ -11,6 +11,11 @@ as the next trial's feed-forward. ``form="previous"``: the running trial applies
 feed-forward only, and the error terms of this trial are added to it for the next trial.
 The linear controller replaces f by the identity.
 
+u_k is the input the plant received. When a safety supervisor after the law clips or cuts
+the command, the study hands the law the applied input after each trial
+(:meth:`ILC.use_applied_input`): storing the unclipped command instead would let the
+feed-forward wind up beyond what the motors can give (as an integrator winds up).
+
 The integral is a causal left Riemann sum at the sample time. The learnt feed-forward is
 indexed by sample number; a trial longer than the stored one holds the last value.
 
@@ -66,6 +71,7 @@ class ILC(Block):
         self.feedforward = np.zeros((self.samples, n))
         """u_k: the feed-forward of the running trial, per sample."""
         self._this_trial = np.zeros((self.samples, n))
+        self._applied = None
         self._integral = np.zeros(n)
         self.trials = 0
 
@@ -75,19 +81,33 @@ class ILC(Block):
     def reset(self) -> None:
         """Learn from the trial just run (if any), then start a new one."""
         if self.trials > 0:
+            applied = self._applied
             if self.form == "current":
-                learnt = self._this_trial.copy()
+                learnt = (self._this_trial if applied is None else applied).copy()
             else:
                 terms = self._this_trial
                 if self.shift:
                     terms = np.concatenate([terms[self.shift:], np.repeat(terms[-1:], self.shift, 0)])
-                learnt = self.feedforward + terms
+                learnt = (self.feedforward if applied is None else applied) + terms
             if self.q_filter is not None:
                 learnt = filtfilt(*self.q_filter, learnt, axis=0)
             self.feedforward = learnt
         self._this_trial[:] = 0.0
+        self._applied = None
         self._integral[:] = 0.0
         self.trials += 1
+
+    def use_applied_input(self, applied) -> None:
+        """The input the plant actually received in the trial just run (samples x joints,
+        e.g. after a safety supervisor): the next trial learns from it instead of from the
+        law's own command."""
+        applied = np.asarray(applied, dtype=float)
+        if applied.shape != self._this_trial.shape:
+            raise ValueError(f"applied input of shape {applied.shape}; the trial has "
+                             f"{self._this_trial.shape}")
+        if not np.isfinite(applied).all():
+            raise ValueError("applied input is not finite")
+        self._applied = applied.copy()
 
     def update(self, t, inputs):
         k = min(int(round(t / self.sample_time)), self.samples - 1)

@@ -65,13 +65,17 @@ class ExoNilc(Command):
                                  "see docs/study_a.md)")
         parser.add_argument("--q-filter", type=positive_float, default=d["q_filter_hz"], metavar="HZ",
                             help="zero-phase Q-filter cut-off of the learning (not in the paper; default off)")
+        parser.add_argument("--learn-from", choices=["applied", "command"], default=d["learn_from"],
+                            help="learn from the torque the arm received after the safety "
+                                 "supervisor (applied, the default) or from the law's own command")
         parser.add_argument("--out", type=Path, default=Path("out/exo-nilc"), help="output directory")
 
     def config_from_args(self, args):
         from studies.exo_nilc import StudyConfig
 
         return StudyConfig(iterations=args.iterations, duration=args.duration, spasm=args.spasm,
-                           drive_inertia=args.drive_inertia, q_filter_hz=args.q_filter)
+                           drive_inertia=args.drive_inertia, q_filter_hz=args.q_filter,
+                           learn_from=args.learn_from)
 
     def run(self, config, args):
         from studies.exo_nilc import main

@@ -58,6 +58,9 @@ class StudyConfig:
     drive_inertia: float = 0.05
     q_filter_hz: float | None = None
     form: str = "current"
+    learn_from: str = "applied"
+    """"applied": learn from the torque the arm received (after the safety supervisor's
+    clipping and limit-switch cuts); "command": from the law's own output."""
     fmi_version: int = 2
     fmu_dir: str | None = None
 
@@ -127,6 +130,8 @@ def _wiring(config: StudyConfig, controller, arm: Plant, patient: Plant, q_min, 
 
 def run_controller(config: StudyConfig, kind: str, progress=None) -> dict:
     """All iterations of one controller ('nilc' or 'ilc'): metrics and selected traces."""
+    if config.learn_from not in ("applied", "command"):
+        raise ValueError(f"learn_from must be 'applied' or 'command', not {config.learn_from!r}")
     sat = Saturation(config.alpha, config.beta, config.delta)
     args = (config.kp, config.ki, config.kd, config.step, config.duration)
     options = {"form": config.form, "q_filter_hz": config.q_filter_hz}
@@ -147,6 +152,8 @@ def run_controller(config: StudyConfig, kind: str, progress=None) -> dict:
                 raise CosimulationError(f"iteration {iteration} ended early at t = {stop['time']:g} "
                                         f"({stop['reason']}); learning needs whole trials",
                                         stop["plant"], "", stop["time"])
+            if config.learn_from == "applied":
+                controller.use_applied_input(result["safety.u"])
             error = q_d - result["arm.q"]
             with deferred():  # an iteration is recorded whole or not at all
                 out["rms_error"].append(np.sqrt(np.mean(error ** 2, axis=0)).tolist())

@@ -263,3 +263,24 @@ def test_a_feedforward_set_before_the_first_trial_is_applied_in_it():
     ctrl = PIDILC([1.0], [0.0], [0.0], 0.1, 0.2)
     ctrl.feedforward[:] = 0.7
     assert _trial(ctrl, [0.0], 0.1)[0, 0] == 0.7
+
+
+def test_ilc_learns_from_the_input_the_plant_received():
+    """Handed the applied input (a supervisor clipped the command), the next trial's
+    feed-forward is that input (current form) or that input plus the trial's terms
+    (previous form); not handed one, the law's own command as before."""
+    h, duration = 0.1, 0.3
+    inputs = {"q_d": np.ones(1), "qd_d": np.zeros(1), "q": np.zeros(1), "qd": np.zeros(1)}
+    for form in ("current", "previous"):
+        law = PIDILC([2.0], [0.0], [0.0], h, duration, form=form)
+        law.reset()
+        commands = np.array([law.update(k * h, inputs)["u"] for k in range(4)])
+        applied = np.clip(commands, -1.0, 1.0) if form == "current" else np.full((4, 1), -0.5)
+        law.use_applied_input(applied)
+        law.reset()
+        expected = applied if form == "current" else applied + 2.0  # terms: K_p x1 = 2
+        np.testing.assert_array_equal(law.feedforward, expected)
+    with pytest.raises(ValueError, match=r"applied input of shape \(3, 1\); the trial has \(4, 1\)"):
+        law.use_applied_input(np.zeros((3, 1)))
+    with pytest.raises(ValueError, match="not finite"):
+        law.use_applied_input(np.full((4, 1), np.nan))
