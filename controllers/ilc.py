@@ -78,6 +78,24 @@ class ILC(Block):
     def f(self, x: np.ndarray) -> np.ndarray:
         return x if self.saturation is None else self.saturation.f(x)
 
+    @property
+    def small_error_slope(self) -> float:
+        """f'(0): 1 for the linear law, delta^(alpha-1) for NILC (errors below delta)."""
+        return 1.0 if self.saturation is None else self.saturation.slope_at_zero
+
+    def linear_law(self, joint: int):
+        """The terms of joint ``joint`` (0-based) at small errors as discrete-time transfer
+        functions: ``(C_e, C_r)`` with terms = C_e(z) x1 + C_r x2, i.e.
+        C_e = s K_p + K_i + s K_i h / (z - 1) (the left Riemann integral), C_r = K_d, and s
+        the small-error slope. The analysis of a study composes them with its velocity
+        estimator: C = C_e + C_r H_v (x2 = q_d' - H_v q)."""
+        import control
+
+        h, s = self.sample_time, self.small_error_slope
+        kp, ki, kd = self.kp[joint], self.ki[joint], self.kd[joint]
+        integral = control.tf([h], [1, -1], h)
+        return s * kp + ki + s * ki * integral, control.tf([kd], [1], h)
+
     def reset(self) -> None:
         """Learn from the trial just run (if any), then start a new one."""
         if self.trials > 0:

@@ -40,6 +40,12 @@ class VelocityEstimator(Block):
         self._q_prev = None
         self._v_prev = self.initial_velocity.copy()
 
+    def transfer_function(self):
+        """H_v(z), the filter from the angle to the velocity estimate (python-control)."""
+        import control
+
+        return control.tf(self.b, self.a, self.sample_time)
+
     def reset(self) -> None:
         self._q_prev = None
         self._v_prev = self.initial_velocity.copy()

@@ -11,7 +11,9 @@ closes the loop around the plant) and L = C, learning from the error at the same
     C(z) = s K_p + K_i + s K_i h / (z - 1) + K_d H_v(z)
 
 with H_v the velocity estimator's filter and s = 1 for the PID-type ILC, s = delta^(alpha-1)
-(the saturation's slope for small errors) for NILC. Then T = 1 - L P_cl = 1 / (1 + C P).
+(the saturation's slope for small errors) for NILC — taken from the study's own blocks
+(``ILC.linear_law``, ``VelocityEstimator.transfer_function``), not re-typed here. Then
+T = 1 - L P_cl = 1 / (1 + C P).
 The report shows |T| against 1/|Q|, the Nyquist curve of T, the lifted verdicts, and the
 predicted error norm over iterations beside the co-simulated one from study A.
 """
@@ -28,27 +30,24 @@ from pathlib import Path
 import control
 import numpy as np
 
-from controllers import Saturation, VelocityEstimator
 from cosim.atomic import write_atomic
 from cosim.analysis.ilc import analyze
 from cosim.analysis.linearize import Linearizer, discretize, joint
 from cosim.causalize import causalize
 from cosim.modelica import library_path, load
 
-from .exo_nilc import N, StudyConfig, desired_trajectory, run_controller
+from .exo_nilc import N, StudyConfig, desired_trajectory, learning_law, run_controller, velocity_estimator
 
 __all__ = ["analyse_study", "write_report"]
 
 JOINTS = ["shoulder abduction", "shoulder flexion", "elbow flexion", "forearm supination", "wrist flexion"]
 
 
-def _learning_controller(config: StudyConfig, j: int, slope: float) -> control.TransferFunction:
-    h = config.step
-    est = VelocityEstimator(1, h, config.cutoff_hz)
-    hv = control.tf(est.b, est.a, h)
-    kp, ki, kd = config.kp[j], config.ki[j], config.kd[j]
-    integral = control.tf([h], [1, -1], h)
-    return slope * kp + ki + slope * ki * integral + kd * hv
+def learning_operator(law, estimator, j: int) -> control.TransferFunction:
+    """C(z) of joint j from the study's own blocks: the law's terms composed with the
+    velocity estimator it learns through, C = C_e + C_r H_v."""
+    c_error, c_rate = law.linear_law(j)
+    return c_error + c_rate * estimator.transfer_function()
 
 
 def _plants(config: StudyConfig):
@@ -100,16 +99,16 @@ def analyse_study(config: StudyConfig, study_dir: Path | None = None) -> dict:
         known = {f.name for f in fields(StudyConfig)}
         config = replace(config, **{k: v for k, v in run[0]["config"].items() if k in known})
     plants, q_mean = _plants(config)
-    sat = Saturation(config.alpha, config.beta, config.delta)
     samples = int(round(config.duration / config.step)) + 1
-    laws = {"ilc": 1.0, "nilc": sat.slope_at_zero}
+    estimator = velocity_estimator(config)
     out = {"operating_point": q_mean.tolist(), "horizon": samples, "laws": {}}
     analysis_time = 0.0
-    for kind, slope in laws.items():
+    for kind in ("ilc", "nilc"):
+        law = learning_law(config, kind)
         e1, cosim_norms, source = _cosimulated(config, run, kind, study_dir)
         rows = []
         for j, P in enumerate(plants):
-            C = _learning_controller(config, j, slope)
+            C = learning_operator(law, estimator, j)
             P_cl = control.feedback(P, C)  # P / (1 + C P): from the feed-forward to the angle
             tic = time.perf_counter()
             result = analyze(P_cl, C, horizon=samples, shift=0)

@@ -31,7 +31,8 @@ from cosim.interrupt import deferred
 from cosim.master import CosimulationError, Master, Wiring
 from cosim.plant import Plant, PortMap
 
-__all__ = ["StudyConfig", "desired_trajectory", "run_controller", "run_study"]
+__all__ = ["StudyConfig", "desired_trajectory", "initial_state", "learning_law", "velocity_estimator",
+           "run_controller", "run_study"]
 
 N = 5
 SPASM_SIGMA = {"slow": 0.1, "sudden": 50.0}
@@ -117,7 +118,7 @@ def _wiring(config: StudyConfig, controller, arm: Plant, patient: Plant, q_min, 
     w.add("patient", patient)
     w.add("ref", Table(times, q_d, h))
     w.add("ref_rate", Table(times, qd_d, h))
-    w.add("velocity", VelocityEstimator(N, h, config.cutoff_hz, initial_state(config)[1]))
+    w.add("velocity", velocity_estimator(config))
     w.add("ilc", controller)
     supervisor = w.add("safety", SafetySupervisor(q_min, q_max, config.u_max, h))
     for src, dst in (("ref.y", "ilc.q_d"), ("ref_rate.y", "ilc.qd_d"), ("arm.q", "ilc.q"),
@@ -128,14 +129,26 @@ def _wiring(config: StudyConfig, controller, arm: Plant, patient: Plant, q_min, 
     return w, supervisor, q_d
 
 
+def learning_law(config: StudyConfig, kind: str):
+    """The study's learning block: 'nilc' (eq. 10) or 'ilc' (its linear counterpart)."""
+    args = (config.kp, config.ki, config.kd, config.step, config.duration)
+    options = {"form": config.form, "q_filter_hz": config.q_filter_hz}
+    if kind == "nilc":
+        return NILC(*args, saturation=Saturation(config.alpha, config.beta, config.delta), **options)
+    if kind == "ilc":
+        return PIDILC(*args, **options)
+    raise ValueError(f"controller must be 'nilc' or 'ilc', not {kind!r}")
+
+
+def velocity_estimator(config: StudyConfig) -> VelocityEstimator:
+    return VelocityEstimator(N, config.step, config.cutoff_hz, initial_state(config)[1])
+
+
 def run_controller(config: StudyConfig, kind: str, progress=None) -> dict:
     """All iterations of one controller ('nilc' or 'ilc'): metrics and selected traces."""
     if config.learn_from not in ("applied", "command"):
         raise ValueError(f"learn_from must be 'applied' or 'command', not {config.learn_from!r}")
-    sat = Saturation(config.alpha, config.beta, config.delta)
-    args = (config.kp, config.ki, config.kd, config.step, config.duration)
-    options = {"form": config.form, "q_filter_hz": config.q_filter_hz}
-    controller = NILC(*args, saturation=sat, **options) if kind == "nilc" else PIDILC(*args, **options)
+    controller = learning_law(config, kind)
     out = {"rms_error": [], "max_error": [], "limit_events": [], "saturated_samples": [],
            "traces": {}, "interrupted": False}
     master = None

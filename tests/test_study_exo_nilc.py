@@ -160,3 +160,24 @@ def test_the_divergence_condition_is_where_the_sensitivity_exceeds_one():
         assert np.array_equal(above, quartic < 0)
         if D ** 2 < 2 * P * J:
             assert sensitivity_peak(P, I, D, J)[0] > 1
+
+
+def test_the_report_takes_the_law_from_the_study_blocks():
+    """C(z) the report analyses, built from the study's NILC / ILC and velocity blocks,
+    equals eq. 10's terms written out by hand: s K_p + K_i + s K_i h/(z - 1) + K_d H_v(z)."""
+    import control
+
+    from controllers import Saturation
+    from studies.convergence_report import learning_operator
+    from studies.exo_nilc import learning_law, velocity_estimator
+
+    config = StudyConfig()
+    h, estimator = config.step, velocity_estimator(config)
+    hv = control.tf(estimator.b, estimator.a, h)
+    z = np.exp(2j * np.pi * np.logspace(-2, 2.6, 50) * h)
+    for kind, slope in (("ilc", 1.0), ("nilc", Saturation().slope_at_zero)):
+        law = learning_law(config, kind)
+        for j in range(5):
+            kp, ki, kd = config.kp[j], config.ki[j], config.kd[j]
+            by_hand = slope * kp + ki + slope * ki * h / (z - 1) + kd * hv(z)
+            np.testing.assert_allclose(learning_operator(law, estimator, j)(z), by_hand, rtol=1e-9)  # polynomial round-off
