@@ -32,7 +32,7 @@ from .wam_assessment import assess
 from .wam_calibration import load_calibration
 from .wam_programme_report import write_report
 from .wam_protocol import CYCLES, FIRST_FRACTION, MAX_TESTS, REST_S, SECTIONS_PER_DAY, training_days
-from .wam_section import SectionConfig, _arm, maximal_resistance, run_section
+from .wam_section import SectionConfig, _arm, maximal_resistance, mean_resistance_overcome, run_section
 from .wam_training import TrainingState
 
 __all__ = ["CONTROLLERS", "CYCLES", "SECTIONS_PER_DAY", "ProgrammeConfig", "training_days", "patient_baseline",
@@ -96,9 +96,10 @@ def _recovery_rate(fmu_dir: str | None) -> float:
 
 
 def _section_means(reaches: list[dict]) -> tuple[float, float]:
-    """Mean speed (cm/s) and mean overcome resistance (N) over all reaches of the section."""
+    """Mean speed (cm/s) over all reaches of the section, and the resistance it overcame (N,
+    :func:`studies.wam_section.mean_resistance_overcome`)."""
     return (100 * float(np.mean([r["mean_speed_m_s"] for r in reaches])),
-            float(np.mean([r["mean_resistance_N"] for r in reaches])))
+            mean_resistance_overcome(reaches))
 
 
 def patient_baseline(config: ProgrammeConfig, calibration) -> dict:

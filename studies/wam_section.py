@@ -233,6 +233,16 @@ def reach_measures(t, p, v, f_res, start, window, target, origin) -> dict:
             "ldlj": ldlj(t[seg], speed[seg])}
 
 
+def mean_resistance_overcome(reaches: list[dict]) -> float:
+    """f_res of a section (eq. 1's "mean of the actual resistance the limb could overcome"):
+    the mean, over the reaches in which the hand moved, of |F_res| while it moved. A reach in
+    which it stalled overcame no resistance and is left out (counting it as 0 N would make a
+    stall look like a lighter load); a section with no movement at all overcame 0 N. The one
+    definition the section summary, the programme and eq. 1 use."""
+    moving = [r["mean_resistance_N"] for r in reaches if r["movement_time_s"] > 0]
+    return float(np.mean(moving)) if moving else 0.0
+
+
 def all_reaches(run: dict) -> list[dict]:
     """Measures of every simulated reach, alternately A to B and B to A."""
     tr, setup = run["traces"], run["setup"]
@@ -272,7 +282,7 @@ def run_section(config: SectionConfig, out_dir: str | Path | None = None, progre
         "completed_cycles": len(done),
         "completed": len(done) == config.cycles,
         "mean_speed_cm_s": 100 * float(np.mean([c["mean_speed_m_s"] for c in done])) if done else None,
-        "mean_resistance_N": float(np.mean([c["mean_resistance_N"] for c in done])) if done else None,
+        "mean_resistance_N": mean_resistance_overcome([r for c in cycles for r in c["reaches"]]),
         "mean_impedance_while_moving": {
             "b_e_N_s_m": float(np.mean(tr["rls.b_e"][moving])) if moving.any() else None,
             "k_e_N_m": float(np.mean(tr["rls.k_e"][moving])) if moving.any() else None},
@@ -289,7 +299,8 @@ def run_section(config: SectionConfig, out_dir: str | Path | None = None, progre
     if not summary["completed"]:
         summary["warning"] = (f"patient {config.patient} completed {len(done)} of {config.cycles} cycles "
                               f"against {config.resistance} N (strength {config.patient_now.F_max:.1f} N); "
-                              "speed and resistance means are over completed cycles only")
+                              "the mean speed is over completed cycles only, the mean resistance "
+                              "over the reaches in which the hand moved")
     summary["wall_time_s"] = time.perf_counter() - wall
     summary["interrupted"] = False
     if out_dir is not None:

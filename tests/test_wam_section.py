@@ -208,3 +208,18 @@ def test_the_section_step_is_converged(fmus, arm):
         for key in ("mean_speed_m_s", "mean_resistance_N", "movement_time_s"):
             assert coarse[key] == pytest.approx(fine[key], rel=0.02), key
         assert coarse["S_m"] == pytest.approx(fine["S_m"], rel=0.05)  # a third derivative: 3.5 % seen
+
+
+def test_one_definition_of_the_resistance_overcome():
+    """Reaches in which the hand moved count with their mean |F_res| while moving; a stalled
+    reach (no movement) is left out; a section with no movement overcame 0 N. The programme's
+    eq. 1 input is the same function."""
+    from studies.wam_programme import _section_means
+    from studies.wam_section import mean_resistance_overcome
+
+    reaches = [{"movement_time_s": 1.2, "mean_resistance_N": 12.0, "mean_speed_m_s": 0.2},
+               {"movement_time_s": 0.0, "mean_resistance_N": 0.0, "mean_speed_m_s": 0.0},
+               {"movement_time_s": 0.9, "mean_resistance_N": 14.0, "mean_speed_m_s": 0.1}]
+    assert mean_resistance_overcome(reaches) == 13.0  # not 26 / 3: the stall overcame nothing
+    assert _section_means(reaches) == (pytest.approx(10.0), 13.0)
+    assert mean_resistance_overcome([reaches[1]]) == 0.0
