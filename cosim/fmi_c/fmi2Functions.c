@@ -245,20 +245,17 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
-    CHECK(c, MODE_INITIALIZATION | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR,
-          "fmi2GetDerivatives");
+    CHECK(c, MODES_ME_READABLE, "fmi2GetDerivatives");
     return (fmi2Status)core_get_derivatives(CORE(c), derivatives, nx);
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
-    CHECK(c, MODE_INITIALIZATION | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR,
-          "fmi2GetEventIndicators");
+    CHECK(c, MODES_ME_READABLE, "fmi2GetEventIndicators");
     return (fmi2Status)core_get_event_indicators(CORE(c), eventIndicators, ni);
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
-    CHECK(c, MODE_INITIALIZATION | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR,
-          "fmi2GetContinuousStates");
+    CHECK(c, MODES_ME_READABLE, "fmi2GetContinuousStates");
     return (fmi2Status)core_get_continuous_states(CORE(c), x, nx);
 }
 

@@ -428,20 +428,18 @@ fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 x[], size_t
     return (fmi3Status)core_set_continuous_states(CORE(c), x, nx);
 }
 
-#define ME_READABLE (MODE_INITIALIZATION | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR)
-
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 dx[], size_t nx) {
-    CHECK(c, ME_READABLE, "fmi3GetContinuousStateDerivatives");
+    CHECK(c, MODES_ME_READABLE, "fmi3GetContinuousStateDerivatives");
     return (fmi3Status)core_get_derivatives(CORE(c), dx, nx);
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance c, fmi3Float64 z[], size_t nz) {
-    CHECK(c, ME_READABLE, "fmi3GetEventIndicators");
+    CHECK(c, MODES_ME_READABLE, "fmi3GetEventIndicators");
     return (fmi3Status)core_get_event_indicators(CORE(c), z, nz);
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t nx) {
-    CHECK(c, ME_READABLE, "fmi3GetContinuousStates");
+    CHECK(c, MODES_ME_READABLE, "fmi3GetContinuousStates");
     return (fmi3Status)core_get_continuous_states(CORE(c), x, nx);
 }
 

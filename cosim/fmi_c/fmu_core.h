@@ -53,6 +53,8 @@ typedef enum {
 
 #define MODES_RUNNING (MODE_STEP | MODE_EVENT | MODE_CONTINUOUS)
 #define MODES_ALL (MODE_INSTANTIATED | MODE_INITIALIZATION | MODES_RUNNING | MODE_TERMINATED | MODE_ERROR)
+/* Where Model Exchange's getters (states, derivatives, event indicators) may be called. */
+#define MODES_ME_READABLE (MODE_INITIALIZATION | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR)
 
 enum { SOLVER_DOPRI5 = 1, SOLVER_RK4 = 2 };
 
