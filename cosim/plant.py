@@ -454,6 +454,12 @@ class Plant:
             self._me.set_max_step(max_step)
 
     @property
+    def instance(self):
+        """The fmpy FMU object (after :meth:`open`), for analyses that call FMI functions
+        directly (e.g. cosim.analysis.fmu_linearize)."""
+        return self._fmu
+
+    @property
     def events(self) -> list[tuple[float, str]]:
         """An ME plant's events this trial, ``(time, kind)``; a CS FMU handles its own: []."""
         return list(self._me.events) if self._me is not None else []
@@ -481,20 +487,20 @@ class Plant:
         """Fill :attr:`output_ports` with the outputs at ``t``."""
         if self._real_out:
             self._call("get outputs", self._raw_get, t)
-            values = self._real_out_values
-            if not math.isfinite(values.sum()) and not np.isfinite(values).all():
-                k = int(np.flatnonzero(~np.isfinite(values))[0])
-                bad = self._real_out_names[k]
-                raise PlantError(f"plant {self.name!r}: output {bad} is {values[k]} at t = {t:.9g}",
-                                 self.name, bad, t)
+            if not math.isfinite(self._real_out_values.sum()):  # NaN or Inf somewhere (or overflow)
+                self._check_finite(self._real_out_values, self._real_out_names, t)
         for port, array, get in self._typed_out:
             array[:] = self._call(f"get {port.fmi_type} outputs", lambda: self._get(get, port), t)
-        for port, array, _ in self._typed_out:
-            if port.fmi_type == "Float32" and not np.isfinite(array).all():
-                k = int(np.flatnonzero(~np.isfinite(array))[0])
-                bad = port.element_names()[k]
-                raise PlantError(f"plant {self.name!r}: output {bad} is {array[k]} at t = {t:.9g}",
-                                 self.name, bad, t)
+            if port.fmi_type == "Float32":
+                self._check_finite(array, port.element_names(), t)
+
+    def _check_finite(self, values: np.ndarray, names: list[str], t: float) -> None:
+        """PlantError naming the first output that is NaN or Inf."""
+        bad = np.flatnonzero(~np.isfinite(values))
+        if len(bad):
+            k = int(bad[0])
+            raise PlantError(f"plant {self.name!r}: output {names[k]} is {values[k]} at t = {t:.9g}",
+                             self.name, names[k], t)
 
     def _get(self, get, port: _Port) -> list:
         if self.version == 3:
@@ -512,9 +518,9 @@ class Plant:
         if self._me is None:
             self._send_inputs(t)
             return
-        snapshot = [a.copy() for a in self.input_ports.values()]
+        current = self.input_ports.values()
         if self._last_inputs is not None and all(
-                np.array_equal(a, b) for a, b in zip(self._last_inputs, snapshot)):
+                np.array_equal(a, b) for a, b in zip(self._last_inputs, current)):
             return
         if self._discrete_inputs:
             self._call("enter event mode", self._fmu.enterEventMode, t)
@@ -524,7 +530,7 @@ class Plant:
             self._iterate_or_terminate(lambda: self._me.finish_event(t), t)
         elif self._last_inputs is not None:
             self._call("restart the solver", lambda: self._me.restart(t), t)
-        self._last_inputs = snapshot
+        self._last_inputs = [a.copy() for a in current]
 
     def _send_inputs(self, t: float) -> None:
         if self._real_in:
