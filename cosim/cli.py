@@ -9,7 +9,7 @@ from itertools import groupby
 from pathlib import Path
 
 from . import __version__
-from .arguments import finite_float, positive_float, positive_int
+from .arguments import finite_float, positive_float
 from .atomic import ResultFileError
 from .causalize import ExplicitODE, causalize
 from .errors import UsageError

@@ -23,16 +23,13 @@ Example
 
 from __future__ import annotations
 
-import shutil
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
 import control
 import numpy as np
-from fmpy import extract, read_model_description
-
-from ..plant import expand_names
+from ..plant import Plant, PlantError, PortMap, expand_names
 
 __all__ = ["linearize_fmu", "fmu_jacobians", "LinearizationError", "FD_STEP"]
 
@@ -65,10 +62,12 @@ def fmu_jacobians(fmu: str | Path, inputs, outputs, t: float = 0.0, x=None, u=No
     if method not in ("auto", "directional", "differences"):
         raise LinearizationError(f"method must be auto, directional or differences, not {method!r}")
     path = Path(fmu)
-    md = read_model_description(str(path))
-    if md.modelExchange is None:
-        raise LinearizationError(f"{path.name} offers no Model Exchange interface: a "
-                                 "Co-Simulation-only FMU gives no derivatives to linearise")
+    try:
+        plant = Plant(path, PortMap(), name="linearize", interface="me")
+    except PlantError as exc:
+        raise LinearizationError(f"{exc} (a Co-Simulation-only FMU gives no derivatives to "
+                                 "linearise)") from None
+    md = plant.md
     inputs = [n for spec in ([inputs] if isinstance(inputs, str) else inputs) for n in expand_names(spec)]
     outputs = [n for spec in ([outputs] if isinstance(outputs, str) else outputs) for n in expand_names(spec)]
     by_name = {v.name: v for v in md.modelVariables}
@@ -80,7 +79,7 @@ def fmu_jacobians(fmu: str | Path, inputs, outputs, t: float = 0.0, x=None, u=No
     if method == "directional" and not provided:
         raise LinearizationError(f"{path.name} does not provide directional derivatives")
     use_ad = provided and method != "differences"
-    with _Instance(path, md) as fmu_:
+    with _Instance(plant) as fmu_:
         fmu_.operating_point(t, x, {n: value for n, value in zip(inputs, _values(u, len(inputs)))})
         known = [s.valueReference for s in states] + [by_name[n].valueReference for n in inputs]
         unknown = [d.variable.valueReference for d in md.derivatives] + \
@@ -114,40 +113,20 @@ def _values(u, n: int):
 
 
 class _Instance:
-    """One ME instance of the FMU, initialised, in Continuous-Time Mode."""
+    """The plant's ME instance, opened (initialised, in Continuous-Time Mode) for the
+    duration of a ``with`` block."""
 
-    def __init__(self, path: Path, md):
-        from fmpy.fmi2 import FMU2Model
-        from fmpy.fmi3 import FMU3Model
-
-        self.md, self.version = md, int(md.fmiVersion[0])
-        self.unzip = extract(str(path))
-        cls = FMU2Model if self.version == 2 else FMU3Model
-        self.fmu = cls(guid=md.guid, unzipDirectory=self.unzip,
-                       modelIdentifier=md.modelExchange.modelIdentifier, instanceName="linearize")
-        self.nx = len(md.derivatives)
+    def __init__(self, plant: Plant):
+        self.plant, self.md, self.version = plant, plant.md, plant.version
+        self.nx = len(plant.md.derivatives)
 
     def __enter__(self):
-        fmu = self.fmu
-        fmu.instantiate()
-        if self.version == 2:
-            fmu.setupExperiment(startTime=0.0)
-            fmu.enterInitializationMode()
-        else:
-            fmu.enterInitializationMode(startTime=0.0)
-        fmu.exitInitializationMode()
-        update = fmu.newDiscreteStates if self.version == 2 else fmu.updateDiscreteStates
-        while update()[0]:
-            pass
-        fmu.enterContinuousTimeMode()
+        self.plant.open()
+        self.fmu = self.plant.instance
         return self
 
     def __exit__(self, *exc):
-        try:
-            self.fmu.terminate()
-            self.fmu.freeInstance()
-        finally:
-            shutil.rmtree(self.unzip, ignore_errors=True)
+        self.plant.close()
 
     def _get(self, refs):
         return np.array(self.fmu.getReal(refs) if self.version == 2 else self.fmu.getFloat64(refs))
