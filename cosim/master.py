@@ -14,6 +14,16 @@ Each communication step from ``t`` to ``t + h``:
 2. every plant gets its inputs and steps to ``t + h`` (Gauss–Seidel coupling, inputs held
    constant over the step).
 
+``Master(..., algorithm="jacobi")`` instead evaluates every component from the values all
+the others had at the previous communication point, as most SSP masters do with FMUs
+stepped in parallel: a block's sample at ``t`` sees its inputs at ``t - h`` (its first
+output is its initial output), and a plant's outputs are read with the inputs it stepped
+with. This is how the same wiring runs when its blocks are exported as FMUs
+(:mod:`cosim.block_fmu`) and stepped by another master.
+
+A connection may scale and shift what it carries (``connect(a, b, factor=, offset=)``:
+``b = factor * a + offset``, as an SSP linear transformation or unit conversion).
+
 A trial resets every plant (restoring the FMU state saved after initialisation, no
 re-extraction) and every block, runs, and returns a :class:`~cosim.results.TrialResult`
 with the recorded signals.
@@ -46,6 +56,7 @@ from .results import Results, TrialResult
 __all__ = ["WiringError", "CosimulationError", "Wiring", "Master"]
 
 Component = Union[Plant, Block]
+ALGORITHMS = ("gauss-seidel", "jacobi")
 
 
 class WiringError(ValueError):
@@ -79,6 +90,7 @@ class Wiring:
     def __init__(self):
         self.components: dict[str, Component] = {}
         self.sources: dict[_End, _End] = {}  # input end -> output end
+        self.transforms: dict[_End, tuple[float, float]] = {}  # input end -> (factor, offset)
 
     def add(self, name: str, component: Component) -> Component:
         if not name.isidentifier():
@@ -103,8 +115,9 @@ class Wiring:
     def size(self, end: _End, kind: str) -> int:
         return getattr(self.components[end.component], kind)[end.port]
 
-    def connect(self, source: str, destination: str) -> None:
-        """Connect output port ``source`` ("comp.port") to input port ``destination``."""
+    def connect(self, source: str, destination: str, factor: float = 1.0, offset: float = 0.0) -> None:
+        """Connect output port ``source`` ("comp.port") to input port ``destination``; the
+        destination receives ``factor * source + offset`` (float ports only unless 1, 0)."""
         src, dst = self._end(source, "outputs"), self._end(destination, "inputs")
         if dst in self.sources:
             raise WiringError(f"{dst} is connected already (from {self.sources[dst]})")
@@ -117,6 +130,11 @@ class Wiring:
             raise WiringError(f"{src} carries {source_type} but {dst} takes {destination_type}: "
                               f"a {kind_of(source_type)} cannot drive a {kind_of(destination_type)} "
                               "port (int and bool widen to float, bool to int; convert in a block)")
+        if (factor, offset) != (1.0, 0.0):
+            if kind_of(destination_type) != "float" or not (math.isfinite(factor) and math.isfinite(offset)):
+                raise WiringError(f"{src} -> {dst}: a scaled connection (factor {factor}, offset "
+                                  f"{offset}) needs finite numbers and a float destination")
+            self.transforms[dst] = (float(factor), float(offset))
         self.sources[dst] = src
 
     def unconnected_inputs(self) -> list[str]:
@@ -159,11 +177,16 @@ class Master:
     """Runs a wiring with a fixed base communication step, one trial at a time."""
 
     def __init__(self, wiring: Wiring, step: float, record: Iterable[str] = (),
-                 start_time: float = 0.0, progress: bool | None = None, keep_trials: bool = True):
+                 start_time: float = 0.0, progress: bool | None = None, keep_trials: bool = True,
+                 algorithm: str = "gauss-seidel"):
         """``keep_trials=False``: :meth:`run_trial` returns each trial's result without keeping
-        it in :attr:`results` (a long study then holds one trial at a time)."""
+        it in :attr:`results` (a long study then holds one trial at a time).
+        ``algorithm``: "gauss-seidel" (the default) or "jacobi" (module docstring)."""
         if not step > 0:
             raise WiringError(f"the base step must be positive, not {step}")
+        if algorithm not in ALGORITHMS:
+            raise WiringError(f"algorithm must be one of {', '.join(ALGORITHMS)}, not {algorithm!r}")
+        self.algorithm = algorithm
         self.wiring, self.step, self.start_time = wiring, float(step), float(start_time)
         self.progress, self.keep_trials = progress, keep_trials
         missing = wiring.unconnected_inputs()
@@ -180,7 +203,8 @@ class Master:
                                   f"multiple of the base step {self.step}")
             self._ratio[name] = int(round(ratio))
         self.record = [self._recorded(spec) for spec in record]
-        self.results = Results(metadata={"step": self.step, "order": self.order})
+        self.results = Results(metadata={"step": self.step, "order": self.order,
+                                         "algorithm": algorithm})
         self._trials_run = 0
         self._opened = False
 
@@ -204,6 +228,7 @@ class Master:
                 self._buffers[_End(name, port)] = (
                     c.output_ports[port] if isinstance(c, Plant)
                     else empty(size, canonical_type(c.output_types[port])))
+        self._previous = {end: buf.copy() for end, buf in self._buffers.items()}  # Jacobi
         self._opened = True
 
     def close(self) -> None:
@@ -313,30 +338,32 @@ class Master:
     # ----------------------------------------------------------------- the hot loop
     def _compile_step(self):
         """Closures for one step, with every lookup done once."""
-        w = self.wiring
+        w, jacobi = self.wiring, self.algorithm == "jacobi"
+        seen = self._previous if jacobi else self._buffers  # what components read at t
         actions = []
         for name in self.order:
             component = w.components[name]
-            inputs = {port: self._buffers[w.sources[_End(name, port)]] for port in component.inputs}
+            links = {port: self._link(name, port, seen) for port in component.inputs}
             if isinstance(component, Plant):
-                actions.append(self._plant_outputs(name, component, inputs))
+                actions.append(self._plant_outputs(name, component, links, write=not jacobi))
             else:
-                actions.append(self._block_update(name, component, inputs))
-        feeds = []
-        for name, plant in self.plants.items():
-            pairs = [(plant.input_ports[port], self._buffers[w.sources[_End(name, port)]])
-                     for port in plant.inputs]
-            feeds.append((name, plant, pairs))
+                actions.append(self._block_update(name, component, links, skip_first=jacobi))
+        feeds = [(name, plant, [(plant.input_ports[port], *self._link(name, port, self._buffers))
+                                for port in plant.inputs])
+                 for name, plant in self.plants.items()]
+        snapshot = [(self._previous[end], buf) for end, buf in self._buffers.items()] if jacobi else []
         h = self.step
 
         def evaluate(t, k):
             for action in actions:
                 action(t, k)
+            for previous, buf in snapshot:
+                previous[:] = buf
 
         def step_plants(t):
-            for name, plant, pairs in feeds:
-                for dst, src in pairs:
-                    dst[:] = src
+            for name, plant, links in feeds:
+                for dst, src, scale in links:
+                    _carry(dst, src, scale)
                 try:
                     plant.write_inputs(t)
                     plant.do_step(t, h)
@@ -347,14 +374,20 @@ class Master:
 
         return evaluate, step_plants
 
-    def _plant_outputs(self, name, plant: Plant, inputs):
-        pairs = [(plant.input_ports[p], src) for p, src in inputs.items()]
+    def _link(self, name: str, port: str, buffers) -> tuple[np.ndarray, tuple[float, float] | None]:
+        """Where input ``name.port`` reads from, and the connection's (factor, offset) if any."""
+        end = _End(name, port)
+        return buffers[self.wiring.sources[end]], self.wiring.transforms.get(end)
+
+    def _plant_outputs(self, name, plant: Plant, links, write: bool):
+        feed = [(plant.input_ports[p], src, scale) for p, (src, scale) in links.items()]
+        write = write and plant.feedthrough
 
         def action(t, k):
             try:
-                if plant.feedthrough:
-                    for dst, src in pairs:
-                        dst[:] = src
+                if write:
+                    for dst, src, scale in feed:
+                        _carry(dst, src, scale)
                     plant.write_inputs(t)
                 plant.read_outputs(t)
             except PlantError as exc:
@@ -362,14 +395,21 @@ class Master:
 
         return action
 
-    def _block_update(self, name, block: Block, inputs):
+    def _block_update(self, name, block: Block, links, skip_first: bool):
         ratio = self._ratio[name]
-        inputs = {port: _read_only(buf) for port, buf in inputs.items()}
+        inputs, scaled = {}, []  # a scaled connection gives the block its own buffer
+        for port, (src, scale) in links.items():
+            if scale is not None:
+                scaled.append((np.empty(len(src)), src, scale))
+                src = scaled[-1][0]
+            inputs[port] = _read_only(src)
         outputs = {port: self._buffers[_End(name, port)] for port in block.outputs}
 
         def action(t, k):
-            if k % ratio:
+            if k % ratio or (skip_first and k == 0):
                 return
+            for dst, src, scale in scaled:
+                _carry(dst, src, scale)
             try:
                 values = block.update(t, inputs)
             except Exception as exc:
@@ -387,6 +427,15 @@ class Master:
                 _store(buf, values[port], name, port, t)
 
         return action
+
+
+def _carry(destination: np.ndarray, source: np.ndarray, scale: tuple[float, float] | None) -> None:
+    """Pass a connection's values on: as they are, or ``factor * source + offset``."""
+    if scale is None:
+        destination[:] = source
+    else:
+        np.multiply(source, scale[0], out=destination)
+        destination += scale[1]
 
 
 def _read_only(buffer: np.ndarray) -> np.ndarray:

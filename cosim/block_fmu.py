@@ -1,0 +1,169 @@
+"""A Python controller block as an FMI 2.0 Co-Simulation FMU, and back.
+
+:func:`export_block` builds the FMU with pythonfmu: its resources hold the slave
+(``cosim/fmi_python/rehab_block.py``), ``block.json`` (ports, sample time, what the code
+imports) and ``block.pkl`` — the block with its current state (an ILC block carries the
+feed-forward it has learnt so far), pickled by cloudpickle *by value* for the block's own
+package and rehab-cosim's (``cosim``, ``controllers``, ``studies``), so the FMU runs under any
+FMI 2.0 master without rehab-cosim installed; numpy, pythonfmu's runtime and cloudpickle are
+all it needs besides what the block's code imports from other installed packages. Each
+port becomes scalar variables ``port[1]``, ``port[2]``, ...; the stepping semantics are those
+of ``Master(algorithm="jacobi")`` (the slave's docstring).
+
+:func:`restore_block` gives the block back from such an FMU (``cosim.ssp.load`` uses it, so a
+saved system runs in rehab-cosim exactly as before it was saved).
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import io
+import json
+import pickle
+import shutil
+import sys
+import tempfile
+import zipfile
+from importlib import import_module, resources
+from pathlib import Path
+
+import cloudpickle
+
+from .blocks import Block
+from .port_types import canonical_type, kind_of
+
+__all__ = ["BlockExportError", "export_block", "restore_block", "is_block_fmu"]
+
+MARKER = "rehab-cosim block"
+OWN_PACKAGES = ("cosim", "controllers", "studies")
+_KINDS = ("float", "int", "bool", "string")
+
+
+class BlockExportError(ValueError):
+    """A block cannot be exported as an FMU: names the block and the reason."""
+
+
+def export_block(block: Block, name: str, path: str | Path, by_value: tuple[str, ...] = ()) -> Path:
+    """Write ``block`` as the FMU ``path``; ``name`` is its component name (in messages and the
+    model identifier). ``by_value``: more top-level packages whose code the FMU carries."""
+    if not isinstance(block, Block):
+        raise BlockExportError(f"{name!r} is a {type(block).__name__}, not a Block")
+    spec = {"marker": MARKER, "model_identifier": _identifier(name),
+            "description": f"rehab-cosim block {name!r} ({type(block).__module__}."
+                           f"{type(block).__qualname__})",
+            "class": f"{type(block).__module__}.{type(block).__qualname__}",
+            "sample_time": block.sample_time, "feedthrough": bool(block.feedthrough),
+            "inputs": _ports(block, name, "input"), "outputs": _ports(block, name, "output")}
+    packages = {*OWN_PACKAGES, type(block).__module__.partition(".")[0], *by_value}
+    data = _pickled(block, name, packages)
+    spec["requires"] = _requirements(data, name, packages)
+    path = Path(path)
+    from pythonfmu import FmuBuilder  # imported here: only exporting needs its builder
+
+    with tempfile.TemporaryDirectory(prefix="rehab-block-") as tmp:
+        tmp = Path(tmp)
+        script = tmp / "rehab_block.py"
+        script.write_bytes(resources.files("cosim").joinpath("fmi_python", "rehab_block.py").read_bytes())
+        (tmp / "block.json").write_text(json.dumps(spec, indent=1))
+        (tmp / "block.pkl").write_bytes(data)
+        carried = Path(cloudpickle.__file__).parent
+        try:
+            built = FmuBuilder.build_FMU(script, dest=tmp / "out", project_files=[
+                tmp / "block.json", tmp / "block.pkl", carried])
+        finally:
+            sys.modules.pop("rehab_block", None)  # the builder imported the slave to describe it
+            if str(tmp) in sys.path:
+                sys.path.remove(str(tmp))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(built), path)
+    return path
+
+
+def is_block_fmu(path: str | Path) -> bool:
+    """True if ``path`` is an FMU written by :func:`export_block`."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            return json.loads(z.read("resources/block.json")).get("marker") == MARKER
+    except (KeyError, OSError, ValueError, zipfile.BadZipFile):
+        return False
+
+
+def restore_block(path: str | Path) -> Block:
+    """The block an FMU written by :func:`export_block` carries, with its saved state."""
+    with zipfile.ZipFile(path) as z:
+        block = pickle.loads(z.read("resources/block.pkl"))
+    if not isinstance(block, Block):
+        raise BlockExportError(f"{path}: block.pkl holds a {type(block).__name__}, not a Block")
+    return block
+
+
+def _identifier(name: str) -> str:
+    return "".join(c if c.isalnum() or c == "_" else "_" for c in f"block_{name}")
+
+
+def _ports(block: Block, name: str, direction: str) -> dict[str, list]:
+    sizes, types = getattr(block, f"{direction}s"), getattr(block, f"{direction}_types")
+    out = {}
+    for port, size in sizes.items():
+        kind = kind_of(canonical_type(types[port]))
+        if kind not in _KINDS:
+            raise BlockExportError(f"block {name!r}: {direction} port {port!r} carries {kind} "
+                                   "values, which FMI 2.0 has no type for")
+        out[port] = [kind, int(size)]
+    return out
+
+
+def _pickled(block: Block, name: str, packages: set[str]) -> bytes:
+    registered = []
+    for package in sorted(packages):
+        module = sys.modules.get(package) or _try_import(package)
+        if module is not None and package != "__main__" \
+                and not cloudpickle.cloudpickle._is_registered_pickle_by_value(module):
+            cloudpickle.register_pickle_by_value(module)
+            registered.append(module)
+    try:
+        return cloudpickle.dumps(block, protocol=pickle.DEFAULT_PROTOCOL)
+    except Exception as exc:
+        raise BlockExportError(f"block {name!r} ({type(block).__name__}) cannot be exported: its "
+                               f"state does not pickle: {type(exc).__name__}: {exc}") from None
+    finally:
+        for module in registered:
+            cloudpickle.unregister_pickle_by_value(module)
+
+
+def _try_import(package: str):
+    try:
+        return import_module(package)
+    except ImportError:
+        return None
+
+
+class _ModuleRecorder(pickle.Unpickler):
+    """Loads a pickle and notes every module it imports a name from."""
+
+    def __init__(self, data: bytes):
+        super().__init__(io.BytesIO(data))
+        self.modules: set[str] = set()
+
+    def find_class(self, module, name):
+        self.modules.add(module)
+        return super().find_class(module, name)
+
+
+def _requirements(data: bytes, name: str, carried: set[str]) -> dict[str, str]:
+    """Installed distributions (with versions) whose modules the pickle imports by name; a
+    module that is neither standard nor from an installed distribution is an error."""
+    recorder = _ModuleRecorder(data)
+    recorder.load()
+    distributions = importlib.metadata.packages_distributions()
+    required = {}
+    for top in sorted({m.partition(".")[0] for m in recorder.modules} - carried - {"cloudpickle"}):
+        if top in sys.stdlib_module_names or top.startswith("_"):
+            continue
+        if top not in distributions:
+            raise BlockExportError(f"block {name!r} needs the module {top!r}, which is neither a "
+                                   "standard module nor part of an installed distribution: "
+                                   f"export it with the block (by_value=({top!r},))")
+        dist = distributions[top][0]
+        required[dist] = importlib.metadata.version(dist)
+    return required

@@ -1,0 +1,76 @@
+"""A rehab-cosim controller block run as an FMI 2.0 Co-Simulation FMU.
+
+This file is the pythonfmu slave that :mod:`cosim.block_fmu` puts into every block FMU it
+builds, next to ``block.json`` (ports, sample time) and ``block.pkl`` (the block, its code
+and its state, pickled by cloudpickle, which is carried in the FMU as well). It does not
+import rehab-cosim: the FMU runs under any FMI 2.0 master with numpy and whatever the
+block's own code imports (``block.json`` lists them).
+
+Semantics, the same as ``cosim.master.Master(algorithm="jacobi")``: the outputs before the
+first step are the block's initial outputs; ``doStep(t, h)`` samples the block at
+``t + h`` when that is a multiple of its sample time, with the inputs set before the step.
+"""
+
+import json
+import os
+import pickle
+
+import numpy as np
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Integer, Real, String
+
+_VARIABLE = {"float": Real, "int": Integer, "bool": Boolean, "string": String}
+_DTYPE = {"float": float, "int": np.int64, "bool": bool, "string": object}
+_PYTHON = {"float": float, "int": int, "bool": bool, "string": str}
+
+
+class RehabCosimBlock(Fmi2Slave):
+    """The pickled block behind FMI 2.0 scalar variables ``port[1]``, ``port[2]``, ..."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        with open(os.path.join(self.resources, "block.json")) as f:
+            self.spec = json.load(f)
+        self.modelName = self.spec["model_identifier"]
+        self.description = self.spec["description"]
+        with open(os.path.join(self.resources, "block.pkl"), "rb") as f:
+            self.block = pickle.load(f)
+        self.start_time = 0.0
+        self.values = {}
+        for direction, causality in (("inputs", Fmi2Causality.input), ("outputs", Fmi2Causality.output)):
+            for port, (kind, size) in self.spec[direction].items():
+                self.values[port] = np.zeros(size, dtype=_DTYPE[kind])
+                if kind == "string":
+                    self.values[port][:] = ""
+                for i in range(size):
+                    self.register_variable(_VARIABLE[kind](
+                        f"{port}[{i + 1}]", causality=causality,
+                        getter=self._getter(port, i, _PYTHON[kind]), setter=self._setter(port, i)))
+        self._initial_outputs()
+
+    def _getter(self, port, i, python_type):
+        return lambda: python_type(self.values[port][i])
+
+    def _setter(self, port, i):
+        def setter(value):
+            self.values[port][i] = value
+        return setter
+
+    def _initial_outputs(self):
+        self.block.reset()
+        for port, value in self.block.initial_outputs().items():
+            self.values[port][:] = value
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.start_time = float(start_time)
+        self._initial_outputs()
+
+    def do_step(self, current_time, step_size):
+        samples = (current_time + step_size - self.start_time) / self.block.sample_time
+        n = round(samples)
+        if abs(samples - n) > 1e-9 * max(1.0, n):
+            return True  # between samples the outputs hold
+        inputs = {port: self.values[port].copy() for port in self.spec["inputs"]}
+        outputs = self.block.update(self.start_time + n * self.block.sample_time, inputs)
+        for port in self.spec["outputs"]:
+            self.values[port][:] = outputs[port]
+        return True
