@@ -7,7 +7,8 @@ feed-forward it has learnt so far), pickled by cloudpickle *by value* for the bl
 package and rehab-cosim's (``cosim``, ``controllers``, ``studies``), so the FMU runs under any
 FMI 2.0 master without rehab-cosim installed; numpy, pythonfmu's runtime and cloudpickle are
 all it needs besides what the block's code imports from other installed packages. Each
-port becomes scalar variables ``port[1]``, ``port[2]``, ...; the stepping semantics are those
+port becomes scalar variables ``port[1]``, ``port[2]``, ... (``in.port[1]`` and ``out.port[1]``
+for a port name used both ways, :func:`variable_names`); the stepping semantics are those
 of ``Master(algorithm="jacobi")`` (the slave's docstring).
 
 :func:`restore_block` gives the block back from such an FMU (``cosim.ssp.load`` uses it, so a
@@ -32,7 +33,7 @@ import cloudpickle
 from .blocks import Block
 from .port_types import canonical_type, kind_of
 
-__all__ = ["BlockExportError", "export_block", "restore_block", "is_block_fmu"]
+__all__ = ["BlockExportError", "export_block", "restore_block", "is_block_fmu", "variable_names"]
 
 MARKER = "rehab-cosim block"
 OWN_PACKAGES = ("cosim", "controllers", "studies")
@@ -101,15 +102,23 @@ def _identifier(name: str) -> str:
     return "".join(c if c.isalnum() or c == "_" else "_" for c in f"block_{name}")
 
 
-def _ports(block: Block, name: str, direction: str) -> dict[str, list]:
-    sizes, types = getattr(block, f"{direction}s"), getattr(block, f"{direction}_types")
+def variable_names(block: Block, direction: str) -> dict[str, list[str]]:
+    """The FMU variables of each ``direction`` ("inputs" or "outputs") port of ``block``."""
+    both = set(block.inputs) & set(block.outputs)
+    prefix = "in." if direction == "inputs" else "out."
+    return {port: [f"{prefix if port in both else ''}{port}[{i + 1}]" for i in range(size)]
+            for port, size in getattr(block, direction).items()}
+
+
+def _ports(block: Block, name: str, direction: str) -> dict[str, dict]:
+    types = getattr(block, f"{direction}_types")
     out = {}
-    for port, size in sizes.items():
+    for port, names in variable_names(block, f"{direction}s").items():
         kind = kind_of(canonical_type(types[port]))
         if kind not in _KINDS:
             raise BlockExportError(f"block {name!r}: {direction} port {port!r} carries {kind} "
                                    "values, which FMI 2.0 has no type for")
-        out[port] = [kind, int(size)]
+        out[port] = {"kind": kind, "names": names}
     return out
 
 

@@ -94,8 +94,10 @@ def _plants(config: StudyConfig):
     paths = {m: build(m, config.fmi_version, config.fmu_dir).path for m in ("Exoskeleton5DOF", "PatientLimb5")}
     arm_ports = PortMap.from_toml(paths["Exoskeleton5DOF"].with_suffix(".toml"))
     q0, qd0 = initial_state(config)
-    arm_ports.start.update({f"q[{i + 1}]": float(np.ravel(q0)[i]) for i in range(N)})
-    arm_ports.start.update({f"qd[{i + 1}]": float(np.ravel(qd0)[i]) for i in range(N)})
+    # the initial state as parameters (the FMU starts its states from them), which any
+    # master can set; an output's start value is not (libcosim ignores it, for one)
+    arm_ports.parameters.update({f"q_start[{i + 1}]": float(np.ravel(q0)[i]) for i in range(N)})
+    arm_ports.parameters.update({f"qd_start[{i + 1}]": float(np.ravel(qd0)[i]) for i in range(N)})
     arm_ports.parameters.update({f"J_drive[{i + 1}]": config.drive_inertia for i in range(N)})
     patient_ports = PortMap.from_toml(paths["PatientLimb5"].with_suffix(".toml"))
     patient_ports.parameters["spasm.T0"] = config.T0

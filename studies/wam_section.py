@@ -122,7 +122,7 @@ def _wiring(config: SectionConfig, arm: ArmModel):
     T_move = round(reach_duration(patient, config.resistance, config.distance) / h) * h
     paths = {m: build(m, config.fmi_version, config.fmu_dir).path for m in ("WAM4DOF", "VirtualPatient")}
     wam_ports = PortMap.from_toml(paths["WAM4DOF"].with_suffix(".toml"))
-    wam_ports.start.update({f"q[{i + 1}]": float(q_a[i]) for i in range(4)})
+    wam_ports.parameters.update({f"q_start[{i + 1}]": float(q_a[i]) for i in range(4)})
     wam_ports.parameters["v_smooth"] = config.v_smooth
     patient_ports = PortMap.from_toml(paths["VirtualPatient"].with_suffix(".toml"))
     patient_ports.parameters.update({f"x_A[{k + 1}]": float(x_a[k]) for k in range(3)})

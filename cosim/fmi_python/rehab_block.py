@@ -24,7 +24,7 @@ _PYTHON = {"float": float, "int": int, "bool": bool, "string": str}
 
 
 class RehabCosimBlock(Fmi2Slave):
-    """The pickled block behind FMI 2.0 scalar variables ``port[1]``, ``port[2]``, ..."""
+    """The pickled block behind FMI 2.0 scalar variables (``block.json`` names them)."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -37,15 +37,16 @@ class RehabCosimBlock(Fmi2Slave):
         self.start_time = 0.0
         self.values = {}
         for direction, causality in (("inputs", Fmi2Causality.input), ("outputs", Fmi2Causality.output)):
-            for port, (kind, size) in self.spec[direction].items():
-                self.values[port] = np.zeros(size, dtype=_DTYPE[kind])
+            for port, spec in self.spec[direction].items():
+                kind = spec["kind"]
+                self.values[port] = np.zeros(len(spec["names"]), dtype=_DTYPE[kind])
                 if kind == "string":
                     self.values[port][:] = ""
-                for i in range(size):
+                for i, name in enumerate(spec["names"]):
                     self.register_variable(_VARIABLE[kind](
-                        f"{port}[{i + 1}]", causality=causality,
-                        getter=self._getter(port, i, _PYTHON[kind]), setter=self._setter(port, i)))
-        self._initial_outputs()
+                        name, causality=causality, getter=self._getter(port, i, _PYTHON[kind]),
+                        setter=self._setter(port, i)))
+        self._initial_outputs()  # (the master resets the block before its first step)
 
     def _getter(self, port, i, python_type):
         return lambda: python_type(self.values[port][i])
@@ -56,12 +57,13 @@ class RehabCosimBlock(Fmi2Slave):
         return setter
 
     def _initial_outputs(self):
-        self.block.reset()
         for port, value in self.block.initial_outputs().items():
             self.values[port][:] = value
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        """A new run: the block's reset, once, as rehab-cosim's master does at a trial start."""
         self.start_time = float(start_time)
+        self.block.reset()
         self._initial_outputs()
 
     def do_step(self, current_time, step_size):
