@@ -11,15 +11,17 @@ from pathlib import Path
 from . import __version__
 from .arguments import finite_float, positive_float
 from .atomic import ResultFileError
+from .block_fmu import BlockExportError
 from .causalize import ExplicitODE, causalize
 from .errors import UsageError
 from .export import DEFAULT_MODELS, ExportError, build
 from .fmu_tools import SimulationSettings, fmu_summary, format_fmu_summary, simulate, write_csv
 from .interrupt import terminate_as_interrupt
-from .master import CosimulationError, WiringError
+from .master import ALGORITHMS, CosimulationError, WiringError
 from .modelica import ModelicaError, load
 from .paths import cache_dir, library_path
 from .plant import PlantError
+from .ssp import SSPError
 from .study import Command, registered
 
 DESCRIPTION = """\
@@ -57,11 +59,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with terminate_as_interrupt():
             return args.run(args)
-    except UsageError as exc:
+    except (UsageError, SSPError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except (ModelicaError, ExportError, PlantError, WiringError, CosimulationError, FileNotFoundError,
-            ConnectionError, ResultFileError) as exc:
+            ConnectionError, ResultFileError, BlockExportError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
@@ -123,7 +125,9 @@ def _parser() -> argparse.ArgumentParser:
                     "is a step, discrete inputs are held); all numeric outputs go to the "
                     "output CSV. A Model Exchange FMU is integrated with CVODE (SUNDIALS, "
                     "as shipped with FMPy), with time, state and step events.")
-    sim.add_argument("fmu", type=Path, help="the .fmu file")
+    sim.add_argument("fmu", type=Path, metavar="FILE",
+                     help="the .fmu file, or an SSP system: a .ssp archive or a folder holding "
+                          "SystemStructure.ssd (docs/ssp.md)")
     sim.add_argument("--start-time", type=finite_float, default=None, help="default: the FMU's default experiment, else 0")
     sim.add_argument("--stop-time", type=finite_float, default=None, help="default: the FMU's default experiment, else start + 1")
     sim.add_argument("--step", type=positive_float, default=None, help="communication step (default: the FMU's, else 1/500 of the run)")
@@ -138,6 +142,9 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--output", type=Path, default=None, help="output CSV (default: <fmu name>_out.csv)")
     sim.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      help="set a parameter or start value before initialisation (repeatable)")
+    sim.add_argument("--algorithm", choices=list(ALGORITHMS), default=None,
+                     help="SSP systems: the master algorithm (default: the SSP's annotation, "
+                          "else gauss-seidel; docs/master.md)")
     sim.set_defaults(run=_simulate)
 
     study = sub.add_parser("study", help="run a study (" + ", ".join(c.name for c in registered("study")) + ")",
@@ -164,6 +171,10 @@ def _inspect(args) -> int:
 
 
 def _simulate(args) -> int:
+    if args.fmu.suffix.lower() == ".ssp" or args.fmu.is_dir():
+        return _simulate_ssp(args)
+    if args.algorithm:
+        raise UsageError("--algorithm applies to SSP systems; a single FMU has nothing to couple")
     values = {}
     for item in args.set:
         name, sep, value = item.partition("=")
@@ -182,6 +193,24 @@ def _simulate(args) -> int:
     if result.terminated:
         print(f"note: the FMU asked to terminate: the run ends at t = {result.terminated['time']:g} "
               f"({result.terminated['reason']})")
+    return 0
+
+
+def _simulate_ssp(args) -> int:
+    from .ssp import simulate as simulate_ssp
+
+    given = [o for o, v in (("--input", args.input), ("--set", args.set), ("--tolerance", args.tolerance),
+                            ("--interface", args.interface != "auto"), ("--input-hold", args.input_hold)) if v]
+    if given:
+        raise UsageError(f"{', '.join(given)}: for a single FMU; an SSP system takes its parameters "
+                         "from its parameter bindings")
+    out = args.output or Path(f"{args.fmu.stem}_out.csv")
+    if out.is_dir():
+        raise UsageError(f"--output {out}: is a directory; give a file name")
+    result = simulate_ssp(args.fmu, args.start_time, args.stop_time, args.step, args.algorithm)
+    write_csv(out, result.names, result.time, result.columns, result.types)
+    print(f"{out}: {len(result.time)} rows, {len(result.names)} outputs, "
+          f"t = {result.time[0]:g} .. {result.time[-1]:g}")
     return 0
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import MISSING, fields
+from dataclasses import MISSING, fields, replace
 from pathlib import Path
 
 from cosim.arguments import finite_float, positive_float, positive_int
@@ -42,6 +42,18 @@ def _gains(text: str) -> list[float]:
     return values
 
 
+def _export_option(parser, what: str) -> None:
+    parser.add_argument("--export-ssp", type=Path, default=None, metavar="FILE.ssp",
+                        help=f"write {what} as an SSP archive that other masters run (the Python "
+                             "blocks as FMUs; docs/ssp.md), then stop")
+
+
+def _print_export(summary: dict) -> int:
+    print(f"wrote {summary['exported']} (run it with `rehab-cosim simulate "
+          f"{summary['exported']}`, or with any SSP master: docs/ssp.md)")
+    return 0
+
+
 class ExoNilc(Command):
     name = "exo-nilc"
     help = "study A: NILC vs PID-type ILC on the exoskeleton"
@@ -69,6 +81,8 @@ class ExoNilc(Command):
                             help="learn from the torque the arm received after the safety "
                                  "supervisor (applied, the default) or from the law's own command")
         parser.add_argument("--out", type=Path, default=Path("out/exo-nilc"), help="output directory")
+        _export_option(parser, "the first trial's closed loop (NILC; the aligned start unless "
+                               "--start paper)")
 
     def config_from_args(self, args):
         from studies.exo_nilc import StudyConfig
@@ -78,11 +92,16 @@ class ExoNilc(Command):
                            learn_from=args.learn_from)
 
     def run(self, config, args):
-        from studies.exo_nilc import main
+        from studies.exo_nilc import export_ssp, main
 
+        if args.export_ssp:
+            start = "paper" if args.start == "paper" else "aligned"
+            return {"exported": str(export_ssp(replace(config, start=start), args.export_ssp))}
         return main(config, ["aligned", "paper"] if args.start == "both" else [args.start], args.out)
 
     def print_summary(self, summary, args):
+        if "exported" in summary:
+            return _print_export(summary)
         per_start = summary.get("starts", {summary.get("start"): summary})
         for start, s in per_start.items():
             print(f"\nstart = {start}: RMS error per joint (rad), first -> last iteration")
@@ -129,6 +148,8 @@ class WamSection(Command):
                                  f"estimator (default {d['perturbation']:g}, as the paper; 4 N makes the "
                                  "damping identifiable)")
         parser.add_argument("--out", type=Path, default=Path("out/wam-section"), help="output directory")
+        _export_option(parser, "the section's closed loop (full gravity compensation unless "
+                               "--gravity zero)")
 
     def config_from_args(self, args):
         from studies.wam_section import SectionConfig
@@ -137,11 +158,16 @@ class WamSection(Command):
                              perturbation=args.perturbation)
 
     def run(self, config, args):
-        from studies.wam_section import main
+        from studies.wam_section import export_ssp, main
 
+        if args.export_ssp:
+            gravity = "zero" if args.gravity == "zero" else "full"
+            return {"exported": str(export_ssp(replace(config, gravity=gravity), args.export_ssp))}
         return main(config, ["full", "zero"] if args.gravity == "both" else [args.gravity], args.out)
 
     def print_summary(self, summary, args):
+        if "exported" in summary:
+            return _print_export(summary)
         gravities = ["full", "zero"] if args.gravity == "both" else [args.gravity]
         sections = summary.get("sections", {gravities[0]: summary})
         first = next(iter(sections.values()))

@@ -191,6 +191,16 @@ def run_controller(config: StudyConfig, kind: str, progress=None) -> dict:
     return out
 
 
+def export_ssp(config: StudyConfig, path: str | Path, kind: str = "nilc") -> Path:
+    """The closed loop of the first trial (FMUs, blocks, connections, step) as an SSP."""
+    from cosim.ssp import save
+
+    arm, patient, paths = _plants(config)
+    q_min, q_max = joint_limits(start_values(paths["Exoskeleton5DOF"]), N)
+    wiring = _wiring(config, learning_law(config, kind), arm, patient, q_min, q_max)[0]
+    return save(wiring, path, config.step, config.duration, name=f"exo_nilc_{kind}_{config.start}")
+
+
 def run_study(config: StudyConfig, progress=None) -> dict:
     """Both controllers for one start, until done or interrupted: {kind: run}."""
     runs = {}

@@ -184,6 +184,15 @@ RECORD = ["wam.p", "wam.v", "patient.F", "patient.fatigue", "patient.activation"
           "rls.lambda", "safety.u", "cue.x"]
 
 
+def export_ssp(config: SectionConfig, path: str | Path) -> Path:
+    """The section's closed loop (WAM, patient, every block; the section's length) as an SSP."""
+    from cosim.ssp import save
+
+    wiring, _, setup = _wiring(config, _arm())
+    duration = round(config.cycles * setup["cycle"] / config.step) * config.step
+    return save(wiring, path, config.step, duration, name=f"wam_section_{config.patient}")
+
+
 def simulate_section(config: SectionConfig, arm: ArmModel | None = None, progress=None,
                      reaches: int | None = None) -> dict:
     """Co-simulate the section (or its first ``reaches`` reaches); the recorded traces and

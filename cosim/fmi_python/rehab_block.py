@@ -16,7 +16,7 @@ import os
 import pickle
 
 import numpy as np
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Integer, Real, String
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 
 _VARIABLE = {"float": Real, "int": Integer, "bool": Boolean, "string": String}
 _DTYPE = {"float": float, "int": np.int64, "bool": bool, "string": object}
@@ -24,7 +24,8 @@ _PYTHON = {"float": float, "int": int, "bool": bool, "string": str}
 
 
 class RehabCosimBlock(Fmi2Slave):
-    """The pickled block behind FMI 2.0 scalar variables (``block.json`` names them)."""
+    """The pickled block behind FMI 2.0 scalar variables (``block.json`` names them), all
+    discrete: a block's outputs change at its samples only."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -35,30 +36,33 @@ class RehabCosimBlock(Fmi2Slave):
         with open(os.path.join(self.resources, "block.pkl"), "rb") as f:
             self.block = pickle.load(f)
         self.start_time = 0.0
-        self.values = {}
+        self.inputs, self.outputs = {}, {}  # port -> its values
         for direction, causality in (("inputs", Fmi2Causality.input), ("outputs", Fmi2Causality.output)):
             for port, spec in self.spec[direction].items():
                 kind = spec["kind"]
-                self.values[port] = np.zeros(len(spec["names"]), dtype=_DTYPE[kind])
+                values = np.zeros(len(spec["names"]), dtype=_DTYPE[kind])
                 if kind == "string":
-                    self.values[port][:] = ""
+                    values[:] = ""
+                getattr(self, direction)[port] = values
                 for i, name in enumerate(spec["names"]):
                     self.register_variable(_VARIABLE[kind](
-                        name, causality=causality, getter=self._getter(port, i, _PYTHON[kind]),
-                        setter=self._setter(port, i)))
+                        name, causality=causality, variability=Fmi2Variability.discrete,
+                        getter=self._getter(values, i, _PYTHON[kind]), setter=self._setter(values, i)))
         self._initial_outputs()  # (the master resets the block before its first step)
 
-    def _getter(self, port, i, python_type):
-        return lambda: python_type(self.values[port][i])
+    @staticmethod
+    def _getter(values, i, python_type):
+        return lambda: python_type(values[i])
 
-    def _setter(self, port, i):
+    @staticmethod
+    def _setter(values, i):
         def setter(value):
-            self.values[port][i] = value
+            values[i] = value
         return setter
 
     def _initial_outputs(self):
         for port, value in self.block.initial_outputs().items():
-            self.values[port][:] = value
+            self.outputs[port][:] = value
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         """A new run: the block's reset, once, as rehab-cosim's master does at a trial start."""
@@ -71,8 +75,8 @@ class RehabCosimBlock(Fmi2Slave):
         n = round(samples)
         if abs(samples - n) > 1e-9 * max(1.0, n):
             return True  # between samples the outputs hold
-        inputs = {port: self.values[port].copy() for port in self.spec["inputs"]}
+        inputs = {port: values.copy() for port, values in self.inputs.items()}
         outputs = self.block.update(self.start_time + n * self.block.sample_time, inputs)
-        for port in self.spec["outputs"]:
-            self.values[port][:] = outputs[port]
+        for port, values in self.outputs.items():
+            values[:] = outputs[port]
         return True
