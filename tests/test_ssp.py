@@ -45,11 +45,14 @@ def _other_master(master, path, step, stop, component, names):
     return np.array(json.loads(out.stdout.splitlines()[-1]))
 
 
-def _hand_ssp(tmp_path, ssd_text=None, fmus=("Dahlquist", "Feedthrough")) -> Path:
+def _hand_ssp(tmp_path, ssd_text=None, fmus=("Dahlquist", "Feedthrough"), files=None) -> Path:
+    """The hand-written SSP, edited: ``ssd_text``, which FMUs, other ``files`` (name: text)."""
     path = tmp_path / "hand.ssp"
+    files = {"resources/decay.ssv": HAND_SSD.with_name("decay.ssv").read_text(), **(files or {})}
     with zipfile.ZipFile(path, "w") as z:
         z.writestr("SystemStructure.ssd", ssd_text if ssd_text is not None else HAND_SSD.read_text())
-        z.write(HAND_SSD.with_name("decay.ssv"), "resources/decay.ssv")
+        for name, text in files.items():
+            z.writestr(name, text)
         for name in fmus:
             z.write(REFERENCE / f"{name}.fmu", f"resources/{name}.fmu")
     return path
@@ -303,3 +306,22 @@ def test_pid_ilc_block_exports_with_its_state(tmp_path):
     block.feedforward[:] = 0.25
     restored = restore_block(export_block(block, "ilc", tmp_path / "ilc.fmu"))
     np.testing.assert_array_equal(restored.feedforward, block.feedforward)
+
+
+def test_parameter_mapping_renames_and_scales(tmp_path):
+    """A binding's .ssm maps the set's 'rate' (in per minute) to the FMU's k (per second)."""
+    ssv = HAND_SSD.with_name("decay.ssv").read_text().replace('name="k"><ssv:Real value="0.5"/>',
+                                                              'name="rate"><ssv:Real value="30"/>')
+    ssm = ('<?xml version="1.0" encoding="UTF-8"?>\n<ssm:ParameterMapping version="1.0" '
+           'xmlns:ssm="http://ssp-standard.org/SSP1/SystemStructureParameterMapping" '
+           'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon">'
+           '<ssm:MappingEntry source="rate" target="k">'
+           '<ssc:LinearTransformation factor="0.016666666666666666" offset="0"/></ssm:MappingEntry>'
+           '</ssm:ParameterMapping>')
+    text = HAND_SSD.read_text().replace(
+        '<ssd:ParameterBinding source="resources/decay.ssv"/>',
+        '<ssd:ParameterBinding source="resources/decay.ssv">'
+        '<ssd:ParameterMapping source="resources/decay.ssm"/></ssd:ParameterBinding>')
+    system = ssp.load(_hand_ssp(tmp_path, text, files={"resources/decay.ssv": ssv,
+                                                       "resources/decay.ssm": ssm}))
+    assert system.components["decay"].ports.parameters == {"k": pytest.approx(0.5)}

@@ -53,10 +53,11 @@ def qualified(prefix: str, tag: str) -> str:
     return f"{{{NS[prefix]}}}{tag}"
 
 
-def validate_ssd(root, path) -> None:
-    """Check a SystemStructure.ssd tree against the SSP 1.0 schema FMPy ships."""
+def validate_ssd(root, path, schema: str = "SystemStructureDescription.xsd") -> None:
+    """Check an SSD (or, with ``schema``, an SSV/SSM) tree against the SSP 1.0 schemas FMPy ships."""
     from fmpy.ssp.ssd import validate_tree
     try:
-        validate_tree(root, "SystemStructureDescription.xsd")
+        validate_tree(root, schema)
     except Exception as exc:
-        raise SSPError(f"{path}: SystemStructure.ssd is not valid SSP 1.0: {exc}") from None
+        what = "SystemStructure.ssd" if schema.startswith("SystemStructureDescription") else "the file"
+        raise SSPError(f"{path}: {what} is not valid SSP 1.0: {exc}") from None

@@ -287,10 +287,11 @@ class _Reader:
         return f
 
     def _check_types(self, comp: _Component, plant: Plant) -> None:
+        variables = {v.name: v for v in plant.md.modelVariables}
         for name, spec in comp.connectors.items():
             if spec["kind"] not in ("input", "output", "parameter"):
                 continue
-            variable = plant._vars.get(name)
+            variable = variables.get(name)
             if variable is None:
                 self.fail(f"component {comp.path!r}: connector {name!r} is not a variable of "
                           f"{comp.source}")
@@ -428,8 +429,7 @@ class _Reader:
 def _port_names(component, direction: str) -> dict[str, list[str]]:
     """The scalar connector names of each port (a block's: :func:`variable_names`)."""
     if isinstance(component, Plant):
-        return {p: list(spec.names) for p, spec in (component._in if direction == "inputs"
-                                                    else component._out).items()}
+        return dict(getattr(component.ports, direction))
     return variable_names(component, direction)
 
 

@@ -29,6 +29,9 @@ def save(wiring: Wiring, path: str | Path, step: float, stop_time: float,
     """Write ``wiring`` as the SSP archive ``path`` (written whole or not at all)."""
     if algorithm not in ALGORITHMS:
         raise SSPError(f"algorithm must be one of {', '.join(ALGORITHMS)}, not {algorithm!r}")
+    if not (0 < step < float("inf") and stop_time > start_time):
+        raise SSPError(f"need a positive step and a stop time after the start time, not step "
+                       f"{step}, {start_time}..{stop_time}")
     path = Path(path)
     with tempfile.TemporaryDirectory(prefix="rehab-ssp-") as tmp:
         files, ports, elements = {}, {}, []
@@ -51,6 +54,9 @@ def save(wiring: Wiring, path: str | Path, step: float, stop_time: float,
         files[PORTS_FILE] = json.dumps(ports, indent=1).encode()
         data = _zip(files)
     validate_ssd(etree.fromstring(ssd), path)
+    for name, content in files.items():
+        if name.endswith(".ssv"):
+            validate_ssd(etree.fromstring(content), f"{path}: {name}", "SystemStructureParameterValues.xsd")
     write_atomic(path, data)
     return path
 
@@ -58,34 +64,39 @@ def save(wiring: Wiring, path: str | Path, step: float, stop_time: float,
 def _plant_ports(cname: str, plant: Plant) -> dict:
     ports = {"inputs": {}, "outputs": {}, "feedthrough": plant.ports.feedthrough,
              "tolerance": plant.tolerance, "interface": plant.interface}
-    for direction, table in (("inputs", plant._in), ("outputs", plant._out)):
-        for port, spec in table.items():
-            if any(count != 1 for count in spec.counts):
+    for direction in ("inputs", "outputs"):
+        for port, names in getattr(plant.ports, direction).items():
+            if getattr(plant, direction)[port] != len(names):
                 raise SSPError(f"plant {cname!r}: port {port!r} maps an FMI 3 array variable; "
                                "SSP 1.0 connectors are scalars")
-            ports[direction][port] = list(spec.names)
+            ports[direction][port] = list(names)
     return ports
 
 
-def _ssp_type(fmi_type: str) -> str:
+def _variables(plant: Plant) -> dict:
+    return {v.name: v for v in plant.md.modelVariables}
+
+
+def _ssp_type(fmi_type: str, where: str) -> str:
     if fmi_type in _SSP_TYPE:
         return _SSP_TYPE[fmi_type]
     if fmi_type.startswith(("Int", "UInt")) or fmi_type == "Integer":
         return "Integer"
-    raise SSPError(f"an FMI {fmi_type} has no SSP 1.0 connector type")
+    raise SSPError(f"{where}: an FMI {fmi_type} has no SSP 1.0 connector type")
 
 
 def _component_xml(cname, component, ports, source, has_parameters):
     c = etree.Element(_q("ssd", "Component"), name=cname, type=FMU_TYPE, source=source)
     connectors = etree.SubElement(c, _q("ssd", "Connectors"))
+    variables = _variables(component) if isinstance(component, Plant) else {}
     for direction in ("inputs", "outputs"):
         for port, names in ports[direction].items():
             for name in names:
                 kind = direction[:-1]
                 con = etree.SubElement(connectors, _q("ssd", "Connector"), name=name, kind=kind)
                 if isinstance(component, Plant):
-                    variable = component._vars[name]
-                    typ = etree.SubElement(con, _q("ssc", _ssp_type(variable.type)))
+                    variable = variables[name]
+                    typ = etree.SubElement(con, _q("ssc", _ssp_type(variable.type, f"{cname}.{name}")))
                     if variable.unit and typ.tag == _q("ssc", "Real"):
                         typ.set("unit", variable.unit)
                 else:
@@ -102,10 +113,10 @@ def _ssv(cname: str, plant: Plant, values: dict) -> bytes:
                          name=cname)
     params = etree.SubElement(root, _q("ssv", "Parameters"))
     for vname, value in values.items():
-        variable = plant._vars.get(vname)
+        variable = _variables(plant).get(vname)
         if variable is None:
             raise SSPError(f"plant {cname!r}: no FMU variable {vname!r} to save a value for")
-        typ = _ssp_type(variable.type)
+        typ = _ssp_type(variable.type, f"{cname}.{vname}")
         p = etree.SubElement(params, _q("ssv", "Parameter"), name=vname)
         etree.SubElement(p, _q("ssv", typ), value=_text(value, typ))
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
