@@ -12,7 +12,9 @@ for a port name used both ways, :func:`variable_names`); the stepping semantics 
 of ``Master(algorithm="jacobi")`` (the slave's docstring).
 
 :func:`restore_block` gives the block back from such an FMU (``cosim.ssp.load`` uses it, so a
-saved system runs in rehab-cosim exactly as before it was saved).
+saved system runs in rehab-cosim exactly as before it was saved): from a second pickle,
+``block_ref.pkl``, that refers to the classes by name, so that they are rehab-cosim's (and
+the user's) own classes where it is loaded, not copies.
 """
 
 from __future__ import annotations
@@ -67,10 +69,11 @@ def export_block(block: Block, name: str, path: str | Path, by_value: tuple[str,
         script.write_bytes(resources.files("cosim").joinpath("fmi_python", "rehab_block.py").read_bytes())
         (tmp / "block.json").write_text(json.dumps(spec, indent=1))
         (tmp / "block.pkl").write_bytes(data)
+        (tmp / "block_ref.pkl").write_bytes(cloudpickle.dumps(block, protocol=pickle.DEFAULT_PROTOCOL))
         carried = Path(cloudpickle.__file__).parent
         try:
             built = FmuBuilder.build_FMU(script, dest=tmp / "out", project_files=[
-                tmp / "block.json", tmp / "block.pkl", carried])
+                tmp / "block.json", tmp / "block.pkl", tmp / "block_ref.pkl", carried])
         finally:
             sys.modules.pop("rehab_block", None)  # the builder imported the slave to describe it
             if str(tmp) in sys.path:
@@ -92,9 +95,14 @@ def is_block_fmu(path: str | Path) -> bool:
 def restore_block(path: str | Path) -> Block:
     """The block an FMU written by :func:`export_block` carries, with its saved state."""
     with zipfile.ZipFile(path) as z:
-        block = pickle.loads(z.read("resources/block.pkl"))
+        spec = json.loads(z.read("resources/block.json"))
+        try:
+            block = pickle.loads(z.read("resources/block_ref.pkl"))
+        except (ImportError, AttributeError) as exc:
+            raise BlockExportError(f"{path}: the block's class {spec['class']} cannot be imported "
+                                   f"here ({exc}); install the package it comes from") from None
     if not isinstance(block, Block):
-        raise BlockExportError(f"{path}: block.pkl holds a {type(block).__name__}, not a Block")
+        raise BlockExportError(f"{path}: block_ref.pkl holds a {type(block).__name__}, not a Block")
     return block
 
 

@@ -107,6 +107,11 @@ def test_export_ssp_option_of_both_studies(tmp_path):
     assert main(["study", "exo-nilc", "--export-ssp", str(tmp_path / "a.ssp")]) == 0
     assert set(ssp.load(tmp_path / "a.ssp").components) == {
         "arm", "patient", "ref", "ref_rate", "velocity", "ilc", "safety"}
+    # in another process the blocks come back as rehab-cosim's own classes, not copies
+    run = subprocess.run([sys.executable, "-m", "cosim", "simulate", str(tmp_path / "a.ssp"),
+                          "--stop-time", "0.01", "--output", str(tmp_path / "a.csv")],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
     assert main(["study", "wam-section", "--export-ssp", str(tmp_path / "b.ssp")]) == 0
     system = ssp.load(tmp_path / "b.ssp")
     assert {"wam", "patient", "rls", "safety"} <= set(system.components)
