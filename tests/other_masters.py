@@ -26,7 +26,11 @@ def libcosim(ssp, step, stop, component, names):
     from libcosimpy.CosimObserver import CosimObserver
 
     log_output_level(CosimLogLevel.ERROR)
-    execution = CosimExecution.from_ssp_file(ssp, step_size=int(round(step * 1e9)))  # ns
+    try:
+        execution = CosimExecution.from_ssp_file(ssp, step_size=int(round(step * 1e9)))  # ns
+    except AssertionError:
+        from libcosimpy.CosimExecution import get_last_error_message
+        raise SystemExit(f"libcosim cannot load {ssp}: {get_last_error_message()}") from None
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
     index = execution.slave_index_from_instance_name(component)
