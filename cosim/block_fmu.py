@@ -19,6 +19,7 @@ the user's) own classes where it is loaded, not copies.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.metadata
 import io
 import json
@@ -61,26 +62,56 @@ def export_block(block: Block, name: str, path: str | Path, by_value: tuple[str,
     data = _pickled(block, name, packages)
     spec["requires"] = _requirements(data, name, packages)
     path = Path(path)
-    from pythonfmu import FmuBuilder  # imported here: only exporting needs its builder
-
-    with tempfile.TemporaryDirectory(prefix="rehab-block-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="rehab-block-") as tmp, _installed_pythonfmu() as FmuBuilder:
         tmp = Path(tmp)
         script = tmp / "rehab_block.py"
         script.write_bytes(resources.files("cosim").joinpath("fmi_python", "rehab_block.py").read_bytes())
         (tmp / "block.json").write_text(json.dumps(spec, indent=1))
         (tmp / "block.pkl").write_bytes(data)
         (tmp / "block_ref.pkl").write_bytes(cloudpickle.dumps(block, protocol=pickle.DEFAULT_PROTOCOL))
-        carried = Path(cloudpickle.__file__).parent
+        carried = _installed("cloudpickle")  # (not a copy a block FMU run here brought along)
         try:
             built = FmuBuilder.build_FMU(script, dest=tmp / "out", project_files=[
                 tmp / "block.json", tmp / "block.pkl", tmp / "block_ref.pkl", carried])
         finally:
-            sys.modules.pop("rehab_block", None)  # the builder imported the slave to describe it
-            if str(tmp) in sys.path:
+            if str(tmp) in sys.path:  # the builder imported the slave from here
                 sys.path.remove(str(tmp))
         path.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(built), path)
     return path
+
+
+def _installed(package: str) -> Path:
+    """The folder of ``package`` as its installed distribution has it."""
+    return Path(importlib.metadata.distribution(package).locate_file(package))
+
+
+@contextlib.contextmanager
+def _installed_pythonfmu():
+    """pythonfmu's builder from the installed distribution. Once a pythonfmu FMU has run in
+    this process, ``import pythonfmu`` can give the copy inside that FMU (its resources
+    folder is on sys.path), which has no binaries to build with: the modules such an FMU
+    loaded are set aside while building, and put back after (its instances still use them)."""
+    root = _installed("pythonfmu")
+    ours = ("pythonfmu", "rehab_block")  # the slave module of a block FMU run here, too
+
+    def modules():
+        return {n: m for n, m in sys.modules.items() if n.partition(".")[0] in ours}
+
+    loaded = modules()
+    foreign = "pythonfmu" in loaded and Path(loaded["pythonfmu"].__file__).parent != root
+    for name in loaded:
+        del sys.modules[name]
+    if foreign:
+        sys.path.insert(0, str(root.parent))
+    try:
+        yield import_module("pythonfmu.builder").FmuBuilder
+    finally:
+        if foreign:
+            sys.path.remove(str(root.parent))
+        for name in modules():
+            del sys.modules[name]
+        sys.modules.update(loaded)
 
 
 def is_block_fmu(path: str | Path) -> bool:

@@ -330,3 +330,18 @@ def test_parameter_mapping_renames_and_scales(tmp_path):
     system = ssp.load(_hand_ssp(tmp_path, text, files={"resources/decay.ssv": ssv,
                                                        "resources/decay.ssm": ssm}))
     assert system.components["decay"].ports.parameters == {"k": pytest.approx(0.5)}
+
+
+def test_export_after_a_pythonfmu_fmu_ran_in_this_process(tmp_path):
+    """A pythonfmu FMU run first in a process imports the copy of pythonfmu inside it (no
+    binaries); exporting a block afterwards still builds a complete FMU."""
+    first = export_block(Constant(np.ones(1), 0.001), "first", tmp_path / "first.fmu")
+    script = (f"from fmpy import simulate_fmu; simulate_fmu({str(first)!r}, stop_time=0.002)\n"
+              "import numpy as np, pythonfmu; print(pythonfmu.__file__)\n"
+              "from cosim.blocks import Constant; from cosim.block_fmu import export_block\n"
+              f"export_block(Constant(np.ones(1), 0.001), 'second', {str(tmp_path / 'second.fmu')!r})")
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert "site-packages" not in run.stdout  # the FMU's own copy was the one imported
+    with zipfile.ZipFile(tmp_path / "second.fmu") as z:
+        assert "binaries/linux64/block_second.so" in z.namelist()

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
@@ -183,7 +184,8 @@ class _Reader:
         components = [e for e in elements if isinstance(e, Component)]
         for obj, x in zip(components, xml.findall("ssd:Elements/ssd:Component", NS)):
             path = ".".join((*prefix, obj.name))
-            name = "__".join((*prefix, obj.name))
+            name = re.sub(r"\W", "_", "__".join((*prefix, obj.name)))
+            name = f"_{name}" if name[0].isdigit() else name
             if name in self.components:
                 self.fail(f"component {path!r}: two components flatten to the name {name!r}")
             self.components[name] = _Component(name, path, obj.source, obj.type,
@@ -208,9 +210,8 @@ class _Reader:
         start = self._endpoint(c.startElement, c.startConnector, prefix, members, text)
         end = self._endpoint(c.endElement, c.endConnector, prefix, members, text)
         t = xml.find("ssc:LinearTransformation", NS)
-        if xml.find("ssc:BooleanMappingTransformation", NS) is not None or \
-                xml.find("ssc:IntegerMappingTransformation", NS) is not None or \
-                xml.find("ssc:EnumerationMappingTransformation", NS) is not None:
+        if any(xml.find(f"ssc:{kind}MappingTransformation", NS) is not None
+               for kind in ("Boolean", "Integer", "Enumeration")):
             self.fail(f"{text}: only linear transformations are supported")
         edge = _Edge(start, end, float(t.get("factor", 1.0)) if t is not None else None,
                      float(t.get("offset", 0.0)) if t is not None else None,
