@@ -99,21 +99,25 @@ class ILC(Block):
     def reset(self) -> None:
         """Learn from the trial just run (if any), then start a new one."""
         if self.trials > 0:
-            applied = self._applied
-            if self.form == "current":
-                learnt = (self._this_trial if applied is None else applied).copy()
-            else:
-                terms = self._this_trial
-                if self.shift:
-                    terms = np.concatenate([terms[self.shift:], np.repeat(terms[-1:], self.shift, 0)])
-                learnt = (self.feedforward if applied is None else applied) + terms
-            if self.q_filter is not None:
-                learnt = filtfilt(*self.q_filter, learnt, axis=0)
-            self.feedforward = learnt
+            self.feedforward = self._learnt()
         self._this_trial[:] = 0.0
         self._applied = None
         self._integral[:] = 0.0
         self.trials += 1
+
+    def _learnt(self) -> np.ndarray:
+        """The next trial's feed-forward, from the trial just run."""
+        applied = self._applied
+        if self.form == "current":
+            learnt = (self._this_trial if applied is None else applied).copy()
+        else:
+            terms = self._this_trial
+            if self.shift:
+                terms = np.concatenate([terms[self.shift:], np.repeat(terms[-1:], self.shift, 0)])
+            learnt = (self.feedforward if applied is None else applied) + terms
+        if self.q_filter is not None:
+            learnt = filtfilt(*self.q_filter, learnt, axis=0)
+        return learnt
 
     def use_applied_input(self, applied) -> None:
         """The input the plant actually received in the trial just run (samples x joints,

@@ -32,35 +32,13 @@ import numpy as np
 
 from cosim.atomic import write_atomic
 from cosim.analysis.ilc import analyze
-from cosim.analysis.linearize import Linearizer, discretize, joint
-from cosim.causalize import causalize
-from cosim.modelica import library_path, load
 
-from .exo_nilc import N, StudyConfig, desired_trajectory, learning_law, run_controller, velocity_estimator
+from .exo_linear import joint_plants, learning_operator
+from .exo_nilc import StudyConfig, learning_law, run_controller, velocity_estimator
 
 __all__ = ["analyse_study", "write_report"]
 
 JOINTS = ["shoulder abduction", "shoulder flexion", "elbow flexion", "forearm supination", "wrist flexion"]
-
-
-def learning_operator(law, estimator, j: int) -> control.TransferFunction:
-    """C(z) of joint j from the study's own blocks: the law's terms composed with the
-    velocity estimator it learns through, C = C_e + C_r H_v."""
-    c_error, c_rate = law.linear_law(j)
-    return c_error + c_rate * estimator.transfer_function()
-
-
-def _plants(config: StudyConfig):
-    ode = causalize(load(library_path(), "Exoskeleton5DOF"))
-    p = ode.parameters(**{f"J_drive[{i + 1}]": config.drive_inertia for i in range(N)})
-    lin = Linearizer(ode, p)
-    q_mean = desired_trajectory(np.linspace(0, 2 * np.pi, 2001), config.omega)[0].mean(axis=0)
-    x = np.r_[q_mean, np.zeros(N)]
-    qdd_free = ode.rhs(0.0, x, np.zeros(2 * N), p)[N:]
-    A, B, _, _ = lin.matrices(x, np.zeros(2 * N))
-    holding = -np.linalg.solve(B[N:, :N], qdd_free)  # u with q'' = 0: the gravity torque
-    sys_d = discretize(lin.linearize(x, np.r_[holding, np.zeros(N)]), config.step)
-    return [joint(sys_d, j, N) for j in range(N)], q_mean
 
 
 def study_run(study_dir: Path | None) -> tuple[dict, dict] | None:
@@ -98,7 +76,7 @@ def analyse_study(config: StudyConfig, study_dir: Path | None = None) -> dict:
     if run is not None:
         known = {f.name for f in fields(StudyConfig)}
         config = replace(config, **{k: v for k, v in run[0]["config"].items() if k in known})
-    plants, q_mean = _plants(config)
+    plants, q_mean = joint_plants(config)
     samples = int(round(config.duration / config.step)) + 1
     estimator = velocity_estimator(config)
     out = {"operating_point": q_mean.tolist(), "horizon": samples, "laws": {}}

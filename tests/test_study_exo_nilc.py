@@ -168,7 +168,7 @@ def test_the_report_takes_the_law_from_the_study_blocks():
     import control
 
     from controllers import Saturation
-    from studies.convergence_report import learning_operator
+    from studies.exo_linear import learning_operator
     from studies.exo_nilc import learning_law, velocity_estimator
 
     config = StudyConfig()

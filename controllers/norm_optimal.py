@@ -1,0 +1,42 @@
+"""Norm-optimal ILC as a block: PID-type feedback within the trial, a feed-forward learnt
+between trials by a norm-optimal design (:mod:`cosim.analysis.norm_optimal`).
+
+Within trial k the block applies u(t) = u_ff,k(t) + C e(t), the same feedback terms as the
+PID-type ILC (:class:`controllers.ilc.PIDILC`, so the design's model is the closed loop
+G = (I + P C)^-1 P from the feed-forward to the angles); after the trial
+u_ff,k+1 = u_ff,k + du, with du minimising ||e_k - G du||_Q^2 + ||du||_S^2 + ||u_ff,k + du||_R^2
+on the model. The feedback is not folded into the feed-forward (the current-trial law does
+that): the feed-forward is what the design chose, and the error it predicts is the error the
+plant shows if the model is right.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosim.analysis.norm_optimal import NormOptimalDesign
+
+from .ilc import PIDILC
+
+__all__ = ["NormOptimalILC"]
+
+
+class NormOptimalILC(PIDILC):
+    """PID feedback (gains kp, ki, kd) plus a norm-optimal learnt feed-forward."""
+
+    def __init__(self, kp, ki, kd, sample_time: float, duration: float, design: NormOptimalDesign):
+        super().__init__(kp, ki, kd, sample_time, duration)
+        if design.horizon != self.samples or design.system.ninputs != self.kp.size:
+            raise ValueError(f"the design is for {design.horizon} samples and "
+                             f"{design.system.ninputs} inputs; the trial has {self.samples} "
+                             f"samples of {self.kp.size} joints")
+        self.design = design
+        self._error = np.zeros((self.samples, self.kp.size))
+
+    def update(self, t, inputs):
+        k = min(int(round(t / self.sample_time)), self.samples - 1)
+        self._error[k] = inputs["q_d"] - inputs["q"]
+        return super().update(t, inputs)
+
+    def _learnt(self) -> np.ndarray:
+        return self.feedforward + self.design.update(self._error, self.feedforward)
