@@ -26,9 +26,9 @@ class NormOptimalILC(PIDILC):
 
     def __init__(self, kp, ki, kd, sample_time: float, duration: float, design: NormOptimalDesign):
         super().__init__(kp, ki, kd, sample_time, duration)
-        if design.horizon != self.samples or design.system.ninputs != self.kp.size:
+        if design.horizon != self.samples or design.inputs != self.kp.size:
             raise ValueError(f"the design is for {design.horizon} samples and "
-                             f"{design.system.ninputs} inputs; the trial has {self.samples} "
+                             f"{design.inputs} inputs; the trial has {self.samples} "
                              f"samples of {self.kp.size} joints")
         self.design = design
         self._error = np.zeros((self.samples, self.kp.size))

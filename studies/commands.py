@@ -80,6 +80,9 @@ class ExoNilc(Command):
         parser.add_argument("--learn-from", choices=["applied", "command"], default=d["learn_from"],
                             help="learn from the torque the arm received after the safety "
                                  "supervisor (applied, the default) or from the law's own command")
+        parser.add_argument("--controllers", default=",".join(d["controllers"]), metavar="LIST",
+                            help="comma-separated laws: nilc, ilc (the paper's two, the default) "
+                                 "and norm-optimal (designed from the linearised arm; docs/ilc.md)")
         parser.add_argument("--out", type=Path, default=Path("out/exo-nilc"), help="output directory")
         _export_option(parser, "the first trial's closed loop (NILC; the aligned start unless "
                                "--start paper)")
@@ -87,9 +90,12 @@ class ExoNilc(Command):
     def config_from_args(self, args):
         from studies.exo_nilc import StudyConfig
 
+        from studies.exo_nilc import CONTROLLERS
+
         return StudyConfig(iterations=args.iterations, duration=args.duration, spasm=args.spasm,
                            drive_inertia=args.drive_inertia, q_filter_hz=args.q_filter,
-                           learn_from=args.learn_from)
+                           learn_from=args.learn_from,
+                           controllers=_names(args.controllers, CONTROLLERS, "controllers"))
 
     def run(self, config, args):
         from studies.exo_nilc import export_ssp, main

@@ -13,20 +13,24 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from cosim.analysis.linearize import Linearizer, discretize, joint
+from cosim.analysis.linearize import Linearizer, discretize, discretize_along, joint
 from cosim.causalize import causalize
 from cosim.modelica import library_path, load
 
 from .exo_nilc import N, StudyConfig, desired_trajectory
 
-__all__ = ["arm_model", "joint_plants", "learning_operator", "closed_loop"]
+__all__ = ["arm_model", "joint_plants", "learning_operator", "closed_loop", "closed_loop_along"]
+
+
+def _linearizer(config: StudyConfig):
+    ode = causalize(load(library_path(), "Exoskeleton5DOF"))
+    p = ode.parameters(**{f"J_drive[{i + 1}]": config.drive_inertia for i in range(N)})
+    return ode, p, Linearizer(ode, p)
 
 
 def arm_model(config: StudyConfig) -> tuple[control.StateSpace, np.ndarray]:
     """The discrete MIMO arm (torques -> angles, 2N states) and the mean posture."""
-    ode = causalize(load(library_path(), "Exoskeleton5DOF"))
-    p = ode.parameters(**{f"J_drive[{i + 1}]": config.drive_inertia for i in range(N)})
-    lin = Linearizer(ode, p)
+    ode, p, lin = _linearizer(config)
     q_mean = desired_trajectory(np.linspace(0, 2 * np.pi, 2001), config.omega)[0].mean(axis=0)
     x = np.r_[q_mean, np.zeros(N)]
     qdd_free = ode.rhs(0.0, x, np.zeros(2 * N), p)[N:]
@@ -55,3 +59,36 @@ def closed_loop(config: StudyConfig, law, estimator) -> control.StateSpace:
     arm, _ = arm_model(config)
     C = control.append(*(control.ss(learning_operator(law, estimator, j)) for j in range(N)))
     return control.feedback(arm, C)
+
+
+def closed_loop_along(config: StudyConfig, law, estimator) -> tuple[np.ndarray, ...]:
+    """The closed loop of :func:`closed_loop`, linearised along the desired trajectory
+    instead of at the mean posture (LTV): (A, B, C, D) with a leading sample axis, one per
+    sample of the trial and one more. The arm at sample t is linearised at (q_d, q_d') with
+    the torque that makes it follow q_d'' (inverse dynamics), and discretised exactly."""
+    ode, p, lin = _linearizer(config)
+    samples = int(round(config.duration / config.step)) + 2
+    times = config.step * np.arange(samples)
+    q, qd = desired_trajectory(times, config.omega)
+    qdd = np.gradient(qd, config.step, axis=0)
+    controller = control.append(*(control.ss(learning_operator(law, estimator, j)) for j in range(N)))
+    Ac, Bc, Cc, Dc = (np.atleast_2d(np.asarray(m, float)) for m in
+                      (controller.A, controller.B, controller.C, controller.D))
+    n_p, n_c = 2 * N, Ac.shape[0]
+    xs = np.c_[q, qd]
+    _, Bu, _, _ = lin.matrices_along(times, xs, np.zeros((samples, 2 * N)))
+    free = np.array([ode.rhs(t, x, np.zeros(2 * N), p)[N:] for t, x in zip(times, xs)])
+    torque = np.linalg.solve(Bu[:, N:, :N], (qdd - free)[..., None])[..., 0]  # inverse dynamics
+    Ac_arm, Bc_arm, _, _ = lin.matrices_along(times, xs, np.c_[torque, np.zeros((samples, N))])
+    Ap, Bp = discretize_along(Ac_arm, Bc_arm[:, :, :N], config.step)
+    Cp = np.eye(N, n_p)
+    A = np.empty((samples, n_p + n_c, n_p + n_c))
+    A[:, :n_p, :n_p] = Ap - Bp @ (Dc @ Cp)
+    A[:, :n_p, n_p:] = -Bp @ Cc
+    A[:, n_p:, :n_p] = Bc @ Cp
+    A[:, n_p:, n_p:] = Ac
+    B = np.zeros((samples, n_p + n_c, N))
+    B[:, :n_p] = Bp
+    C = np.broadcast_to(np.c_[Cp, np.zeros((N, n_c))], (samples, N, n_p + n_c))
+    D = np.zeros((samples, N, N))
+    return A, B, C, D

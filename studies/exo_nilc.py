@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers import NILC, PIDILC, SafetySupervisor, Saturation, VelocityEstimator
+from controllers.norm_optimal import NormOptimalILC
 from cosim.atomic import write_atomic, write_npz
 from cosim.blocks import Table
 from cosim.export import build
@@ -64,6 +65,11 @@ class StudyConfig:
     clipping and limit-switch cuts); "command": from the law's own output."""
     fmi_version: int = 2
     fmu_dir: str | None = None
+    controllers: list = field(default_factory=lambda: ["nilc", "ilc"])
+    """Which laws run: "nilc", "ilc" (the paper's two) and "norm-optimal" (designed here)."""
+    norm_optimal_s: list = field(default_factory=lambda: [1e-4, 2e-4, 3e-4, 3e-4, 3e-4])
+    """Norm-optimal input-change weight S per joint (Q = 1 per joint; rad and N m): smaller
+    learns faster and trusts the model more (docs/study_a.md)."""
 
 
 def desired_trajectory(t, omega: float = 1.0):
@@ -131,15 +137,34 @@ def _wiring(config: StudyConfig, controller, arm: Plant, patient: Plant, q_min, 
     return w, supervisor, q_d
 
 
+CONTROLLERS = ("nilc", "ilc", "norm-optimal")
+
+
 def learning_law(config: StudyConfig, kind: str):
-    """The study's learning block: 'nilc' (eq. 10) or 'ilc' (its linear counterpart)."""
+    """The study's learning block: 'nilc' (eq. 10), 'ilc' (its linear counterpart) or
+    'norm-optimal' (the PID-type law's feedback plus a norm-optimal feed-forward designed
+    from the arm linearised along the desired trajectory)."""
     args = (config.kp, config.ki, config.kd, config.step, config.duration)
     options = {"form": config.form, "q_filter_hz": config.q_filter_hz}
     if kind == "nilc":
         return NILC(*args, saturation=Saturation(config.alpha, config.beta, config.delta), **options)
     if kind == "ilc":
         return PIDILC(*args, **options)
-    raise ValueError(f"controller must be 'nilc' or 'ilc', not {kind!r}")
+    if kind == "norm-optimal":
+        return NormOptimalILC(*args, design=norm_optimal_design(config))
+    raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, not {kind!r}")
+
+
+def norm_optimal_design(config: StudyConfig):
+    """The norm-optimal design for study A: the closed loop of the PID-type law's feedback
+    around the arm, linearised along q_d (LTV), Q = 1 and S = ``norm_optimal_s`` per joint."""
+    from cosim.analysis.norm_optimal import design
+
+    from .exo_linear import closed_loop_along
+
+    model = closed_loop_along(config, learning_law(config, "ilc"), velocity_estimator(config))
+    samples = int(round(config.duration / config.step)) + 1
+    return design(model, samples, Q=1.0, S=np.diag(config.norm_optimal_s), dt=config.step)
 
 
 def velocity_estimator(config: StudyConfig) -> VelocityEstimator:
@@ -184,6 +209,12 @@ def run_controller(config: StudyConfig, kind: str, progress=None) -> dict:
     finally:
         if master is not None:
             master.close()
+    if kind == "norm-optimal" and 1 in out["traces"]:  # the design's own forecast, from trial 1
+        samples = len(out["traces"][1]["error"])
+        out["predicted_error_norm"] = controller.design.predict(
+            out["traces"][1]["error"], len(out["rms_error"])).tolist()
+        out["cosimulated_error_norm"] = [float(np.sqrt(np.sum(np.square(r)) * samples))
+                                         for r in out["rms_error"]]
     out["time"] = np.arange(0.0, config.duration + config.step / 2, config.step)
     out["q_d"] = desired_trajectory(out["time"], config.omega)[0]
     rms = np.array(out["rms_error"])
@@ -202,9 +233,9 @@ def export_ssp(config: StudyConfig, path: str | Path, kind: str = "nilc") -> Pat
 
 
 def run_study(config: StudyConfig, progress=None) -> dict:
-    """Both controllers for one start, until done or interrupted: {kind: run}."""
+    """The configured controllers for one start, until done or interrupted: {kind: run}."""
     runs = {}
-    for kind in ("nilc", "ilc"):
+    for kind in config.controllers:
         runs[kind] = run_controller(config, kind, progress)
         if runs[kind]["interrupted"]:
             break
@@ -217,7 +248,9 @@ def _summary(config: StudyConfig, runs: dict, wall_time: float) -> dict:
         "spasm": config.spasm,
         "config": asdict(config),
         "controllers": {k: {key: r[key] for key in ("rms_error", "max_error", "monotonic",
-                                                    "saturated_samples")} for k, r in runs.items()},
+                                                    "saturated_samples", "predicted_error_norm",
+                                                    "cosimulated_error_norm") if key in r}
+                        for k, r in runs.items()},
         "limit_events": [{"controller": k, **e} for k, r in runs.items() for e in r["limit_events"]],
         "interrupted": any(r["interrupted"] for r in runs.values()),
     }
@@ -257,7 +290,7 @@ def main(config: StudyConfig, starts: list[str], out_dir: str | Path) -> dict:
     from .exo_nilc_figures import write_figures
 
     out_dir = Path(out_dir)
-    total = len(starts) * 2 * config.iterations
+    total = len(starts) * len(config.controllers) * config.iterations
     finished = {}  # start -> (config, runs, summary)
     wall = time.perf_counter()
     with tqdm(total=total, unit="trial", desc="study A", disable=None) as bar:

@@ -9,7 +9,8 @@ import numpy as np
 from .figures import FigureWriter
 
 JOINTS = ["shoulder abd.", "shoulder flex.", "elbow flex.", "forearm sup.", "wrist flex."]
-LABEL = {"nilc": "NILC", "ilc": "PID-type ILC"}
+LABEL = {"nilc": "NILC", "ilc": "PID-type ILC", "norm-optimal": "norm-optimal ILC"}
+STYLE = {"nilc": "-", "ilc": "--", "norm-optimal": ":"}
 
 
 def write_figures(runs: dict, out_dir: Path, config) -> list[str]:
@@ -58,7 +59,7 @@ def write_figures(runs: dict, out_dir: Path, config) -> list[str]:
     for kind, run in done.items():
         it = np.arange(1, len(run["rms_error"]) + 1)
         for j in range(5):
-            style = "-" if kind == "nilc" else "--"
+            style = STYLE[kind]
             axes[0].semilogy(it, np.array(run["rms_error"])[:, j], style, color=f"C{j}",
                              label=f"{LABEL[kind]} q{j + 1}")
             axes[1].semilogy(it, np.array(run["max_error"])[:, j], style, color=f"C{j}")
@@ -68,6 +69,7 @@ def write_figures(runs: dict, out_dir: Path, config) -> list[str]:
     axes[0].legend(fontsize=6, ncol=2)
     for ax in axes:
         ax.grid(alpha=0.3, which="both")
-    fig.suptitle(f"Error against iteration (solid NILC, dashed PID-type ILC; {tag} start)")
+    fig.suptitle(f"Error against iteration (solid NILC, dashed PID-type ILC, dotted "
+                 f"norm-optimal; {tag} start)")
     save(fig, f"error_vs_iteration_{tag}.png")
     return names

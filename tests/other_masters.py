@@ -8,6 +8,7 @@ runs without rehab-cosim; run as a script so that the import blocker comes first
 
 import importlib.abc
 import json
+import os
 import sys
 import zipfile
 
@@ -64,4 +65,7 @@ if __name__ == "__main__":
     sys.meta_path.insert(0, _NotInstalled())
     master, ssp, step, stop, component, *names = sys.argv[1:]
     run = {"libcosim": libcosim, "fmpy": fmpy}[master]
-    print(json.dumps(run(ssp, float(step), float(stop), component, names)))
+    print(json.dumps(run(ssp, float(step), float(stop), component, names)), flush=True)
+    # The rows are out. Skip the interpreter's teardown: libcosim freeing its Python-FMU
+    # instances while Python finalises can abort the process ("corrupted double-linked list").
+    os._exit(0)

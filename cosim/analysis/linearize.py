@@ -21,6 +21,7 @@ from __future__ import annotations
 import casadi as ca
 import control
 import numpy as np
+from scipy.linalg import expm
 
 __all__ = ["Linearizer", "discretize", "joint"]
 
@@ -50,9 +51,27 @@ class Linearizer:
         return control.ss(A, B, C, D, states=ode.state_names, inputs=ode.input_names,
                           outputs=ode.output_names)
 
+    def matrices_along(self, times, xs, us) -> tuple[np.ndarray, ...]:
+        """A, B, C, D at every (t, x, u) of a trajectory, stacked on a leading sample axis
+        (one vectorised CasADi evaluation)."""
+        k = len(times)
+        mapped = self._jac.map(k)
+        out = mapped(np.asarray(times, float)[None, :], np.asarray(xs, float).T,
+                     np.asarray(us, float).T, np.repeat(self.p[:, None], k, axis=1))
+        return tuple(np.array(m).reshape(m.shape[0], k, -1).transpose(1, 0, 2) for m in out)
+
     def along(self, times, xs, us, dt: float) -> list[control.StateSpace]:
         """Exact ZOH discretisations along a trajectory (one system per sample: LTV)."""
         return [discretize(self.linearize(x, u, t), dt) for t, x, u in zip(times, xs, us)]
+
+
+def discretize_along(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH of stacked (samples, n, n) and (samples, n, m) matrices, as :func:`discretize`."""
+    n, m = A.shape[1], B.shape[2]
+    augmented = np.zeros((len(A), n + m, n + m))
+    augmented[:, :n, :n], augmented[:, :n, n:] = A * dt, B * dt
+    phi = expm(augmented)
+    return phi[:, :n, :n], phi[:, :n, n:]
 
 
 def discretize(sys_c: control.StateSpace, dt: float) -> control.StateSpace:

@@ -12,9 +12,14 @@ pass (the gains depend on the model and weights only, so :func:`design` computes
 and, per trial, a backward costate pass and a forward simulation: O(N n^3) to design, O(N n^2)
 per update, for N samples and n states; nothing of size N x N is formed.
 
+G may also vary along the trial (LTV, e.g. linearised along the reference trajectory):
+``design((A, B, C, D), horizon, dt=...)`` with arrays whose first axis is the sample; the
+passes are the same with A_t, B_t, C_t, D_t.
+
 The learnt input acts on the output ``shift`` samples later (``shift`` = the relative degree
 r of G, found by default: G is replaced by z^r G, whose first Markov parameter is non-zero,
-and u(t) learns from e(t + r); the last r inputs of a trial reach no output in it and stay).
+and u(t) learns from e(t + r); the last r inputs of a trial reach no output in it: the
+outputs they would reach, after the trial, carry no weight, and those inputs stay).
 
 Convergence on the model (R = 0, Q = q I, S = s I): the error recursion is
 e_{k+1} = L e_k with L = s (q G G' + s)^-1, symmetric with eigenvalues s / (q sigma_i^2 + s)
@@ -42,8 +47,11 @@ __all__ = ["NormOptimalDesign", "design", "lifted_matrix"]
 class NormOptimalDesign:
     """Riccati gains of one norm-optimal law, and what it predicts."""
 
-    system: control.StateSpace
-    """z^shift G: the model the gains are for."""
+    system: control.StateSpace | None
+    """z^shift G, the model the gains are for (None for an LTV model: :attr:`matrices`)."""
+    matrices: tuple = field(repr=False)
+    """(A, B, C, D) of z^shift G, each with a leading sample axis (length 1 if LTI)."""
+    dt: float
     horizon: int
     shift: int
     Q: np.ndarray
@@ -58,36 +66,45 @@ class NormOptimalDesign:
     def update(self, error: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
         """The input change du (horizon x inputs) from a trial's tracking error (horizon x
         outputs) and, when R != 0, its input u."""
-        A, B, C, D = self._matrices()
-        n, m = A.shape[0], B.shape[1]
-        e = np.zeros((self.horizon, C.shape[0]))
+        A, B, C, D = self.matrices
+        n, m, p_out = A.shape[1], B.shape[2], C.shape[1]
+        e = np.zeros((self.horizon, p_out))
         e[:self.horizon - self.shift] = np.asarray(error, float).reshape(self.horizon, -1)[self.shift:]
         w = np.zeros((self.horizon, m)) if u is None else np.asarray(u, float).reshape(self.horizon, m) @ self.R
-        q = -(e @ self.Q) @ C           # rows: (C'Q e_t)' with a minus: the linear state cost
-        rho = w - (e @ self.Q) @ D      # the linear input cost
+        eq = e @ self.Q  # (its last ``shift`` rows are 0: outputs after the trial)
         p = np.zeros(n)
         feed = np.empty((self.horizon, m))
         for t in range(self.horizon - 1, -1, -1):
-            g = rho[t] + B.T @ p
+            At, Bt, Ct, Dt = _at(self.matrices, t)
+            g = w[t] - Dt.T @ eq[t] + Bt.T @ p          # the linear input cost, and what follows
             feed[t] = self.solves[t] @ g
-            p = q[t] + A.T @ p - self.gains[t].T @ g
+            p = -Ct.T @ eq[t] + At.T @ p - self.gains[t].T @ g
         x = np.zeros(n)
         du = np.empty((self.horizon, m))
         for t in range(self.horizon):
+            At, Bt, _, _ = _at(self.matrices, t)
             du[t] = -self.gains[t] @ x - feed[t]
-            x = A @ x + B @ du[t]
+            x = At @ x + Bt @ du[t]
         return du
 
     def response(self, du: np.ndarray) -> np.ndarray:
         """G du on the model, aligned with the error (the first ``shift`` samples are 0)."""
-        y = np.zeros((self.horizon, self.system.noutputs))
-        y[self.shift:] = _simulate(self.system, du)[:self.horizon - self.shift]
+        y = np.zeros((self.horizon, self.outputs))
+        y[self.shift:] = _simulate(self.matrices, du)[:self.horizon - self.shift]
         return y
+
+    @property
+    def inputs(self) -> int:
+        return self.matrices[1].shape[2]
+
+    @property
+    def outputs(self) -> int:
+        return self.matrices[2].shape[1]
 
     def predict(self, e1: np.ndarray, iterations: int) -> np.ndarray:
         """Error 2-norms of iterations 1..iterations on the model, from the first error."""
         e = np.asarray(e1, float).reshape(self.horizon, -1)
-        u = np.zeros((self.horizon, self.system.ninputs))
+        u = np.zeros((self.horizon, self.inputs))
         norms = [np.linalg.norm(e)]
         for _ in range(iterations - 1):
             du = self.update(e, u)
@@ -100,11 +117,11 @@ class NormOptimalDesign:
         """The largest factor by which one trial can leave the error 2-norm (R = 0): the
         largest eigenvalue of e -> e - G du(e), found by Lanczos (the operator is applied
         by the two passes, never formed)."""
-        shape = (self.horizon - self.shift) * self.system.noutputs
+        shape = (self.horizon - self.shift) * self.outputs
 
         def apply(v):
-            e = np.zeros((self.horizon, self.system.noutputs))
-            e[self.shift:] = v.reshape(-1, self.system.noutputs)
+            e = np.zeros((self.horizon, self.outputs))
+            e[self.shift:] = v.reshape(-1, self.outputs)
             return (e - self.response(self.update(e)))[self.shift:].ravel()
 
         if shape <= 400:
@@ -118,45 +135,74 @@ class NormOptimalDesign:
         G (1 + Delta) with any |Delta(e^{jw})| <= ``delta`` (SISO; Q = q, S = s):
         |1 - mu| + delta mu, with mu = q|G|^2 / (q|G|^2 + s) the nominal learning at that
         frequency. Below 1 wherever the law learns (mu > 0) for every delta < 1."""
-        if self.system.ninputs != 1 or self.system.noutputs != 1:
-            raise ValueError("robust_factor is for SISO designs; design each joint alone")
+        if self.system is None or self.inputs != 1 or self.outputs != 1:
+            raise ValueError("robust_factor is for SISO LTI designs; design each joint alone")
         w = 2 * np.pi * np.asarray(frequencies_hz, float) * self.system.dt
         g = np.abs(np.atleast_1d(np.squeeze(self.system(np.exp(1j * w)))))
         mu = self.Q[0, 0] * g ** 2 / (self.Q[0, 0] * g ** 2 + self.S[0, 0])
         return np.abs(1 - mu) + delta * mu
 
-    def _matrices(self):
-        s = self.system
-        return (np.atleast_2d(s.A), np.atleast_2d(s.B), np.atleast_2d(s.C), np.atleast_2d(s.D))
 
-
-def design(G, horizon: int, Q=1.0, S=1e-6, R=0.0, shift: int | None = None) -> NormOptimalDesign:
-    """The norm-optimal law for the discrete model ``G`` over trials of ``horizon`` samples.
-    Weights: scalars (times the identity) or matrices; ``shift``: None picks the relative
-    degree."""
-    G = _as_ss(G)
-    if not G.isdtime(strict=True):
-        raise ValueError("G must be a discrete-time system (discretise it at the trial's step)")
-    shift = relative_degree(G) if shift is None else int(shift)
-    system = shifted(G, shift)
-    A, B, C, D = (np.atleast_2d(np.asarray(m, float)) for m in (system.A, system.B, system.C, system.D))
-    p, m = C.shape[0], B.shape[1]
+def design(G, horizon: int, Q=1.0, S=1e-6, R=0.0, shift: int | None = None,
+           dt: float | None = None) -> NormOptimalDesign:
+    """The norm-optimal law for the discrete model ``G`` over trials of ``horizon`` samples:
+    a python-control system (LTI), or (A, B, C, D) arrays with a leading sample axis of at
+    least ``horizon + shift`` samples (LTV; ``dt`` its step). Weights: scalars (times the
+    identity) or matrices; ``shift``: None picks the relative degree (of the first sample's
+    system for an LTV model)."""
+    if isinstance(G, tuple):
+        if dt is None:
+            raise ValueError("an LTV model (A, B, C, D) needs its step dt")
+        first = control.ss(*(np.asarray(m)[0] for m in G), dt)
+        shift = relative_degree(first) if shift is None else int(shift)
+        system, matrices = None, _shifted_ltv(G, shift, horizon)
+    else:
+        G = _as_ss(G)
+        if not G.isdtime(strict=True):
+            raise ValueError("G must be a discrete-time system (discretise it at the trial's step)")
+        shift = relative_degree(G) if shift is None else int(shift)
+        system, dt = shifted(G, shift), G.dt
+        matrices = tuple(np.atleast_2d(np.asarray(m, float))[None] for m in
+                         (system.A, system.B, system.C, system.D))
+    n, m, p = matrices[0].shape[1], matrices[1].shape[2], matrices[2].shape[1]
     Q, S, R = (np.eye(k) * w if np.isscalar(w) else np.asarray(w, float)
                for k, w in ((p, Q), (m, S), (m, R)))
-    if np.linalg.eigvalsh(S + R).min() <= 0 and np.linalg.matrix_rank(D.T @ Q @ D) < m:
-        raise ValueError("S + R must be positive definite (or D'QD of full rank)")
-    Qx, N_, Ru = C.T @ Q @ C, C.T @ Q @ D, D.T @ Q @ D + S + R
-    P = np.zeros((A.shape[0], A.shape[0]))
-    gains = np.empty((horizon, m, A.shape[0]))
+    if np.linalg.eigvalsh(S + R).min() <= 0:
+        raise ValueError("S + R must be positive definite")
+    P = np.zeros((n, n))
+    gains = np.empty((horizon, m, n))
     solves = np.empty((horizon, m, m))
     for t in range(horizon - 1, -1, -1):
-        H = Ru + B.T @ P @ B
+        A, B, C, D = _at(matrices, t)
+        Qt = Q if t < horizon - shift else np.zeros_like(Q)  # z(t) = y(t + shift): after the trial
+        H = D.T @ Qt @ D + S + R + B.T @ P @ B
         Hinv = np.linalg.inv(H)
-        M = N_ + A.T @ P @ B
+        M = C.T @ Qt @ D + A.T @ P @ B
         gains[t], solves[t] = Hinv @ M.T, Hinv
-        P = Qx + A.T @ P @ A - M @ gains[t]
+        P = C.T @ Qt @ C + A.T @ P @ A - M @ gains[t]
         P = (P + P.T) / 2
-    return NormOptimalDesign(system, horizon, shift, Q, S, R, gains, solves)
+    return NormOptimalDesign(system, matrices, dt, horizon, shift, Q, S, R, gains, solves)
+
+
+def _shifted_ltv(G, shift: int, horizon: int) -> tuple:
+    """z^shift of an LTV model: y(t + r) = C_{t+r} A_{t+r-1} .. A_{t+1} (A_t x_t + B_t u_t)."""
+    A, B, C, D = (np.asarray(m, float) for m in G)
+    if len(A) < horizon + shift:
+        raise ValueError(f"the LTV model has {len(A)} samples; {horizon + shift} are needed")
+    if shift == 0:
+        return A[:horizon], B[:horizon], C[:horizon], D[:horizon]
+    Cs, Ds = np.empty((horizon, *C.shape[1:])), np.empty((horizon, *D.shape[1:]))
+    for t in range(horizon):
+        row = C[t + shift]
+        for s in range(t + shift - 1, t, -1):
+            row = row @ A[s]
+        Cs[t], Ds[t] = row @ A[t], row @ B[t]
+    return A[:horizon], B[:horizon], Cs, Ds
+
+
+def _at(matrices, t: int):
+    """The matrices at sample t (an LTI model has one sample)."""
+    return tuple(m[t] if len(m) > 1 else m[0] for m in matrices)
 
 
 def lifted_matrix(G, horizon: int) -> np.ndarray:
@@ -173,11 +219,12 @@ def lifted_matrix(G, horizon: int) -> np.ndarray:
     return out
 
 
-def _simulate(system: control.StateSpace, u: np.ndarray) -> np.ndarray:
-    A, B, C, D = (np.atleast_2d(np.asarray(m, float)) for m in (system.A, system.B, system.C, system.D))
-    x = np.zeros(A.shape[0])
-    y = np.empty((len(u), C.shape[0]))
+def _simulate(matrices, u: np.ndarray) -> np.ndarray:
+    """The model's response from rest to u (samples x inputs)."""
+    x = np.zeros(matrices[0].shape[1])
+    y = np.empty((len(u), matrices[2].shape[1]))
     for t, ut in enumerate(np.asarray(u, float).reshape(len(u), -1)):
+        A, B, C, D = _at(matrices, t)
         y[t] = C @ x + D @ ut
         x = A @ x + B @ ut
     return y
