@@ -1,5 +1,11 @@
-"""Norm-optimal ILC as a block: PID-type feedback within the trial, a feed-forward learnt
-between trials by a norm-optimal design (:mod:`cosim.analysis.norm_optimal`).
+"""Norm-optimal ILC as blocks (:mod:`cosim.analysis.norm_optimal` designs them).
+
+:class:`NormOptimalFeedforward`, for any plant: a feed-forward u_ff,k(t) replayed during a
+trial and, after it, updated from the trial's error r - y by the design; add it to your own
+feedback (a :class:`cosim.blocks.Sum`), and design from the closed loop it acts on.
+
+:class:`NormOptimalILC`, study A's: the PID-type feedback within the trial, a feed-forward
+learnt between trials.
 
 Within trial k the block applies u(t) = u_ff,k(t) + C e(t), the same feedback terms as the
 PID-type ILC (:class:`controllers.ilc.PIDILC`, so the design's model is the closed loop
@@ -15,10 +21,38 @@ from __future__ import annotations
 import numpy as np
 
 from cosim.analysis.norm_optimal import NormOptimalDesign
+from cosim.blocks import Block
 
 from .ilc import PIDILC
 
-__all__ = ["NormOptimalILC"]
+__all__ = ["NormOptimalFeedforward", "NormOptimalILC"]
+
+
+class NormOptimalFeedforward(Block):
+    """Inputs ``r`` (reference) and ``y`` (measured output), output ``u`` (the feed-forward).
+    Learns after every trial: u_ff <- u_ff + du(r - y). (Declared direct-feedthrough,
+    although u does not depend on r and y, so that the master samples r and y before it.)"""
+
+    def __init__(self, design: NormOptimalDesign, sample_time: float):
+        if abs(design.dt - sample_time) > 1e-12 * sample_time:
+            raise ValueError(f"the design's step is {design.dt}, the block's {sample_time}")
+        super().__init__(inputs={"r": design.outputs, "y": design.outputs},
+                         outputs={"u": design.inputs}, sample_time=sample_time)
+        self.design = design
+        self.feedforward = np.zeros((design.horizon, design.inputs))
+        self._error = np.zeros((design.horizon, design.outputs))
+        self.trials = 0
+
+    def reset(self) -> None:
+        if self.trials > 0:
+            self.feedforward = self.feedforward + self.design.update(self._error, self.feedforward)
+        self._error[:] = 0.0
+        self.trials += 1
+
+    def update(self, t, inputs):
+        k = min(int(round(t / self.sample_time)), self.design.horizon - 1)
+        self._error[k] = inputs["r"] - inputs["y"]
+        return {"u": self.feedforward[k].copy()}
 
 
 class NormOptimalILC(PIDILC):

@@ -113,10 +113,12 @@ class NormOptimalDesign:
         return np.array(norms)
 
     # ------------------------------------------------------------------ verdicts
-    def contraction(self) -> float:
-        """The largest factor by which one trial can leave the error 2-norm (R = 0): the
-        largest eigenvalue of e -> e - G du(e), found by Lanczos (the operator is applied
-        by the two passes, never formed)."""
+    def contraction(self, points: int = 4000) -> float:
+        """The largest factor by which one trial can leave the error (R = 0): the largest
+        eigenvalue magnitude of e -> e - G du(e). Exact (dense) for short trials; for long
+        ones, an LTI design gives the long-trial value, the maximum over frequency of the
+        largest eigenvalue of I - G (G*QG + S)^-1 G*Q, and an LTV design the Lanczos
+        estimate with the operator applied by the two passes (slow: minutes at 20,000)."""
         shape = (self.horizon - self.shift) * self.outputs
 
         def apply(v):
@@ -127,6 +129,13 @@ class NormOptimalDesign:
         if shape <= 400:
             dense = np.column_stack([apply(col) for col in np.eye(shape)])
             return float(np.abs(np.linalg.eigvals(dense)).max())
+        if self.system is not None:
+            w = np.linspace(0.0, np.pi, points)
+            worst = 0.0
+            for g in np.moveaxis(self.system(np.exp(1j * w), squeeze=False), -1, 0):
+                m = np.linalg.solve(g.conj().T @ self.Q @ g + self.S, g.conj().T @ self.Q)
+                worst = max(worst, np.abs(np.linalg.eigvals(np.eye(self.outputs) - g @ m)).max())
+            return float(worst)
         op = LinearOperator((shape, shape), matvec=apply, dtype=float)
         return float(eigsh(op, k=1, which="LA", tol=1e-6, return_eigenvectors=False)[0])
 
