@@ -25,7 +25,7 @@ import numpy as np
 
 from cosim.analysis.norm_optimal import design
 from studies import exo_nilc as ex
-from studies.exo_linear import closed_loop, closed_loop_along, joint_plants, learning_operator
+from studies.exo_linear import closed_loop, joint_plants, learning_operator
 
 
 def best(f, repeat=2):
@@ -43,16 +43,16 @@ def main():
     args = parser.parse_args()
     config = replace(ex.StudyConfig(), duration=(args.samples - 1) * 1e-3)
     law, estimator = ex.learning_law(config, "ilc"), ex.velocity_estimator(config)
-    G = closed_loop(config, law, estimator)
+    posture = ex.mean_posture(config)
+    G = closed_loop(config, law, estimator, posture)
     n = args.samples
     rows = {}
-    plants, _ = joint_plants(config)
+    plants = joint_plants(config, posture)
     siso = [control.feedback(P, learning_operator(law, estimator, j)) for j, P in enumerate(plants)]
     rows["A  5 SISO designs"], _ = best(lambda: [design(g, n, S=1e-4) for g in siso])
     rows["B  MIMO design"], mimo = best(lambda: design(G, n, S=np.diag(config.norm_optimal_s)))
     rows["C  MIMO LTV design (with linearisation)"], _ = best(
-        lambda: design(closed_loop_along(config, law, estimator), n, S=np.diag(config.norm_optimal_s),
-                       dt=config.step))
+        lambda: ex.norm_optimal_design(replace(config, duration=(n - 1) * config.step)))
     e = np.random.default_rng(0).standard_normal((n, 5)) * 1e-2
     rows["D  one MIMO trial update"], _ = best(lambda: mimo.update(e))
     first = design(siso[0], n, S=1e-4)

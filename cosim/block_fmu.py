@@ -164,7 +164,7 @@ def _ports(block: Block, name: str, direction: str) -> dict[str, dict]:
 def _pickled(block: Block, name: str, packages: set[str]) -> bytes:
     registered = []
     for package in sorted(packages):
-        module = sys.modules.get(package) or _try_import(package)
+        module = sys.modules.get(package)  # not imported: the block's code does not use it
         if module is not None and package != "__main__" \
                 and not cloudpickle.cloudpickle._is_registered_pickle_by_value(module):
             cloudpickle.register_pickle_by_value(module)
@@ -177,13 +177,6 @@ def _pickled(block: Block, name: str, packages: set[str]) -> bytes:
     finally:
         for module in registered:
             cloudpickle.unregister_pickle_by_value(module)
-
-
-def _try_import(package: str):
-    try:
-        return import_module(package)
-    except ImportError:
-        return None
 
 
 class _ModuleRecorder(pickle.Unpickler):

@@ -34,7 +34,7 @@ from cosim.atomic import write_atomic
 from cosim.analysis.ilc import analyze
 
 from .exo_linear import joint_plants, learning_operator
-from .exo_nilc import StudyConfig, learning_law, run_controller, velocity_estimator
+from .exo_nilc import StudyConfig, learning_law, mean_posture, run_controller, velocity_estimator
 
 __all__ = ["analyse_study", "write_report"]
 
@@ -76,7 +76,8 @@ def analyse_study(config: StudyConfig, study_dir: Path | None = None) -> dict:
     if run is not None:
         known = {f.name for f in fields(StudyConfig)}
         config = replace(config, **{k: v for k, v in run[0]["config"].items() if k in known})
-    plants, q_mean = joint_plants(config)
+    q_mean = mean_posture(config)
+    plants = joint_plants(config, q_mean)
     samples = int(round(config.duration / config.step)) + 1
     estimator = velocity_estimator(config)
     out = {"operating_point": q_mean.tolist(), "horizon": samples, "laws": {}}

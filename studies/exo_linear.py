@@ -1,6 +1,8 @@
-"""Study A's linear models: the exoskeleton linearised at the mean posture of the desired
-trajectory, discretised, and closed by a learning law's feedback terms — what the
-convergence report analyses and the norm-optimal law is designed from.
+"""Study A's linear models: the exoskeleton linearised at a posture (the mean of the desired
+trajectory) or along a trajectory, discretised, and closed by a learning law's feedback
+terms — what the convergence report analyses and the norm-optimal law is designed from.
+(``config`` is study A's StudyConfig; the trajectory comes from the caller, so this module
+does not import the study.)
 
 The model is the same Modelica source as the FMUs, with the study's drive inertia,
 linearised at the mean posture (holding torque = gravity) and discretised with an exact ZOH
@@ -17,33 +19,33 @@ from cosim.analysis.linearize import Linearizer, discretize, discretize_along, j
 from cosim.causalize import causalize
 from cosim.modelica import library_path, load
 
-from .exo_nilc import N, StudyConfig, desired_trajectory
-
 __all__ = ["arm_model", "joint_plants", "learning_operator", "closed_loop", "closed_loop_along"]
 
 
-def _linearizer(config: StudyConfig):
+N = 5
+
+
+def _linearizer(config):
     ode = causalize(load(library_path(), "Exoskeleton5DOF"))
     p = ode.parameters(**{f"J_drive[{i + 1}]": config.drive_inertia for i in range(N)})
     return ode, p, Linearizer(ode, p)
 
 
-def arm_model(config: StudyConfig) -> tuple[control.StateSpace, np.ndarray]:
-    """The discrete MIMO arm (torques -> angles, 2N states) and the mean posture."""
+def arm_model(config, posture) -> control.StateSpace:
+    """The discrete MIMO arm (torques -> angles, 2N states) at rest in ``posture``."""
     ode, p, lin = _linearizer(config)
-    q_mean = desired_trajectory(np.linspace(0, 2 * np.pi, 2001), config.omega)[0].mean(axis=0)
-    x = np.r_[q_mean, np.zeros(N)]
+    x = np.r_[posture, np.zeros(N)]
     qdd_free = ode.rhs(0.0, x, np.zeros(2 * N), p)[N:]
     A, B, _, _ = lin.matrices(x, np.zeros(2 * N))
     holding = -np.linalg.solve(B[N:, :N], qdd_free)  # u with q'' = 0: the gravity torque
     sys_d = discretize(lin.linearize(x, np.r_[holding, np.zeros(N)]), config.step)
-    return control.ss(sys_d.A, sys_d.B[:, :N], sys_d.C[:N], sys_d.D[:N, :N], sys_d.dt), q_mean
+    return control.ss(sys_d.A, sys_d.B[:, :N], sys_d.C[:N], sys_d.D[:N, :N], sys_d.dt)
 
 
-def joint_plants(config: StudyConfig) -> tuple[list[control.StateSpace], np.ndarray]:
-    """The decoupled SISO plant of each joint, and the mean posture."""
-    arm, q_mean = arm_model(config)
-    return [joint(arm, j, N) for j in range(N)], q_mean
+def joint_plants(config, posture) -> list[control.StateSpace]:
+    """The decoupled SISO plant of each joint at rest in ``posture``."""
+    arm = arm_model(config, posture)
+    return [joint(arm, j, N) for j in range(N)]
 
 
 def learning_operator(law, estimator, j: int) -> control.TransferFunction:
@@ -53,23 +55,22 @@ def learning_operator(law, estimator, j: int) -> control.TransferFunction:
     return c_error + c_rate * estimator.transfer_function()
 
 
-def closed_loop(config: StudyConfig, law, estimator) -> control.StateSpace:
+def closed_loop(config, law, estimator, posture) -> control.StateSpace:
     """The MIMO closed loop from a feed-forward torque to the joint angles with the law's
-    feedback terms in place: G = (I + P C)^-1 P, C = diag(C_j)."""
-    arm, _ = arm_model(config)
+    feedback terms in place, at rest in ``posture``: G = (I + P C)^-1 P, C = diag(C_j)."""
+    arm = arm_model(config, posture)
     C = control.append(*(control.ss(learning_operator(law, estimator, j)) for j in range(N)))
     return control.feedback(arm, C)
 
 
-def closed_loop_along(config: StudyConfig, law, estimator) -> tuple[np.ndarray, ...]:
-    """The closed loop of :func:`closed_loop`, linearised along the desired trajectory
-    instead of at the mean posture (LTV): (A, B, C, D) with a leading sample axis, one per
-    sample of the trial and one more. The arm at sample t is linearised at (q_d, q_d') with
-    the torque that makes it follow q_d'' (inverse dynamics), and discretised exactly."""
+def closed_loop_along(config, law, estimator, q, qd) -> tuple[np.ndarray, ...]:
+    """The closed loop of :func:`closed_loop`, linearised along a trajectory (q, qd: samples
+    x joints at the study's step) instead of at one posture (LTV): (A, B, C, D) with a
+    leading sample axis. The arm at sample t is linearised at (q, qd) with the torque that
+    makes it follow qd' (inverse dynamics), and discretised exactly."""
     ode, p, lin = _linearizer(config)
-    samples = int(round(config.duration / config.step)) + 2
+    samples = len(q)
     times = config.step * np.arange(samples)
-    q, qd = desired_trajectory(times, config.omega)
     qdd = np.gradient(qd, config.step, axis=0)
     controller = control.append(*(control.ss(learning_operator(law, estimator, j)) for j in range(N)))
     Ac, Bc, Cc, Dc = (np.atleast_2d(np.asarray(m, float)) for m in

@@ -155,6 +155,12 @@ def learning_law(config: StudyConfig, kind: str):
     raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, not {kind!r}")
 
 
+def mean_posture(config: StudyConfig) -> np.ndarray:
+    """The mean of q_d over a period of its slowest harmonic (the convergence report's
+    operating point)."""
+    return desired_trajectory(np.linspace(0, 2 * np.pi / config.omega, 2001), config.omega)[0].mean(axis=0)
+
+
 def norm_optimal_design(config: StudyConfig):
     """The norm-optimal design for study A: the closed loop of the PID-type law's feedback
     around the arm, linearised along q_d (LTV), Q = 1 and S = ``norm_optimal_s`` per joint."""
@@ -162,8 +168,9 @@ def norm_optimal_design(config: StudyConfig):
 
     from .exo_linear import closed_loop_along
 
-    model = closed_loop_along(config, learning_law(config, "ilc"), velocity_estimator(config))
     samples = int(round(config.duration / config.step)) + 1
+    q, qd = desired_trajectory(config.step * np.arange(samples + 1), config.omega)
+    model = closed_loop_along(config, learning_law(config, "ilc"), velocity_estimator(config), q, qd)
     return design(model, samples, Q=1.0, S=np.diag(config.norm_optimal_s), dt=config.step)
 
 

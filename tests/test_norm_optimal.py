@@ -131,3 +131,46 @@ def test_study_a_norm_optimal_meets_the_targets():
     assert np.all(rms.min(axis=0) <= paper_best)
     ratio = np.array(designed["predicted_error_norm"]) / np.array(designed["cosimulated_error_norm"])
     assert np.all(np.abs(ratio - 1) <= 0.2)
+
+
+def test_lead_50_law_on_a_pure_delay_plant_converges_in_one_iteration():
+    """P = z^-50 and u_{k+1}(t) = u_k(t) + e_k(t + 50): the analysis says T = 0 (rho and
+    sigma_max 0), and co-simulated through the master the second trial tracks exactly
+    wherever the input can reach (after the first 50 samples)."""
+    from controllers import PIDILC
+    from cosim.analysis.ilc import analyze
+    from cosim.blocks import Block, Constant, Table
+    from cosim.master import Master, Wiring
+
+    h, lead, T = 1e-3, 50, 0.3
+    P = control.tf([1], [1] + [0] * lead, h)
+    verdict = analyze(P, control.tf([1], [1], h), horizon=round(T / h) + 1, shift=lead)
+    assert verdict.spectral_radius == 0 and verdict.lifted_sigma_max == 0
+
+    class Delay(Block):
+        """y(t) = u(t - 50 h): 49 samples in the line, and one more because a block without
+        feedthrough sees its input of the previous step."""
+
+        def __init__(self):
+            super().__init__(inputs={"u": 1}, outputs={"y": 1}, sample_time=h, feedthrough=False)
+
+        def reset(self):
+            self.line = np.zeros(lead - 1)
+
+        def update(self, t, inputs):
+            y, self.line = self.line[:1].copy(), np.r_[self.line[1:], inputs["u"]]
+            return {"y": y}
+
+    times = h * np.arange(round(T / h) + 1)
+    w = Wiring()
+    w.add("ref", Table(times, np.sin(20 * times)[:, None], h))
+    w.add("zero", Constant(np.zeros(1), h))
+    w.add("plant", Delay())
+    w.add("ilc", PIDILC(1.0, 0.0, 0.0, h, T, form="previous", shift=lead))
+    for src, dst in [("ref.y", "ilc.q_d"), ("zero.y", "ilc.qd_d"), ("plant.y", "ilc.q"),
+                     ("zero.y", "ilc.qd"), ("ilc.u", "plant.u")]:
+        w.connect(src, dst)
+    master = Master(w, h, record=["ref.y", "plant.y"], progress=False)
+    first, second = (master.run_trial(T) for _ in range(2))
+    assert np.abs(first["ref.y"] - first["plant.y"])[lead:].max() > 0.5
+    assert np.abs(second["ref.y"] - second["plant.y"])[lead + 1:].max() < 1e-12
