@@ -45,6 +45,9 @@ examples:
   rehab-cosim simulate fmus/fmi2/ExoPatient.fmu --stop-time 20 --step 0.001 \
       --input torques.csv --output result.csv --set patient.spasm.sigma[1]=50
   rehab-cosim study exo-nilc             # study A: NILC vs PID-type ILC (about 2 minutes)
+  rehab-cosim study exo-nilc --controllers nilc,ilc,norm-optimal   # and a designed law
+  rehab-cosim study exo-nilc --export-ssp exo.ssp  # the closed loop as SSP, for other masters
+  rehab-cosim simulate exo.ssp --output exo.csv    # any SSP 1.0 system
   rehab-cosim study wam-section --patient R3 --resistance 5
   rehab-cosim study wam-programme --weeks 1 --patients R1,R3
 """
@@ -118,13 +121,17 @@ def _parser() -> argparse.ArgumentParser:
     build_cmd.set_defaults(run=_build)
 
     sim = sub.add_parser(
-        "simulate", help="run any FMU (Co-Simulation or Model Exchange) alone through the master",
+        "simulate", help="run any FMU (Co-Simulation or Model Exchange) alone, or an SSP system, "
+                         "through the master",
         description="Run one FMU with no controller. Inputs come from a CSV file (FMI "
                     "cross-check layout: a 'time' column, then one column per input variable; "
                     "continuous inputs are interpolated linearly between rows, a repeated time "
                     "is a step, discrete inputs are held); all numeric outputs go to the "
                     "output CSV. A Model Exchange FMU is integrated with CVODE (SUNDIALS, "
-                    "as shipped with FMPy), with time, state and step events.")
+                    "as shipped with FMPy), with time, state and step events. An SSP system "
+                    "(a .ssp archive or a folder holding SystemStructure.ssd) runs its FMUs "
+                    "with their connections and parameter bindings instead; every component "
+                    "output goes to the CSV (docs/ssp.md).")
     sim.add_argument("fmu", type=Path, metavar="FILE",
                      help="the .fmu file, or an SSP system: a .ssp archive or a folder holding "
                           "SystemStructure.ssd (docs/ssp.md)")

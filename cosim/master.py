@@ -363,7 +363,10 @@ class Master:
         def step_plants(t):
             for name, plant, links in feeds:
                 for dst, src, scale in links:
-                    _carry(dst, src, scale)
+                    if scale is None:  # (inline: the hot loop)
+                        dst[:] = src
+                    else:
+                        _carry(dst, src, scale)
                 try:
                     plant.write_inputs(t)
                     plant.do_step(t, h)
