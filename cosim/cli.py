@@ -190,10 +190,20 @@ def _simulate(args) -> int:
         values[name.strip()] = value  # converted by the variable's type (integers exactly)
     settings = SimulationSettings(args.start_time, args.stop_time, args.step, args.tolerance,
                                   values, args.input, args.input_hold, args.interface)
+    out = _output(args)
+    return _written(out, simulate(args.fmu, settings))
+
+
+def _output(args) -> Path:
+    """simulate's output CSV: --output, else <input name>_out.csv."""
     out = args.output or Path(f"{args.fmu.stem}_out.csv")
     if out.is_dir():
         raise UsageError(f"--output {out}: is a directory; give a file name")
-    result = simulate(args.fmu, settings)
+    return out
+
+
+def _written(out: Path, result) -> int:
+    """Write a simulate result to ``out`` and say what it holds."""
     write_csv(out, result.names, result.time, result.columns, result.types)
     time = result.time
     print(f"{out}: {len(time)} rows, {len(result.names)} outputs, t = {time[0]:g} .. {time[-1]:g}")
@@ -211,14 +221,8 @@ def _simulate_ssp(args) -> int:
     if given:
         raise UsageError(f"{', '.join(given)}: for a single FMU; an SSP system takes its parameters "
                          "from its parameter bindings")
-    out = args.output or Path(f"{args.fmu.stem}_out.csv")
-    if out.is_dir():
-        raise UsageError(f"--output {out}: is a directory; give a file name")
-    result = simulate_ssp(args.fmu, args.start_time, args.stop_time, args.step, args.algorithm)
-    write_csv(out, result.names, result.time, result.columns, result.types)
-    print(f"{out}: {len(result.time)} rows, {len(result.names)} outputs, "
-          f"t = {result.time[0]:g} .. {result.time[-1]:g}")
-    return 0
+    out = _output(args)
+    return _written(out, simulate_ssp(args.fmu, args.start_time, args.stop_time, args.step, args.algorithm))
 
 
 def _build(args) -> int:

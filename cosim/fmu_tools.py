@@ -25,7 +25,7 @@ from .plant import Plant, PlantError, PortMap
 from .port_types import VALUE_TYPES, dtype_of, from_text, kind_of, to_text
 
 __all__ = ["fmu_summary", "format_fmu_summary", "start_values", "joint_limits", "SimulationSettings",
-           "SimulationResult", "simulate", "read_csv", "read_csv_cells", "write_csv"]
+           "SimulationResult", "simulate", "run_interval", "read_csv", "read_csv_cells", "write_csv"]
 
 
 def fmu_summary(path: str | Path) -> dict:
@@ -244,14 +244,21 @@ def simulate(path: str | Path, settings: SimulationSettings) -> SimulationResult
         wiring.add(f"input{k}", Table(times, values, step, interpolation="linear" if linear else "hold",
                                       kind=v.type))
         wiring.connect(f"input{k}.y", f"fmu.in{k}")
-    steps = round((stop - start) / step)
-    if steps < 1 or abs(steps * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
-        raise UsageError(f"the interval {start}..{stop} is not a whole number of steps of {step}")
-    master = Master(wiring, step, record=[f"fmu.out{k}" for k in range(len(outputs))], start_time=start)
-    try:
-        result = master.run_trial(steps * step)
-    finally:
-        master.close()
+    result = run_interval(wiring, start, stop, step, [f"fmu.out{k}" for k in range(len(outputs))])
     columns = [result[f"fmu.out{k}"] for k in range(len(outputs))]
     return SimulationResult([v.name for v in outputs], [v.type for v in outputs], result.time,
                             columns, result.metadata.get("terminated"))
+
+
+def run_interval(wiring: Wiring, start: float, stop: float, step: float, record: list[str],
+                 algorithm: str = "gauss-seidel"):
+    """One run of ``wiring`` from ``start`` to ``stop`` (a whole number of ``step``s),
+    recording ``record``; the plants are closed after it."""
+    steps = round((stop - start) / step)
+    if steps < 1 or abs(steps * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
+        raise UsageError(f"the interval {start}..{stop} is not a whole number of steps of {step}")
+    master = Master(wiring, step, record=record, start_time=start, algorithm=algorithm)
+    try:
+        return master.run_trial(steps * step)
+    finally:
+        master.close()

@@ -88,9 +88,7 @@ class ExoNilc(Command):
                                "--start paper)")
 
     def config_from_args(self, args):
-        from studies.exo_nilc import StudyConfig
-
-        from studies.exo_nilc import CONTROLLERS
+        from studies.exo_nilc import CONTROLLERS, StudyConfig
 
         return StudyConfig(iterations=args.iterations, duration=args.duration, spasm=args.spasm,
                            drive_inertia=args.drive_inertia, q_filter_hz=args.q_filter,

@@ -38,7 +38,7 @@ import control
 import numpy as np
 from scipy.sparse.linalg import LinearOperator, eigsh
 
-from .ilc import _as_ss, relative_degree, shifted
+from .ilc import _as_ss, markov, relative_degree, shifted
 
 __all__ = ["NormOptimalDesign", "design", "lifted_matrix"]
 
@@ -217,8 +217,6 @@ def _at(matrices, t: int):
 def lifted_matrix(G, horizon: int) -> np.ndarray:
     """The dense lifted matrix of G over ``horizon`` samples (block lower-triangular Toeplitz
     of its Markov parameters) — a reference for short trials."""
-    from .ilc import markov
-
     h = markov(G, horizon)
     p, m = h.shape[1], h.shape[2]
     out = np.zeros((horizon * p, horizon * m))

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..master import Wiring
+from ..port_types import kind_of
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -18,6 +19,12 @@ PORTS_FILE = "resources/rehab-cosim.json"
 """Which scalar connectors form each port of each component (written by save)."""
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+_SSP_TYPES = {"float": "Real", "int": "Integer", "bool": "Boolean", "string": "String"}
+
+
+def ssp_type(fmi_type: str) -> str | None:
+    """The SSP 1.0 connector type of an FMI variable type or a port kind (None for Binary)."""
+    return _SSP_TYPES.get(kind_of(fmi_type))
 
 
 class SSPError(ValueError):

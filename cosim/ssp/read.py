@@ -28,14 +28,13 @@ from lxml import etree
 from ..block_fmu import is_block_fmu, restore_block, variable_names
 from ..master import ALGORITHMS, WiringError
 from ..plant import Plant, PlantError, PortMap
+from ..port_types import from_text
 from .common import (ANNOTATION, BASE_UNITS, FMU_TYPE, NS, PORTS_FILE, Experiment, SSPError,
-                     SSPSystem, validate_ssd)
+                     SSPSystem, ssp_type, validate_ssd)
 
 __all__ = ["load"]
 
 MAX_UNPACKED_BYTES = 2 ** 31
-_FMI_TO_SSP = {"Real": "Real", "Float64": "Real", "Float32": "Real", "Boolean": "Boolean",
-               "String": "String", "Enumeration": "Integer", "Integer": "Integer"}
 
 
 @dataclass
@@ -288,6 +287,12 @@ class _Reader:
         return f
 
     def _check_types(self, comp: _Component, plant: Plant) -> None:
+        """Connector types against the FMU's; units from the FMU where the SSD gives none."""
+        for unit in plant.md.unitDefinitions:
+            if unit.name not in self.units and unit.baseUnit is not None:
+                b = unit.baseUnit
+                self.units[unit.name] = (tuple(int(getattr(b, a, 0) or 0) for a in BASE_UNITS),
+                                         float(b.factor or 1.0), float(b.offset or 0.0))
         variables = {v.name: v for v in plant.md.modelVariables}
         for name, spec in comp.connectors.items():
             if spec["kind"] not in ("input", "output", "parameter"):
@@ -296,18 +301,13 @@ class _Reader:
             if variable is None:
                 self.fail(f"component {comp.path!r}: connector {name!r} is not a variable of "
                           f"{comp.source}")
-            actual = _FMI_TO_SSP.get(variable.type, "Integer" if "Int" in variable.type else variable.type)
+            actual = ssp_type(variable.type) or variable.type
             if spec["type"] and spec["type"] != actual:
                 self.fail(f"component {comp.path!r}: connector {name!r} is declared {spec['type']} "
                           f"but the FMU variable is {variable.type}")
             spec["type"] = spec["type"] or actual
             spec["unit"] = spec["unit"] or variable.unit or (variable.declaredType.unit
                                                              if variable.declaredType else None)
-            for unit in plant.md.unitDefinitions:
-                if unit.name not in self.units and unit.baseUnit is not None:
-                    b = unit.baseUnit
-                    self.units[unit.name] = (tuple(int(getattr(b, a, 0) or 0) for a in BASE_UNITS),
-                                             float(b.factor or 1.0), float(b.offset or 0.0))
 
     # ----------------------------------------------------------------- parameters
     def _binding_values(self, binding, what: str) -> dict:
@@ -449,18 +449,12 @@ def _connector_type(c) -> dict:
     return {"type": None, "unit": None}
 
 
-def _typed(ssp_type: str | None, text: str | None, what: str, path: Path):
+def _typed(ssp_type_: str | None, text: str | None, what: str, path: Path):
+    """A parameter value of an SSV type (Real, Integer, Boolean, String, Enumeration) from
+    its text, as a CSV cell of that type is read."""
+    if ssp_type_ not in ("Real", "Integer", "Boolean", "String", "Enumeration"):
+        raise SSPError(f"{path}: {what}: type {ssp_type_} cannot be set")
     try:
-        if ssp_type == "Real":
-            return float(text)
-        if ssp_type in ("Integer", "Enumeration"):
-            return int(text)
-        if ssp_type == "Boolean":
-            if text not in ("true", "false", "1", "0"):
-                raise ValueError(f"{text!r} is not true or false")
-            return text in ("true", "1")
-        if ssp_type == "String":
-            return str(text)
-    except (TypeError, ValueError) as exc:
+        return from_text(ssp_type_, text)
+    except (AttributeError, TypeError, ValueError) as exc:
         raise SSPError(f"{path}: {what}: {exc}") from None
-    raise SSPError(f"{path}: {what}: type {ssp_type} cannot be set")

@@ -5,8 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import UsageError
-from ..fmu_tools import SimulationResult
-from ..master import Master
+from ..fmu_tools import SimulationResult, run_interval
 from .read import load
 
 __all__ = ["simulate"]
@@ -23,15 +22,8 @@ def simulate(path: str | Path, start_time: float | None = None, stop_time: float
     if not stop > start:
         raise UsageError(f"the stop time {stop} must be after the start time {start}")
     step = step or e.step or (stop - start) / 500
-    steps = round((stop - start) / step)
-    if steps < 1 or abs(steps * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
-        raise UsageError(f"the interval {start}..{stop} is not a whole number of steps of {step}")
     outputs = system.outputs()
-    master = Master(system, step, record=outputs, start_time=start, algorithm=algorithm or e.algorithm)
-    try:
-        result = master.run_trial(steps * step)
-    finally:
-        master.close()
+    result = run_interval(system, start, stop, step, outputs, algorithm or e.algorithm)
     types = [system.components[n].output_types[p] for n, _, p in (o.partition(".") for o in outputs)]
     return SimulationResult(outputs, types, result.time, [result[o] for o in outputs],
                             result.metadata.get("terminated"))

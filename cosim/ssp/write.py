@@ -14,15 +14,11 @@ from ..atomic import write_atomic
 from ..block_fmu import export_block, variable_names
 from ..master import ALGORITHMS, Wiring
 from ..plant import Plant
-from ..port_types import canonical_type, kind_of
-from .common import ANNOTATION, BASE_UNITS, FMU_TYPE, NS, PORTS_FILE, SSPError, qualified as _q, validate_ssd
+from ..port_types import canonical_type, to_fmi, to_text
+from .common import (ANNOTATION, BASE_UNITS, FMU_TYPE, NS, PORTS_FILE, SSPError, qualified as _q,
+                     ssp_type, validate_ssd)
 
 __all__ = ["save"]
-
-_SSP_TYPE = {"Real": "Real", "Float64": "Real", "Float32": "Real", "Boolean": "Boolean",
-             "String": "String", "Enumeration": "Integer"}
-_BLOCK_TYPE = {"float": "Real", "int": "Integer", "bool": "Boolean", "string": "String"}
-
 
 def save(wiring: Wiring, path: str | Path, step: float, stop_time: float,
          start_time: float = 0.0, algorithm: str = "gauss-seidel", name: str = "system") -> Path:
@@ -78,11 +74,10 @@ def _variables(plant: Plant) -> dict:
 
 
 def _ssp_type(fmi_type: str, where: str) -> str:
-    if fmi_type in _SSP_TYPE:
-        return _SSP_TYPE[fmi_type]
-    if fmi_type.startswith(("Int", "UInt")) or fmi_type == "Integer":
-        return "Integer"
-    raise SSPError(f"{where}: an FMI {fmi_type} has no SSP 1.0 connector type")
+    typ = ssp_type(fmi_type)
+    if typ is None:
+        raise SSPError(f"{where}: an FMI {fmi_type} has no SSP 1.0 connector type")
+    return typ
 
 
 def _component_xml(cname, component, ports, source, has_parameters):
@@ -101,7 +96,7 @@ def _component_xml(cname, component, ports, source, has_parameters):
                         typ.set("unit", variable.unit)
                 else:
                     types = getattr(component, f"{kind}_types")
-                    etree.SubElement(con, _q("ssc", _BLOCK_TYPE[kind_of(canonical_type(types[port]))]))
+                    etree.SubElement(con, _q("ssc", _ssp_type(canonical_type(types[port]), f"{cname}.{name}")))
     if has_parameters:
         bindings = etree.SubElement(c, _q("ssd", "ParameterBindings"))
         etree.SubElement(bindings, _q("ssd", "ParameterBinding"), source=f"resources/{cname}.ssv")
@@ -112,22 +107,16 @@ def _ssv(cname: str, plant: Plant, values: dict) -> bytes:
     root = etree.Element(_q("ssv", "ParameterSet"), nsmap={"ssv": NS["ssv"]}, version="1.0",
                          name=cname)
     params = etree.SubElement(root, _q("ssv", "Parameters"))
+    variables = _variables(plant)
     for vname, value in values.items():
-        variable = _variables(plant).get(vname)
+        variable = variables.get(vname)
         if variable is None:
             raise SSPError(f"plant {cname!r}: no FMU variable {vname!r} to save a value for")
         typ = _ssp_type(variable.type, f"{cname}.{vname}")
         p = etree.SubElement(params, _q("ssv", "Parameter"), name=vname)
-        etree.SubElement(p, _q("ssv", typ), value=_text(value, typ))
+        etree.SubElement(p, _q("ssv", typ), value=to_text(variable.type, to_fmi(variable.type, [value])[0]))
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
-
-def _text(value, typ: str) -> str:
-    if typ == "Real":
-        return repr(float(value))
-    if typ == "Boolean":
-        return "true" if str(value).lower() in ("1", "true") else "false"
-    return str(int(value)) if typ == "Integer" else str(value)
 
 
 def _ssd_xml(wiring, name, elements, ports, step, start_time, stop_time, algorithm) -> bytes:
