@@ -48,3 +48,52 @@ def test_a_foreign_fmu_without_directional_derivatives_by_differences():
         linearize_fmu(REFERENCE / "fmi2" / "Dahlquist.fmu", [], ["x"], method="directional")
     with pytest.raises(LinearizationError, match="has no variable 'y'"):
         linearize_fmu(REFERENCE / "fmi2" / "Dahlquist.fmu", [], ["y"])
+
+
+def in_output_coordinates(sys):
+    """The same system with the outputs as states (C square and invertible): comparable
+    entry by entry with a model whose states are those outputs."""
+    T = np.asarray(sys.C)
+    A = T @ sys.A @ np.linalg.inv(T)
+    return A, T @ sys.B, np.eye(len(T)), sys.D
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_our_arm_through_co_simulation_matches_casadi(fmus, exo, version):
+    """The CS interface alone (impulse responses + ERA) at the 1 ms step, at rest with the
+    gravity-holding torque: every entry of the discrete system (in the q, qd coordinates)
+    <= 1e-4 relative to the CasADi linearisation's ZOH (measured ~1e-9)."""
+    p = exo.parameters()
+    x0 = np.array(exo.x0(p)).ravel()
+    lin = Linearizer(exo)
+    _, B, _, _ = lin.matrices(x0, np.zeros(2 * N))
+    u0 = np.zeros(2 * N)
+    u0[:N] = -np.linalg.solve(B[N:, :N], exo.rhs(0.0, x0, u0, p)[N:])
+    outputs = [f"q[{i + 1}]" for i in range(N)] + [f"qd[{i + 1}]" for i in range(N)]
+    ours = linearize_fmu(fmus[("Exoskeleton5DOF", version)].path, "u[1:5]", outputs,
+                         u=u0[:N], interface="cs", step=1e-3)
+    assert ours.dt == 1e-3 and ours.nstates == 2 * N
+    assert ours.linearization["method"].startswith("impulse responses")
+    theirs = discretize(lin.linearize(x0, u0), 1e-3)
+    assert relative(theirs.C[:2 * N], np.eye(2 * N)) == 0.0  # its states are q, qd
+    expected = (theirs.A, theirs.B[:, :N], np.eye(2 * N), theirs.D[:2 * N, :N])
+    for name, a, b in zip("ABCD", in_output_coordinates(ours), expected):
+        assert np.max(np.abs(a - b)) <= 1e-4 * max(np.max(np.abs(b)), 1e-3), name
+
+
+def test_a_co_simulation_only_fmu_from_another_exporter(python_plant):
+    """pythonfmu's plant has no ME interface: 'auto' linearises it through CS; against the
+    exact sampled model of its damped inertia (J = 0.05, c = 0.5)."""
+    import control
+
+    ours = linearize_fmu(python_plant, "torque_1", ["angle_1", "rate_1"], step=1e-3, samples=60)
+    J, c = 0.05, 0.5
+    exact = control.c2d(control.ss([[0, 1], [0, -c / J]], [[0], [1 / J]], np.eye(2), 0), 1e-3)
+    for name, a, b in zip("ABCD", in_output_coordinates(ours), (exact.A, exact.B, exact.C, exact.D)):
+        assert np.max(np.abs(a - b)) <= 1e-6 * max(np.max(np.abs(b)), 1e-3), name
+    with pytest.raises(LinearizationError, match="give step="):
+        linearize_fmu(python_plant, "torque_1", "angle_1")
+    with pytest.raises(LinearizationError, match="state after initialisation"):
+        linearize_fmu(python_plant, "torque_1", "angle_1", x=[0.0, 0.0], step=1e-3)
+    with pytest.raises(LinearizationError, match="has no variable|no variable"):
+        linearize_fmu(python_plant, "torque_9", "angle_1", step=1e-3)

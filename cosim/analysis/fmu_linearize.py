@@ -11,8 +11,12 @@ the states and inputs:
   1e-6 (1 + |v|) for a state or input of value v: about the cube root of the double
   precision, where truncation (h²) and round-off (eps / h) errors balance to ~1e-11 relative.
 
-The method and step are in the result's ``linearization`` attribute. A Co-Simulation-only
-FMU has no derivatives to differentiate and is refused with that reason.
+The method and step are in the result's ``linearization`` attribute.
+
+A Co-Simulation-only FMU (or ``interface="cs"``) has no derivatives to differentiate: it is
+linearised at its communication ``step`` from impulse responses, realised by ERA, as the
+discrete-time system a master sees (:mod:`cosim.analysis.impulse_response`), from the state
+right after initialisation.
 
 Example
 -------
@@ -29,7 +33,10 @@ from xml.etree import ElementTree
 
 import control
 import numpy as np
+from fmpy import read_model_description
+
 from ..plant import Plant, PlantError, PortMap, expand_names
+from .impulse_response import linearize_cs
 
 __all__ = ["linearize_fmu", "fmu_jacobians", "LinearizationError", "FD_STEP"]
 
@@ -42,11 +49,19 @@ class LinearizationError(ValueError):
 
 
 def linearize_fmu(fmu: str | Path, inputs, outputs, t: float = 0.0, x=None, u=None,
-                  method: str = "auto") -> control.StateSpace:
+                  method: str = "auto", interface: str = "auto", step: float | None = None,
+                  samples: int = 200) -> control.StateSpace:
     """Continuous-time (A, B, C, D) of ``fmu`` at time ``t``, states ``x`` (default: those
     after initialisation) and input values ``u`` (default: their start values).
     ``inputs``/``outputs``: FMU variable names (``"u[1:5]"`` expands). ``method``: "auto"
-    (directional derivatives if provided, else differences), "directional" or "differences"."""
+    (directional derivatives if provided, else differences), "directional" or "differences".
+    ``interface``: "me", "cs" or "auto" (ME when the FMU has it). Through CS the result is
+    the discrete-time system at the communication ``step``, from ``samples`` steps of
+    impulse response, at the initial state (``x`` must be None)."""
+    if interface not in ("auto", "me", "cs"):
+        raise LinearizationError(f"interface must be auto, me or cs, not {interface!r}")
+    if interface == "cs" or (interface == "auto" and not _has_model_exchange(fmu)):
+        return _linearize_cs(fmu, inputs, outputs, t, x, u, step, samples)
     A, B, C, D, info = fmu_jacobians(fmu, inputs, outputs, t, x, u, method)
     if not info["inputs"]:
         raise LinearizationError("python-control cannot represent a system without inputs: "
@@ -54,6 +69,39 @@ def linearize_fmu(fmu: str | Path, inputs, outputs, t: float = 0.0, x=None, u=No
     sys = control.ss(A, B, C, D, states=info["states"], inputs=info["inputs"], outputs=info["outputs"])
     sys.linearization = {k: info[k] for k in ("method", "step", "t")}
     return sys
+
+
+def _has_model_exchange(fmu) -> bool:
+    try:
+        return read_model_description(str(fmu)).modelExchange is not None
+    except Exception as exc:
+        raise LinearizationError(f"{fmu} is not a readable FMU: {exc}") from None
+
+
+def _linearize_cs(fmu, inputs, outputs, t, x, u, step, samples) -> control.StateSpace:
+    path = Path(fmu)
+    if x is not None:
+        raise LinearizationError(f"{path.name}: through Co-Simulation the operating point is "
+                                 "the state after initialisation; set it with start values "
+                                 "or parameters, not x")
+    if step is None or not step > 0:
+        raise LinearizationError(f"{path.name}: a Co-Simulation FMU is linearised at a "
+                                 "communication step: give step=")
+    inputs, outputs = _names(inputs), _names(outputs)
+    if not inputs:
+        raise LinearizationError("name at least one input")
+    try:
+        sys = linearize_cs(path, inputs, outputs, step, samples, u, t)
+    except PlantError as exc:
+        raise LinearizationError(str(exc)) from None
+    sys = control.ss(sys.A, sys.B, sys.C, sys.D, step, inputs=inputs, outputs=outputs)
+    sys.linearization = {"method": "impulse responses (central differences) + ERA",
+                         "step": FD_STEP, "t": float(t), "samples": samples}
+    return sys
+
+
+def _names(spec) -> list[str]:
+    return [n for s in ([spec] if isinstance(spec, str) else spec) for n in expand_names(s)]
 
 
 def fmu_jacobians(fmu: str | Path, inputs, outputs, t: float = 0.0, x=None, u=None,
@@ -65,11 +113,10 @@ def fmu_jacobians(fmu: str | Path, inputs, outputs, t: float = 0.0, x=None, u=No
     try:
         plant = Plant(path, PortMap(), name="linearize", interface="me")
     except PlantError as exc:
-        raise LinearizationError(f"{exc} (a Co-Simulation-only FMU gives no derivatives to "
-                                 "linearise)") from None
+        raise LinearizationError(f"{exc} (a Co-Simulation-only FMU gives no derivatives: "
+                                 "linearize_fmu linearises it at a communication step)") from None
     md = plant.md
-    inputs = [n for spec in ([inputs] if isinstance(inputs, str) else inputs) for n in expand_names(spec)]
-    outputs = [n for spec in ([outputs] if isinstance(outputs, str) else outputs) for n in expand_names(spec)]
+    inputs, outputs = _names(inputs), _names(outputs)
     by_name = {v.name: v for v in md.modelVariables}
     for name in [*inputs, *outputs]:
         if name not in by_name:
