@@ -52,7 +52,10 @@ def test_lifted_operator_equals_the_dense_matrix():
     np.testing.assert_allclose(result._T[:, 0, 0], t, rtol=1e-12, atol=1e-15)
     assert result.lifted_sigma_max == pytest.approx(np.linalg.svd(dense, compute_uv=False)[0], rel=1e-8)
     e1 = np.random.default_rng(0).normal(size=n)
-    expected = [np.linalg.norm(np.linalg.matrix_power(dense, k) @ e1) for k in range(8)]
+    # The law learns from e(t + 1): the first sample, which no input reaches, stays.
+    reached = dense[:n - 1, :n - 1]
+    expected = [np.hypot(e1[0], np.linalg.norm(np.linalg.matrix_power(reached, k) @ e1[1:]))
+                for k in range(8)]
     np.testing.assert_allclose(result.predict(e1, 8), expected, rtol=1e-9)
     # Asymptotic, not monotonic: a large transient growth before the decay.
     assert max(expected) > 3 * expected[0]
@@ -80,7 +83,16 @@ def test_lifted_sigma_max_of_a_coupled_non_symmetric_mimo_law_equals_the_dense_s
     assert result.lifted_sigma_max == pytest.approx(np.linalg.svd(dense, compute_uv=False)[0], rel=1e-6)
     e = np.random.default_rng(1).normal(size=(n, 2))
     np.testing.assert_allclose(result.apply(e).ravel(), dense @ e.ravel(), rtol=1e-10, atol=1e-12)
-    expected = [np.linalg.norm(np.linalg.matrix_power(dense, k) @ e.ravel()) for k in range(4)]
+    # The error itself follows I - P_s L (not I - L P_s: they do not commute), from its
+    # second sample (the law learns from e(t + 1)).
+    error_blocks = [np.eye(2) - C @ B @ gain] + [-C @ np.linalg.matrix_power(A, k) @ B @ gain
+                                                 for k in range(1, n - 1)]
+    on_error = np.zeros((2 * (n - 1), 2 * (n - 1)))
+    for i in range(n - 1):
+        for j in range(i + 1):
+            on_error[2 * i:2 * i + 2, 2 * j:2 * j + 2] = error_blocks[i - j]
+    expected = [np.hypot(np.linalg.norm(e[0]), np.linalg.norm(np.linalg.matrix_power(on_error, k) @ e[1:].ravel()))
+                for k in range(4)]
     np.testing.assert_allclose(result.predict(e, 4), expected, rtol=1e-9)
     # Frequency response by hand: T(z) = I - L z C (zI - A)^-1 B, its largest singular value.
     z = np.exp(2j * np.pi * result.frequencies_hz * dt)
@@ -206,7 +218,9 @@ def test_an_exact_inverse_law_removes_the_error_in_one_trial():
     assert result.spectral_radius == result.lifted_sigma_max == result.freq_sup == 0.0
     assert result.monotonic and result.failing_band_hz == [] and result.q_cutoff_hz is None
     e1 = np.random.default_rng(2).normal(size=50)
-    np.testing.assert_allclose(result.predict(e1, 3), [np.linalg.norm(e1), 0.0, 0.0], atol=1e-14)
+    # Only the first sample, which no input reaches, is left.
+    np.testing.assert_allclose(result.predict(e1, 3), [np.linalg.norm(e1), abs(e1[0]), abs(e1[0])],
+                               rtol=1e-12)
 
 
 def test_small_gains_are_measured_to_relative_precision():

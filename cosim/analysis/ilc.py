@@ -22,9 +22,17 @@ Checks, over a trial of ``horizon`` samples:
   (long-trial) monotonic-convergence condition (a grid maximum refined by a bounded
   search); the band where it fails and a Q-filter cut-off that restores it are reported.
 
-``predict(e1, iterations)`` applies the recursion to a first-trial error (the lifted
-operator, exactly), giving the predicted error-norm curve; ``converged_error`` is the
-fixed point for a given reference when Q != I.
+**Zero-phase Q** (``zero_phase=True``): the law filters u_k + L e_k with Q forward and backward
+(scipy's ``filtfilt``, as :class:`controllers.learning.LearningFeedforward` and study A's ILC
+do), which is non-causal: the frequency checks use |Q|^2 |T|; the lifted ones the operator
+Q' Q (I - L P_s) with Q' Q the forward-backward filter from rest (``filtfilt`` also pads the
+trial's ends: its edges differ), by ARPACK.
+
+``predict(e1, iterations)`` runs the law on the linear model from a first-trial error (the
+first ``shift`` samples, which no input reaches, stay; a zero-phase Q by ``filtfilt`` itself),
+giving the predicted error-norm curve. ``robust_sup(delta)``: the worst long-trial factor per
+trial when the true plant is P (1 + Delta), |Delta| <= delta at every frequency.
+:func:`analyze_law` takes a learning block's own operators.
 """
 
 from __future__ import annotations
@@ -35,10 +43,10 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 from scipy.optimize import minimize_scalar
-from scipy.signal import butter, fftconvolve
-from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigsh
+from scipy.signal import butter, fftconvolve, filtfilt
+from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs, eigsh
 
-__all__ = ["ILCAnalysis", "analyze", "markov", "relative_degree", "shifted", "q_filter"]
+__all__ = ["ILCAnalysis", "analyze", "analyze_law", "markov", "relative_degree", "shifted", "q_filter"]
 
 
 def _as_ss(sys) -> control.StateSpace:
@@ -109,6 +117,10 @@ class ILCAnalysis:
     q_cutoff_hz: float | None = None
     """A Q-filter cut-off (2nd-order Butterworth, zero phase) that brings freq_sup below 1."""
     _T: np.ndarray = field(default=None, repr=False)
+    _model: dict = field(default=None, repr=False)
+    """Markov parameters of z^shift P, L and Q (or Q's coefficients if zero phase), and
+    frequency responses of Q and L z^shift P on ``frequencies_hz``: what predict and
+    robust_sup use."""
 
     @property
     def verdict(self) -> str:
@@ -124,13 +136,30 @@ class ILCAnalysis:
         return _convolve(self._T, e)
 
     def predict(self, e1: np.ndarray, iterations: int) -> np.ndarray:
-        """Error 2-norms of iterations 1..iterations from the first trial's error (Q = I part)."""
-        e = np.asarray(e1, float).reshape(self.horizon, -1)
+        """Error 2-norms of iterations 1..iterations on the linear model, from the first
+        trial's error (and a first feed-forward of zero)."""
+        model, n, s = self._model, self.horizon, self.shift
+        e = np.array(e1, float).reshape(n, -1)
+        u = np.zeros((n, model["L"].shape[1]))
         norms = [np.linalg.norm(e)]
         for _ in range(iterations - 1):
-            e = self.apply(e)
+            ahead = np.zeros_like(e)
+            ahead[:n - s] = e[s:]
+            learnt = u + _convolve(model["L"], ahead)
+            if model.get("Q") is not None:
+                learnt = _convolve(model["Q"], learnt)
+            elif model.get("Q_zero_phase") is not None:
+                learnt = filtfilt(*model["Q_zero_phase"], learnt, axis=0)
+            e[s:] -= _convolve(model["P"], learnt - u)[:n - s]
+            u = learnt
             norms.append(np.linalg.norm(e))
         return np.array(norms)
+
+    def robust_sup(self, delta: float) -> float:
+        """sup over frequency of |Q| (sigma(I - L P_s) + delta sigma(L P_s)): a bound on the
+        long-trial factor per trial for every plant P (1 + Delta) with |Delta| <= delta."""
+        model = self._model
+        return float(np.max(model["q_gain"] * (model["t_gain"] + delta * model["lp_gain"])))
 
 
 def _convolve(h: np.ndarray, e: np.ndarray) -> np.ndarray:
@@ -194,10 +223,13 @@ def _dense(h: np.ndarray) -> np.ndarray:
     return dense
 
 
-def _frequency_gain(T, dt, points: int = 2000):
+def _frequency_gain(T, dt, f=None, points: int = 2000):
+    """(frequencies, sigma_max, response) of T on ``f`` (default: a log-and-linear grid to
+    Nyquist); frequencies where T is not finite (a pole on the unit circle) are dropped."""
     nyquist = 0.5 / dt
-    f = np.unique(np.concatenate([[0.0], np.geomspace(1e-5 * nyquist, nyquist, points),
-                                  np.linspace(0, nyquist, points)]))
+    if f is None:
+        f = np.unique(np.concatenate([[0.0], np.geomspace(1e-5 * nyquist, nyquist, points),
+                                      np.linspace(0, nyquist, points)]))
     w = 2 * np.pi * f * dt
     z = np.exp(1j * w)
     with warnings.catch_warnings():  # a pole on the unit circle (an integrator) at some w
@@ -212,15 +244,17 @@ def _frequency_gain(T, dt, points: int = 2000):
     return f, gain, gain
 
 
-def _peak(T, dt, f, gain) -> float:
-    """sup over frequency of sigma_max(T(e^{jw})): the grid maximum, refined by a bounded
-    scalar search between its neighbours (a grid alone misses a sharp peak's top)."""
+def _peak(T, dt, f, gain, scale=None) -> float:
+    """sup over frequency of sigma_max(T(e^{jw})) (times ``scale(freq)`` if given): the grid
+    maximum, refined by a bounded scalar search between its neighbours (a grid alone misses
+    a sharp peak's top)."""
     k = int(np.argmax(gain))
     low, high = f[max(k - 1, 0)], f[min(k + 1, len(f) - 1)]
 
     def minus_gain(freq):
         resp = np.asarray(T(np.exp(2j * np.pi * freq * dt)))
-        return -float(np.linalg.svd(np.atleast_2d(resp), compute_uv=False)[0])
+        value = float(np.linalg.svd(np.atleast_2d(resp), compute_uv=False)[0])
+        return -value * (scale(freq) if scale else 1.0)
 
     if high <= low:
         return float(gain[k])
@@ -245,8 +279,17 @@ def _bands(f, failing) -> list[tuple[float, float]]:
     return bands
 
 
-def analyze(P, L, Q=None, horizon: int = 1000, shift: int | None = None) -> ILCAnalysis:
-    """Convergence of u_{k+1} = Q (u_k + L e_k(t + shift)) for plant P over ``horizon`` samples."""
+def analyze_law(P, law, horizon: int | None = None) -> ILCAnalysis:
+    """:func:`analyze` of a learning block (anything with ``operators``: L, Q, lead, as
+    :class:`controllers.learning.LearningFeedforward`) on plant P, over its own horizon."""
+    ops = law.operators
+    return analyze(P, ops.L, ops.Q, horizon or law.horizon, ops.lead, ops.zero_phase)
+
+
+def analyze(P, L, Q=None, horizon: int = 1000, shift: int | None = None,
+            zero_phase: bool = False) -> ILCAnalysis:
+    """Convergence of u_{k+1} = Q (u_k + L e_k(t + shift)) for plant P over ``horizon`` samples
+    (``zero_phase``: Q run forward and backward)."""
     P, L = _as_ss(P), _as_ss(L)
     dt = P.dt
     if not dt or dt is True:
@@ -259,19 +302,82 @@ def analyze(P, L, Q=None, horizon: int = 1000, shift: int | None = None) -> ILCA
     n_in = Ps.ninputs
     identity = control.ss([], [], [], np.eye(n_in), dt)
     T = identity - L * Ps
-    if Q is not None:
-        T = _as_ss(Q) * T
+    model = {"P": markov(Ps, horizon), "L": markov(L, horizon)}
+    f, t_gain, _ = _frequency_gain(T, dt)
+    _, lp_gain, _ = _frequency_gain(L * Ps, dt, f)
+    if Q is not None and zero_phase:
+        Q = _as_ss(Q)
+        q_gain = np.abs(_response(Q, f, dt)) ** 2  # Q(z) Q(1/z) on the unit circle
+        model["Q_zero_phase"] = _coefficients(Q)
+        q_markov = markov(Q, horizon)
+    else:
+        if Q is not None:
+            T = _as_ss(Q) * T
+            model["Q"] = markov(Q, horizon)
+        q_gain = 1.0 if Q is None else np.abs(_frequency_gain(_as_ss(Q), dt, f)[1])
+        q_markov = None
     h = markov(T, horizon)
-    rho = float(np.max(np.abs(np.linalg.eigvals(h[0]))))
-    f, gain, response = _frequency_gain(T, dt)
-    sigma = _sigma_max(h)
-    sup = _peak(T, dt, f, gain)
+    _, gain, response = _frequency_gain(T, dt, f)
+    gain, response = gain * (q_gain if q_markov is not None else 1.0), \
+        response * (q_gain if q_markov is not None else 1.0)
+    model.update(q_gain=q_gain, t_gain=t_gain, lp_gain=lp_gain)
+    if q_markov is None:
+        rho = float(np.max(np.abs(np.linalg.eigvals(h[0]))))
+        sigma = _sigma_max(h)
+    else:
+        rho, sigma = _zero_phase_lifted(h, q_markov)
+    scale = (lambda freq: np.abs(_response(Q, [freq], dt)[0]) ** 2) if q_markov is not None else None
+    sup = _peak(T, dt, f, gain, scale)
     failing = gain >= 1.0
     result = ILCAnalysis(rho, sigma, sup, rho < 1.0, sigma < 1.0, horizon, r, dt, f, gain,
-                         response, _bands(f, failing), None, h)
+                         response, _bands(f, failing), None, h, model)
     if sup >= 1.0:
         result.q_cutoff_hz = _restoring_cutoff(gain, f, dt)
     return result
+
+
+def _response(sys, f, dt) -> np.ndarray:
+    """A SISO system's complex response at frequencies ``f`` (Hz)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.atleast_1d(np.asarray(sys(np.exp(2j * np.pi * np.asarray(f) * dt)))).reshape(-1)
+
+
+def _coefficients(Q) -> tuple[np.ndarray, np.ndarray]:
+    """(b, a) of a SISO filter, for scipy's filtfilt."""
+    tf = control.tf(Q)
+    return np.asarray(tf.num[0][0], float), np.asarray(tf.den[0][0], float)
+
+
+def _zero_phase_lifted(h: np.ndarray, q: np.ndarray) -> tuple[float, float]:
+    """Spectral radius and largest singular value of Q' Q T lifted (q: Q's Markov
+    parameters, a scalar filter applied per channel), matrix-free by ARPACK."""
+    n, p, m = h.shape
+    q = q[:, 0, 0]
+
+    def smooth(x):  # Q' Q x per channel: forward, then time-reversed
+        x = x.reshape(n, -1)
+        forward = np.column_stack([fftconvolve(q, x[:, i])[:n] for i in range(x.shape[1])])
+        back = np.column_stack([fftconvolve(q, forward[::-1, i])[:n] for i in range(x.shape[1])])
+        return back[::-1]
+
+    def forward(x):
+        return smooth(_convolve(h, x.reshape(n, m))).ravel()
+
+    def adjoint(y):  # T' (Q'Q)' y, with Q'Q symmetric
+        z = smooth(y)[::-1]
+        return _convolve(np.transpose(h, (0, 2, 1)), z)[::-1].ravel()
+
+    size = n * m
+    if size <= DENSE_LIMIT:
+        dense = np.column_stack([forward(col) for col in np.eye(size)])
+        return float(np.abs(np.linalg.eigvals(dense)).max()), float(np.linalg.svd(dense, compute_uv=False)[0])
+    v0 = np.random.default_rng(0).normal(size=size)
+    op = LinearOperator((size, size), matvec=forward, dtype=float)
+    gram = LinearOperator((size, size), matvec=lambda x: adjoint(forward(x)), dtype=float)
+    rho = float(np.abs(eigs(op, k=1, which="LM", tol=1e-6, v0=v0, return_eigenvectors=False)[0]))
+    top = eigsh(gram, k=1, which="LA", tol=1e-6, v0=v0, return_eigenvectors=False)[0]
+    return rho, float(np.sqrt(max(top, 0.0)))
 
 
 def _restoring_cutoff(gain: np.ndarray, f: np.ndarray, dt: float) -> float | None:
