@@ -353,29 +353,50 @@ class CheckGains(Command):
 
 class Report(Command):
     name = "report"
-    help = "write an analysis report (convergence: ILC convergence)"
-    description = ("Per joint: the learning law's error operator T = 1 - L P over frequency and its "
-                   "Nyquist curve, lifted-system verdicts, and the predicted error norm over "
-                   "iterations beside the co-simulated one; report.html and summary.json.")
+    help = "write an analysis report (convergence: ILC convergence, study A's or any plant's)"
+    description = ("With CONFIG.toml: linearise the plant it names, design and analyse its learning "
+                   "law, co-simulate the iterations, and report the predicted against the "
+                   "co-simulated error norms (docs/ilc.md). Without: study A's two laws per joint: "
+                   "the error operator T = 1 - L P over frequency, its Nyquist curve, lifted "
+                   "verdicts and predictions beside the co-simulated errors. Writes report.html "
+                   "and summary.json.")
 
     def add_arguments(self, parser):
         parser.add_argument("kind", choices=["convergence"])
+        parser.add_argument("config", nargs="?", type=Path,
+                            help="a report TOML for any plant and law (docs/ilc.md); omit for --study")
         parser.add_argument("--study", choices=["exo-nilc"], default="exo-nilc")
         parser.add_argument("--study-dir", type=Path, default=Path("out/exo-nilc"),
                             help="a study run to compare with (default out/exo-nilc; co-simulated if absent)")
         parser.add_argument("--out", type=Path, default=Path("out/convergence"), help="output directory")
 
     def config_from_args(self, args):
+        if args.config is not None:
+            from studies.ilc_report import load_config
+
+            return load_config(args.config)
         from studies.exo_nilc import StudyConfig
 
         return StudyConfig()
 
     def run(self, config, args):
+        if args.config is not None:
+            from studies.ilc_report import run_report
+
+            return run_report(config.path, args.out)
         from studies.convergence_report import analyse_study, write_report
 
         return write_report(analyse_study(config, args.study_dir), args.out)
 
     def print_summary(self, summary, args):
+        if args.config is not None:
+            d = summary["design"]
+            print(f"{summary['plant']}, {summary['law']}: {d.get('verdict', 'norm-optimal')}")
+            print(f"  suggested: {summary['suggestion']}")
+            for k, (p, c) in enumerate(zip(summary["predicted_error_norm"], summary["cosimulated_error_norm"])):
+                print(f"  iteration {k + 1:2d}: ||e|| predicted {p:.4g}, co-simulated {c:.4g}")
+            print(f"wrote {args.out / 'report.html'} and summary.json")
+            return 0
         for kind, joints in summary["laws"].items():
             print(f"{kind}:")
             for j in joints:

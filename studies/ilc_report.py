@@ -59,10 +59,11 @@ import numpy as np
 
 from controllers.ilc_design import inversion_design, lead_design, norm_optimal, q_filter_design
 from controllers.learning import LearningFeedforward
-from cosim.analysis.fmu_linearize import linearize_fmu
+from cosim.analysis.fmu_linearize import LinearizationError, linearize_fmu
 from cosim.analysis.linearize import discretize
 from cosim.atomic import write_atomic
 from cosim.blocks import Block, PDController, Sum
+from cosim.errors import UsageError
 from cosim.master import Master, Wiring
 from cosim.plant import Plant, PortMap
 
@@ -71,7 +72,7 @@ __all__ = ["ReportConfig", "ReportConfigError", "load_config", "run_report"]
 LAWS = ("p-type", "inversion", "norm-optimal")
 
 
-class ReportConfigError(ValueError):
+class ReportConfigError(UsageError):
     """The TOML file cannot describe a report: names the file and the entry."""
 
 
@@ -214,8 +215,11 @@ class Samples(Block):
 
 def model(config: ReportConfig, fmu: Path) -> control.StateSpace:
     """The discrete model from the learnt input to the tracked outputs, feedback closed."""
-    sys = linearize_fmu(fmu, config.inputs, config.outputs + config.rates, interface=config.interface,
-                        step=config.step)
+    try:
+        sys = linearize_fmu(fmu, config.inputs, config.outputs + config.rates,
+                            interface=config.interface, step=config.step)
+    except LinearizationError as exc:
+        config.fail(f"[plant] {exc}")
     sys = sys if sys.isdtime(strict=True) else discretize(sys, config.step)
     if config.feedthrough is None and not np.any(sys.D):
         config.feedthrough = False  # the outputs do not depend on the inputs at the same instant

@@ -286,7 +286,7 @@ def test_relative_degree_and_markov():
     assert relative_degree(tiny) == 2 and shifted(tiny, 2).dt == 0.01
     with pytest.raises(ValueError, match="cannot shift by 3: the system's relative degree is lower"):
         shifted(tiny, 3)
-    with pytest.raises(ValueError, match="^the system's first Markov parameters are all zero$"):
+    with pytest.raises(ValueError, match="^the system's first 1000 Markov parameters are all zero$"):
         relative_degree(control.ss([[0.5]], [[0.0]], [[1.0]], [[0.0]], 0.01))
 
 

@@ -69,14 +69,15 @@ def markov(sys, n: int) -> np.ndarray:
     return out
 
 
-def relative_degree(sys, limit: int = 50, tol: float = 1e-14) -> int:
-    """The index of the first non-zero Markov parameter."""
+def relative_degree(sys, limit: int = 1000, tol: float = 1e-14) -> int:
+    """The index of the first Markov parameter that is not zero (below ``tol`` times the
+    largest of the next 50 counts as round-off), searched up to ``limit``."""
     h = markov(sys, limit)
-    scale = max(np.abs(h).max(), 1e-300)
+    magnitude = np.abs(h).reshape(limit, -1).max(axis=1)
     for k in range(limit):
-        if np.abs(h[k]).max() > tol * scale:
+        if magnitude[k] > tol * max(magnitude[k:k + 50].max(), 1e-300):
             return k
-    raise ValueError("the system's first Markov parameters are all zero")
+    raise ValueError(f"the system's first {limit} Markov parameters are all zero")
 
 
 def shifted(sys, r: int) -> control.StateSpace:

@@ -1,0 +1,168 @@
+"""Learning laws for any plant: the learning block's own operators, the designs, the zero-phase
+Q-filter in the analysis, and the TOML report on a plant nobody here wrote (pythonfmu's)."""
+
+import json
+import shutil
+
+import control
+import numpy as np
+import pytest
+
+from controllers.ilc_design import inversion_design, lead_design, norm_optimal, q_filter_design
+from controllers.learning import LearningFeedforward
+from cosim.analysis.ilc import analyze, analyze_law, markov, shifted
+from cosim.cli import main
+from studies.ilc_report import ReportConfigError, run_report
+
+DT = 1e-3
+# A damped mass-spring at 1 ms (relative degree 1, minimum phase).
+PLANT = control.c2d(control.tf([1.0], [0.05, 0.5, 10.0]), DT)
+
+
+def lifted(sys, n):
+    h = markov(sys, n)[:, 0, 0]
+    return np.array([[h[i - j] if i >= j else 0.0 for j in range(n)] for i in range(n)])
+
+
+def run_law_on_model(law, P, e1, trials):
+    """The block's own learn() between trials, the plant as its lifted matrix (shift aligned)."""
+    n, s = law.horizon, law.lead
+    Ps = lifted(P, n)
+    e, u, norms = e1.copy(), np.zeros((n, 1)), [np.linalg.norm(e1)]
+    for _ in range(trials - 1):
+        new = law.learn(u, e)
+        e = e - Ps @ (new - u)
+        u = new
+        norms.append(np.linalg.norm(e))
+    return np.array(norms)
+
+
+def test_a_zero_phase_q_filter_is_analysed_as_the_block_runs_it():
+    """Short trial: lifted rho and sigma of Q'Q (I - L P_s) against the dense matrices; the
+    prediction against the block's own learning (filtfilt) on the lifted plant, to 1e-9."""
+    n = 120
+    law = LearningFeedforward(5.0, DT, n, lead=1, q_filter_hz=20.0)
+    result = analyze_law(PLANT, law)
+    Q = lifted(law.operators.Q, n)
+    T = np.eye(n) - 5.0 * lifted(shifted(PLANT, 1), n)
+    dense = Q.T @ Q @ T
+    assert result.spectral_radius == pytest.approx(np.abs(np.linalg.eigvals(dense)).max(), rel=1e-9)
+    assert result.lifted_sigma_max == pytest.approx(np.linalg.svd(dense, compute_uv=False)[0], rel=1e-9)
+    z = np.exp(2j * np.pi * result.frequencies_hz * DT)
+    by_hand = np.abs(law.operators.Q(z)) ** 2 * np.abs(1 - 5.0 * z * PLANT(z))
+    np.testing.assert_allclose(result.gain, by_hand, rtol=1e-9, atol=1e-15)
+    e1 = np.sin(np.linspace(0, 3, n))[:, None]
+    np.testing.assert_allclose(result.predict(e1, 6), run_law_on_model(law, PLANT, e1, 6), rtol=1e-9)
+    # The same numbers through analyze itself: one source for the law.
+    direct = analyze(PLANT, law.operators.L, law.operators.Q, n, 1, zero_phase=True)
+    assert direct.lifted_sigma_max == result.lifted_sigma_max
+
+
+def test_plant_inversion_learns_everything_reachable_in_one_trial():
+    n = 400
+    d = inversion_design(PLANT, n)
+    assert d.analysis.spectral_radius < 1e-9 and d.analysis.freq_sup < 1e-9 and d.analysis.monotonic
+    e1 = np.random.default_rng(3).normal(size=(n, 1))
+    norms = d.analysis.predict(e1, 3)
+    assert norms[1] == pytest.approx(abs(e1[0, 0]), rel=1e-6)  # only the unreachable first sample
+    assert d.robust == pytest.approx(0.2, rel=1e-6)  # |1 - (1 + Delta)| = |Delta|
+    non_minimum_phase = control.c2d(control.tf([-0.1, 1.0], [1.0, 1.0]), 0.01)
+    with pytest.raises(ValueError, match="not minimum phase"):
+        inversion_design(non_minimum_phase, 100)
+
+
+def test_q_filter_design_restores_monotonic_convergence_from_the_failing_band():
+    plain = LearningFeedforward(5.0, DT, 2001, lead=1)
+    before = analyze_law(PLANT, plain)
+    assert before.freq_sup > 1.0 and before.failing_band_hz[0][0] > 0
+    d = q_filter_design(PLANT, plain)
+    assert d.law.q_filter_hz == pytest.approx(before.q_cutoff_hz)
+    assert d.law.q_filter_hz < before.failing_band_hz[0][0] * (1 + 1e-12)
+    assert d.analysis.freq_sup < 1.0 and d.analysis.monotonic and d.summary()["robust_no_growth"]
+    with pytest.raises(ValueError, match="fails at zero frequency"):
+        q_filter_design(PLANT, LearningFeedforward(30.0, DT, 2001, lead=1))  # |1 - 30 x 0.1| = 2
+
+
+def test_a_lead_of_any_length_and_the_default_p_type_gain():
+    delay = control.tf([1.0], [1.0] + [0.0] * 50, DT)  # z^-50
+    d = lead_design(delay, 300)
+    assert d.law.lead == 50 and d.analysis.lifted_sigma_max < 1e-12
+    with pytest.raises(ValueError, match="lead must lie"):
+        LearningFeedforward(1.0, DT, 10, lead=10)
+    with pytest.raises(ValueError, match="sample time"):
+        LearningFeedforward(control.tf([1.0], [1.0], 0.01), DT, 10)
+    assert norm_optimal(PLANT, 500, S=1e-6).robust <= 1.0 + 1e-9
+
+
+REPORT_TOML = """
+[plant]
+fmu = "DecoupledArm.fmu"
+inputs = ["torque_1"]
+outputs = ["angle_1"]
+rates = ["rate_1"]
+
+[reference]
+sine = {{ amplitude = 0.2, frequency_hz = 1.0 }}
+
+[feedback]
+kp = [10.0]
+kd = [1.0]
+
+[learning]
+{learning}
+
+[trial]
+duration = 1.0
+step = 1e-3
+iterations = 6
+"""
+
+
+@pytest.fixture
+def report_dir(tmp_path, python_plant):
+    shutil.copy(python_plant, tmp_path / "DecoupledArm.fmu")
+    return tmp_path
+
+
+@pytest.mark.parametrize("learning", ['law = "p-type"\ngain = 5.0\nlead = 1\nq_filter_hz = "auto"',
+                                      'law = "inversion"\ngain = 0.5',
+                                      'law = "norm-optimal"\nS = 1e-7'])
+def test_the_report_for_a_pythonfmu_plant_predicts_the_cosimulation(report_dir, learning):
+    """A CS-only FMU from another exporter: predicted and co-simulated error norms within 5 %
+    at every iteration (measured ~1e-10: the plant is linear, so the model is exact)."""
+    config = report_dir / "report.toml"
+    config.write_text(REPORT_TOML.format(learning=learning))
+    summary = run_report(config, report_dir / "out")
+    predicted, cosimulated = (np.array(summary[k]) for k in ("predicted_error_norm", "cosimulated_error_norm"))
+    np.testing.assert_allclose(predicted, cosimulated, rtol=0.05)
+    assert cosimulated[-1] < 0.8 * cosimulated[0]
+    saved = json.loads((report_dir / "out" / "summary.json").read_text())
+    assert saved["cosimulated_error_norm"] == summary["cosimulated_error_norm"]
+    assert "<img src='data:image/png;base64," in (report_dir / "out" / "report.html").read_text()
+
+
+def test_the_report_names_a_failing_band_and_the_fix(report_dir, capsys):
+    config = report_dir / "report.toml"
+    config.write_text(REPORT_TOML.format(learning='law = "p-type"\ngain = 5.0'))
+    assert main(["report", "convergence", str(config), "--out", str(report_dir / "cli")]) == 0
+    summary = json.loads((report_dir / "cli" / "summary.json").read_text())
+    assert summary["failing_band_hz"] and summary["design"]["monotonic"] is False
+    assert "zero-phase Q-filter at" in summary["suggestion"]
+    assert "suggested: a zero-phase Q-filter" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda s: s.replace("[trial]", "[trail]"), r"missing \[trial\] table"),
+    (lambda s: s.replace('law = "p-type"', 'law = "magic"'), "law must be one of"),
+    (lambda s: s.replace("step = 1e-3", "step = -1"), "step must be a positive number"),
+    (lambda s: s.replace('"DecoupledArm.fmu"', '"missing.fmu"'), "missing.fmu not found"),
+    (lambda s: s.replace('"torque_1"', '"torque_9"'), "no variable 'torque_9'"),
+    (lambda s: s.replace("kd = [1.0]", "kd = [1.0, 2.0]"), "kd needs one finite number per output"),
+    (lambda s: s.replace("gain = 5.0", "gain = 5.0\nspeed = 3"), "unknown entry 'speed'"),
+])
+def test_bad_report_configurations_are_named(report_dir, edit, message):
+    config = report_dir / "report.toml"
+    config.write_text(edit(REPORT_TOML.format(learning='law = "p-type"\ngain = 5.0')))
+    with pytest.raises(ReportConfigError, match=message):
+        run_report(config, report_dir / "out")
+    assert not (report_dir / "out" / "summary.json").exists()
