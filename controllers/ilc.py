@@ -96,6 +96,14 @@ class ILC(Block):
         integral = control.tf([h], [1, -1], h)
         return s * kp + ki + s * ki * integral, control.tf([kd], [1], h)
 
+    @property
+    def q_filter_system(self):
+        """The Q-filter's causal Butterworth as a python-control system (run forward and
+        backward between trials: ``analyze(..., zero_phase=True)``), or None."""
+        import control
+
+        return None if self.q_filter is None else control.tf(*self.q_filter, self.sample_time)
+
     def reset(self) -> None:
         """Learn from the trial just run (if any), then start a new one."""
         if self.trials > 0:

@@ -3,10 +3,11 @@
 For each joint, the exoskeleton model (the same Modelica source as the FMUs, with the
 study's drive inertia) is linearised at the mean posture of the desired trajectory
 (holding torque = gravity), decoupled, and discretised with an exact ZOH at 1 ms. The
-learning law of study A in its current-trial form, u_{k+1} = u_k + C e_{k+1}, is the law
-u_{k+1} = u_k + L e_k of cosim.analysis.ilc with the plant P_cl = P / (1 + C P) (the feedback
-closes the loop around the plant) and L = C, learning from the error at the same instant
-(shift 0):
+learning law of study A in its current-trial form, u_{k+1} = Q (u_k + C e_{k+1}), is the law
+u_{k+1} = Q (u_k + L e_k) of cosim.analysis.ilc with the plant P_cl = P / (1 + C P) (the
+feedback closes the loop around the plant) and L = C, learning from the error at the same
+instant (shift 0); in the previous-trial form the plant is P itself and the shift the law's.
+Q is the study's zero-phase Q-filter if it ran with one (``q_filter_hz``), else 1:
 
     C(z) = s K_p + K_i + s K_i h / (z - 1) + K_d H_v(z)
 
@@ -88,9 +89,11 @@ def analyse_study(config: StudyConfig, study_dir: Path | None = None) -> dict:
         rows = []
         for j, P in enumerate(plants):
             C = learning_operator(law, estimator, j)
-            P_cl = control.feedback(P, C)  # P / (1 + C P): from the feed-forward to the angle
+            # current form: P / (1 + C P), from the feed-forward to the angle
+            plant = control.feedback(P, C) if law.form == "current" else P
             tic = time.perf_counter()
-            result = analyze(P_cl, C, horizon=samples, shift=0)
+            result = analyze(plant, C, law.q_filter_system, horizon=samples, shift=law.shift,
+                             zero_phase=True)
             analysis_time += time.perf_counter() - tic
             predicted = result.predict(e1[:, j], len(cosim_norms))
             rows.append({"joint": j + 1, "name": JOINTS[j], "result": result,
@@ -126,8 +129,8 @@ def _figure(row, title) -> str:
 
     r = row["result"]
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-    axes[0].loglog(r.frequencies_hz[1:], r.gain[1:], label="|T| = |1 - L P|")
-    axes[0].axhline(1.0, color="k", ls="--", lw=0.8, label="1 / |Q| (Q = 1)")
+    axes[0].loglog(r.frequencies_hz[1:], r.gain[1:], label="|Q|^2 |T|, T = 1 - L P")
+    axes[0].axhline(1.0, color="k", ls="--", lw=0.8, label="1")
     axes[0].set_xlabel("frequency / Hz")
     axes[0].legend(fontsize=7)
     resp = np.asarray(r.response)

@@ -181,3 +181,21 @@ def test_the_report_takes_the_law_from_the_study_blocks():
             kp, ki, kd = config.kp[j], config.ki[j], config.kd[j]
             by_hand = slope * kp + ki + slope * ki * h / (z - 1) + kd * hv(z)
             np.testing.assert_allclose(learning_operator(law, estimator, j)(z), by_hand, rtol=1e-9)  # polynomial round-off
+
+
+def test_convergence_report_analyses_the_q_filter_the_study_ran_with(fmus):
+    """The report takes Q from the study's own law block: |Q|^2 |T| over frequency, with the
+    zero-phase filter in the predictions (previously Q was left out)."""
+    from dataclasses import replace
+
+    from studies.convergence_report import analyse_study
+
+    fmu_dir = str(fmus[("Exoskeleton5DOF", 2)].path.parent.parent)
+    base = StudyConfig(iterations=2, duration=1.0, fmu_dir=fmu_dir)
+    plain, filtered = (analyse_study(replace(base, q_filter_hz=q)) for q in (None, 1.0))
+    for a, b in zip(plain["laws"]["ilc"]["rows"], filtered["laws"]["ilc"]["rows"]):
+        ra, rb = a["result"], b["result"]
+        high = ra.frequencies_hz > 10.0
+        assert np.all(rb.gain[high] < 1e-3 * ra.gain[high])  # |Q(10 Hz)|^2 ~ 1e-4
+        assert rb.freq_sup < ra.freq_sup
+        assert not np.allclose(a["predicted_norm"][1:], b["predicted_norm"][1:])
