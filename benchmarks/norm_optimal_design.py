@@ -9,9 +9,11 @@ C: the MIMO design along the trajectory (LTV: the linearisation and discretisati
 D: one trial update of the MIMO design (the costate and forward passes).
 E: the contraction (largest eigenvalue of the error operator) of joint 1's SISO design, over
    frequency (the long-trial value).
+F: the lifted sigma_max of the paper's two laws (PID-type ILC, NILC) on the arm linearised
+   along the trajectory (LTV, MIMO; the linearisation itself not included: it is in C).
 R: one 20 s trial of study A co-simulated through the FMUs (the reference: what a design
    costs in trials). Each time is the best of two; printed with its ratio to R. Target
-   (issue 16): A, B, C and E each within 10 s here.
+   (issue 16): A, B, C, E and F each within 10 s here.
 """
 
 from __future__ import annotations
@@ -23,9 +25,10 @@ from dataclasses import replace
 import control
 import numpy as np
 
+from cosim.analysis import ltv
 from cosim.analysis.norm_optimal import design
 from studies import exo_nilc as ex
-from studies.exo_linear import closed_loop, joint_plants, learning_operator
+from studies.exo_linear import closed_loop, closed_loop_along, joint_plants, learning_operator
 
 
 def best(f, repeat=2):
@@ -57,12 +60,21 @@ def main():
     rows["D  one MIMO trial update"], _ = best(lambda: mimo.update(e))
     first = design(siso[0], n, S=1e-4)
     rows["E  contraction of joint 1 (long trial)"], rho = best(first.contraction, repeat=1)
+    q, qd = ex.desired_trajectory(config.step * np.arange(n), config.omega)
+    sigmas = {}
+    for kind in ("ilc", "nilc"):
+        paper_law = ex.learning_law(config, kind)
+        G_ltv = closed_loop_along(config, paper_law, estimator, q, qd)
+        L = control.append(*(control.ss(learning_operator(paper_law, estimator, j)) for j in range(5)))
+        rows[f"F  LTV lifted sigma_max, {kind}"], sigmas[kind] = best(
+            lambda: ltv.error_operator_sigma_max(G_ltv, L, n), repeat=1)
     trial_config = replace(ex.StudyConfig(), iterations=1, controllers=["ilc"])
     reference, _ = best(lambda: ex.run_controller(trial_config, "ilc"), repeat=1)
     print(f"N = {n} samples; R (one co-simulated 20 s trial of study A) = {reference:.2f} s")
     for name, seconds in rows.items():
         print(f"{name:42s} {seconds:7.2f} s   {seconds / reference:6.2f} x R")
     print(f"joint 1 contraction per trial on the model: {rho:.9f} (at the Nyquist frequency, where |G| is least)")
+    print("LTV lifted sigma_max along the trajectory: " + ", ".join(f"{k} {v:.5g}" for k, v in sigmas.items()))
 
 
 if __name__ == "__main__":

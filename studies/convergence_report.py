@@ -17,6 +17,12 @@ with H_v the velocity estimator's filter and s = 1 for the PID-type ILC, s = del
 T = 1 - L P_cl = 1 / (1 + C P).
 The report shows |T| against 1/|Q|, the Nyquist curve of T, the lifted verdicts, and the
 predicted error norm over iterations beside the co-simulated one from study A.
+
+Along the trajectory: the same law on the coupled MIMO closed loop linearised at every
+sample of q_d (LTV, :func:`studies.exo_linear.closed_loop_along`; current-trial form, no
+Q-filter), its lifted sigma_max (:mod:`cosim.analysis.ltv`) and predicted error norms per
+joint, beside the mean-posture ones: where the two predictions agree with each other and
+with the co-simulation, the mean-posture model is good enough.
 """
 
 from __future__ import annotations
@@ -32,10 +38,12 @@ import control
 import numpy as np
 
 from cosim.atomic import write_atomic
+from cosim.analysis import ltv
 from cosim.analysis.ilc import analyze
 
-from .exo_linear import joint_plants, learning_operator
-from .exo_nilc import StudyConfig, learning_law, mean_posture, run_controller, velocity_estimator
+from .exo_linear import closed_loop_along, joint_plants, learning_operator
+from .exo_nilc import (StudyConfig, desired_trajectory, learning_law, mean_posture, run_controller,
+                       velocity_estimator)
 
 __all__ = ["analyse_study", "write_report"]
 
@@ -65,11 +73,26 @@ def _cosimulated(config: StudyConfig, run, kind: str, study_dir):
     return result["traces"][1]["error"], rms * np.sqrt(len(result["time"])), "co-simulated for this report"
 
 
-def analyse_study(config: StudyConfig, study_dir: Path | None = None) -> dict:
+def along_trajectory(config: StudyConfig, law, estimator, e1: np.ndarray, iterations: int) -> dict:
+    """The law on the arm linearised along q_d (LTV, MIMO): lifted rho and sigma_max of the
+    error operator, and the predicted error norm per iteration and joint."""
+    samples = len(e1)
+    q, qd = desired_trajectory(config.step * np.arange(samples), config.omega)
+    G = closed_loop_along(config, law, estimator, q, qd)
+    L = control.append(*(control.ss(learning_operator(law, estimator, j)) for j in range(len(JOINTS))))
+    tic = time.perf_counter()
+    sigma = ltv.error_operator_sigma_max(G, L, samples)
+    return {"spectral_radius": ltv.spectral_radius(G, L), "lifted_sigma_max": sigma,
+            "sigma_time_s": time.perf_counter() - tic,
+            "predicted_norm": ltv.predict(G, L, e1, iterations)}
+
+
+def analyse_study(config: StudyConfig, study_dir: Path | None = None, along: bool = True) -> dict:
     """Per-joint convergence of both learning laws, with predictions against co-simulation.
 
     With a study run in ``study_dir``, its configuration (gains, trial, drive inertia,
-    Q-filter) is analysed and compared; otherwise ``config`` is co-simulated here."""
+    Q-filter) is analysed and compared; otherwise ``config`` is co-simulated here.
+    ``along``: also the LTV analysis along the trajectory (:func:`along_trajectory`)."""
     from dataclasses import fields, replace
 
     start = time.perf_counter()
@@ -99,6 +122,10 @@ def analyse_study(config: StudyConfig, study_dir: Path | None = None) -> dict:
             rows.append({"joint": j + 1, "name": JOINTS[j], "result": result,
                          "predicted_norm": predicted, "cosimulated_norm": cosim_norms[:, j]})
         out["laws"][kind] = {"rows": rows, "cosimulation": source}
+        if along and law.form == "current" and law.q_filter is None:
+            tic = time.perf_counter()
+            out["laws"][kind]["ltv"] = along_trajectory(config, law, estimator, e1, len(cosim_norms))
+            analysis_time += time.perf_counter() - tic
     out["analysis_time_s"] = analysis_time
     out["total_time_s"] = time.perf_counter() - start
     return out
@@ -155,6 +182,21 @@ def _figure(row, title) -> str:
     return base64.b64encode(buffer.getvalue()).decode()
 
 
+def _ltv_section(law: dict) -> str:
+    """Mean posture against along the trajectory: sigma_max and the last iteration's error."""
+    t = law["ltv"]
+    rows = "".join(
+        f"<tr><td>{r['joint']}</td><td>{r['result'].lifted_sigma_max:.4g}</td>"
+        f"<td>{r['predicted_norm'][-1]:.4g}</td><td>{t['predicted_norm'][-1, k]:.4g}</td>"
+        f"<td>{r['cosimulated_norm'][-1]:.4g}</td></tr>" for k, r in enumerate(law["rows"]))
+    return (f"<h3>Along the trajectory (LTV, coupled joints)</h3><p>lifted spectral radius "
+            f"{t['spectral_radius']:.6g}, lifted sigma_max {t['lifted_sigma_max']:.4g} "
+            f"({t['sigma_time_s']:.1f} s). Error norm at the last iteration:</p>"
+            "<table border='1'><tr><th>joint</th><th>sigma_max, mean posture (SISO)</th>"
+            "<th>predicted, mean posture</th><th>predicted, along the trajectory</th>"
+            f"<th>co-simulated</th></tr>{rows}</table>")
+
+
 def write_report(analysis: dict, out_dir: Path) -> dict:
     """report.html (self-contained) and summary.json in ``out_dir``; returns the summary."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -186,6 +228,10 @@ def write_report(analysis: dict, out_dir: Path) -> dict:
                            "predicted_norm": row["predicted_norm"].tolist(),
                            "cosimulated_norm": row["cosimulated_norm"].tolist(), "verdict": verdict})
         summary["laws"][kind] = joints
+        if "ltv" in law:
+            parts.append(_ltv_section(law))
+            summary.setdefault("along_trajectory", {})[kind] = {
+                k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in law["ltv"].items()}
     parts.append("</body></html>")
     write_atomic(out_dir / "report.html", "\n".join(parts))
     write_atomic(out_dir / "summary.json", json.dumps(summary, indent=1))

@@ -58,7 +58,6 @@ import control
 import numpy as np
 
 from controllers.ilc_design import inversion_design, lead_design, norm_optimal, q_filter_design
-from controllers.learning import LearningFeedforward
 from cosim.analysis.fmu_linearize import LinearizationError, linearize_fmu
 from cosim.analysis.linearize import discretize
 from cosim.atomic import write_atomic

@@ -418,3 +418,41 @@ def test_predicted_error_norms_match_the_cosimulation(tmp_path):
     print("predicted", predicted.round(6), "simulated", np.round(simulated, 6), result.verdict)
     np.testing.assert_allclose(simulated, predicted, rtol=1e-6)
     assert result.monotonic and simulated[-1] < 0.1 * simulated[0]
+
+
+def test_ltv_lifted_operators_and_sigma_max_against_dense_matrices():
+    """A random time-varying 2x2 model over 80 samples: the passes equal the dense lifted
+    matrix and its transpose; sigma_max and rho of I - G L (L time-invariant, by FFT) equal
+    the dense ones; the prediction is the dense recursion."""
+    from cosim.analysis import ltv
+
+    rng = np.random.default_rng(4)
+    n = 80
+    A, B = rng.normal(size=(n, 3, 3)) * 0.3, rng.normal(size=(n, 3, 2))
+    C, D = rng.normal(size=(n, 2, 3)), rng.normal(size=(n, 2, 2)) * 0.1
+    dense = np.zeros((2 * n, 2 * n))
+    for t in range(n):
+        dense[2 * t:2 * t + 2, 2 * t:2 * t + 2] = D[t]
+        phi = B[t]
+        for s in range(t + 1, n):
+            dense[2 * s:2 * s + 2, 2 * t:2 * t + 2] = C[s] @ phi
+            phi = A[s] @ phi
+    u = rng.normal(size=(n, 2))
+    np.testing.assert_allclose(ltv.simulate((A, B, C, D), u).ravel(), dense @ u.ravel(), atol=1e-12)
+    np.testing.assert_allclose(ltv.adjoint((A, B, C, D), u).ravel(), dense.T @ u.ravel(), atol=1e-12)
+    L = control.ss([[0.5]], [[0.2, 0.1]], [[1.0], [0.3]], [[0.3, 0.0], [0.1, 0.2]], 1.0)
+    L_dense = np.zeros((2 * n, 2 * n))
+    h = markov(L, n)
+    for i in range(n):
+        for j in range(i + 1):
+            L_dense[2 * i:2 * i + 2, 2 * j:2 * j + 2] = h[i - j]
+    E = np.eye(2 * n) - dense @ L_dense
+    G = (A, B, C, D)
+    assert ltv.error_operator_sigma_max(G, L, n, tol=1e-10) == pytest.approx(
+        np.linalg.svd(E, compute_uv=False)[0], rel=1e-8)
+    rho = max(np.abs(np.linalg.eigvals(E[2 * t:2 * t + 2, 2 * t:2 * t + 2])).max() for t in range(n))
+    assert ltv.spectral_radius(G, L) == pytest.approx(rho, rel=1e-12)
+    e1 = rng.normal(size=(n, 2))
+    expected = [np.linalg.norm((np.linalg.matrix_power(E, k) @ e1.ravel()).reshape(n, 2), axis=0)
+                for k in range(4)]
+    np.testing.assert_allclose(ltv.predict(G, L, e1, 4), expected, rtol=1e-9)
