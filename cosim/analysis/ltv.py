@@ -85,11 +85,12 @@ def spectral_radius(G, L) -> float:
     return float(np.abs(np.linalg.eigvals(blocks)).max())
 
 
-def error_operator_sigma_max(G, L, samples: int, tol: float = 1e-3, ncv: int = 40) -> float:
+def error_operator_sigma_max(G, L, samples: int, tol: float = 3e-3, ncv: int = 40) -> float:
     """sigma_max of the lifted error operator I - G L over ``samples`` (Lanczos on its Gram
-    operator; ``tol``: ARPACK's residual tolerance. A long trial's top singular values
-    cluster, so a tight tolerance costs many passes while the value hardly moves: 1e-3 gives
-    sigma to about 1e-4 relative on study A's arm, against 1e-6)."""
+    operator; ``tol``: ARPACK's residual tolerance). A long trial's top singular values
+    cluster, so a tight tolerance costs many passes while the value hardly moves: on study
+    A's arm (20,001 samples) 3e-3 gives 1.36080 in ~5 s, 1e-6 gives 1.36112 in ~220 s — a
+    Ritz value, so from below, here 2.4e-4 relative."""
     p = _matrices(G)[2].shape[1]
     size = samples * p
     apply_L, apply_Lt = _lti_or_ltv(L, samples)
