@@ -323,7 +323,7 @@ def run_report(config_path: str | Path, out_dir: str | Path) -> dict:
     summary = {
         "config": str(config.path), "plant": str(fmu.name), "law": config.law,
         "q_filter_hz": getattr(chosen.law, "q_filter_hz", None),
-        "lead": getattr(chosen.law, "lead", getattr(getattr(chosen.law, "design", None), "shift", None)),
+        "lead": chosen.law.design.shift if config.law == "norm-optimal" else chosen.law.lead,
         "model": {"states": G.nstates, "inputs": G.ninputs, "outputs": G.noutputs, "dt": config.step},
         "design": chosen.summary(),
         "failing_band_hz": a.failing_band_hz if a is not None else [],

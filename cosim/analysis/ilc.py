@@ -174,6 +174,24 @@ def _convolve(h: np.ndarray, e: np.ndarray) -> np.ndarray:
     return y.reshape(e.shape) if e.ndim == 1 else y
 
 
+def fft_operators(h: np.ndarray):
+    """(T, T') of the lifted operator with Markov parameters h (N, p, m) as functions of a
+    signal (N, m) resp. (N, p), by FFT convolution with the transform computed once."""
+    n = len(h)
+    size = 2 * n
+    H = np.fft.rfft(h, n=size, axis=0)  # (freq, p, m)
+
+    def forward(x):  # causal convolution over the horizon
+        X = np.fft.rfft(x, n=size, axis=0)
+        return np.fft.irfft(np.einsum("fij,fj->fi", H, X), n=size, axis=0)[:n]
+
+    def adjoint(y):  # the time-reversed convolution with the transposed blocks
+        Y = np.fft.rfft(y[::-1], n=size, axis=0)
+        return np.fft.irfft(np.einsum("fji,fj->fi", H, Y), n=size, axis=0)[:n][::-1]
+
+    return forward, adjoint
+
+
 DENSE_LIMIT = 400
 """Lifted operators up to this many rows or columns are formed and decomposed densely."""
 
@@ -191,18 +209,9 @@ def _sigma_max(h: np.ndarray) -> float:
         return 0.0
     if n * max(p, m) <= DENSE_LIMIT:  # small enough to form: exact, and cheap
         return float(np.linalg.svd(_dense(h), compute_uv=False)[0])
-    size = 2 * n
-    H = np.fft.rfft(h, n=size, axis=0)  # (freq, p, m), computed once
-
-    def forward(x):  # T x: causal convolution over the horizon
-        X = np.fft.rfft(x.reshape(n, m), n=size, axis=0)
-        return np.fft.irfft(np.einsum("fij,fj->fi", H, X), n=size, axis=0)[:n]
-
-    def adjoint(y):  # T' y: the time-reversed convolution with the transposed blocks
-        Y = np.fft.rfft(y[::-1], n=size, axis=0)
-        return np.fft.irfft(np.einsum("fji,fj->fi", H, Y), n=size, axis=0)[:n][::-1].ravel()
-
-    gram = LinearOperator((n * m, n * m), matvec=lambda x: adjoint(forward(x)), dtype=float)
+    forward, adjoint = fft_operators(h)
+    gram = LinearOperator((n * m, n * m), matvec=lambda x: adjoint(forward(x.reshape(n, m))).ravel(),
+                          dtype=float)
     start = np.random.default_rng(0).normal(size=n * m)
     try:
         top = eigsh(gram, k=1, which="LA", tol=1e-6, ncv=min(40, n * m - 1), v0=start,

@@ -17,8 +17,11 @@ the spectral radius is that of the diagonal blocks I - D^G_t D^L_t.
 
 from __future__ import annotations
 
+import control
 import numpy as np
 from scipy.sparse.linalg import LinearOperator, eigsh
+
+from .ilc import fft_operators, markov
 
 __all__ = ["simulate", "adjoint", "error_operator_sigma_max", "predict", "spectral_radius"]
 
@@ -113,23 +116,7 @@ def _lti_or_ltv(L, samples: int):
     A, B, C, D = _matrices(L)
     if len(A) > 1:
         return (lambda e: simulate(L, e)), (lambda y: adjoint(L, y))
-    h = np.empty((samples, D.shape[1], D.shape[2]))
-    h[0], X = D[0], B[0]
-    for k in range(1, samples):
-        h[k] = C[0] @ X
-        X = A[0] @ X
-    size = 2 * samples
-    H = np.fft.rfft(h, n=size, axis=0)
-
-    def forward(e):
-        E = np.fft.rfft(e, n=size, axis=0)
-        return np.fft.irfft(np.einsum("fij,fj->fi", H, E), n=size, axis=0)[:samples]
-
-    def transpose(y):
-        Y = np.fft.rfft(y[::-1], n=size, axis=0)
-        return np.fft.irfft(np.einsum("fji,fj->fi", H, Y), n=size, axis=0)[:samples][::-1]
-
-    return forward, transpose
+    return fft_operators(markov(control.ss(A[0], B[0], C[0], D[0], True), samples))
 
 
 def predict(G, L, e1: np.ndarray, iterations: int) -> np.ndarray:
