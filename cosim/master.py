@@ -51,6 +51,7 @@ import numpy as np
 from .blocks import Block
 from .port_types import can_connect, canonical_type, empty, kind_of
 from .plant import Plant, PlantError, PlantTerminated
+from .realtime import Pacer, RunStopped
 from .results import Results, TrialResult
 
 __all__ = ["WiringError", "CosimulationError", "Wiring", "Master"]
@@ -178,15 +179,20 @@ class Master:
 
     def __init__(self, wiring: Wiring, step: float, record: Iterable[str] = (),
                  start_time: float = 0.0, progress: bool | None = None, keep_trials: bool = True,
-                 algorithm: str = "gauss-seidel"):
+                 algorithm: str = "gauss-seidel", realtime: "float | Pacer | None" = None):
         """``keep_trials=False``: :meth:`run_trial` returns each trial's result without keeping
         it in :attr:`results` (a long study then holds one trial at a time).
-        ``algorithm``: "gauss-seidel" (the default) or "jacobi" (module docstring)."""
+        ``algorithm``: "gauss-seidel" (the default) or "jacobi" (module docstring).
+        ``realtime``: None runs as fast as it can; a factor (1.0: real time) or a
+        :class:`cosim.realtime.Pacer` paces every communication point to the wall clock
+        (the lag is in each trial's ``metadata["realtime"]``; a stopped pacer ends the trial
+        there, ``metadata["stopped"]``)."""
         if not step > 0:
             raise WiringError(f"the base step must be positive, not {step}")
         if algorithm not in ALGORITHMS:
             raise WiringError(f"algorithm must be one of {', '.join(ALGORITHMS)}, not {algorithm!r}")
         self.algorithm = algorithm
+        self.pacer = realtime if isinstance(realtime, Pacer) or realtime is None else Pacer(realtime)
         self.wiring, self.step, self.start_time = wiring, float(step), float(start_time)
         self.progress, self.keep_trials = progress, keep_trials
         missing = wiring.unconnected_inputs()
@@ -266,9 +272,18 @@ class Master:
             for rec, buf in pairs:
                 rec[k] = buf
 
-        terminated, rows = None, n + 1
+        terminated, stopped, rows = None, None, n + 1
+        pacer = self.pacer
+        if pacer is not None:
+            pacer.start(self.start_time)
         for k in range(n + 1):
             t = times[k]
+            if pacer is not None:
+                try:
+                    pacer.wait(t)
+                except RunStopped:
+                    stopped, rows = float(t), k
+                    break
             sample(k)
             if k < n:
                 try:
@@ -282,6 +297,10 @@ class Master:
                 "steps": rows - 1, "wall_time_s": clock.perf_counter() - wall}
         if terminated:
             meta["terminated"] = terminated
+        if pacer is not None:
+            meta["realtime"] = pacer.report()
+        if stopped is not None:
+            meta["stopped"] = stopped
         events = {name: plant.events for name, plant in self.plants.items() if plant.events}
         if events:
             meta["events"] = events  # ME plants' time, state, step and input events

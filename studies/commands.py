@@ -405,5 +405,43 @@ class Report(Command):
         return 0
 
 
+class Console(Command):
+    name = "console"
+    help = "the therapist console: watch and steer a training section live in a browser"
+    description = ("Serves a web page (its URL is printed) from which to pick a virtual patient "
+                   "(R1-R4) and a controller, start, pause, resume and stop a study B training "
+                   "section and watch it at the pace a patient would do it: hand path, speed, "
+                   "commanded and applied resistance, impedance estimates and trigger decisions, "
+                   "cycle count and per-reach scores, the safety state; change the resistance "
+                   "while it runs. Finished sections are saved under --out. --replay DIR shows "
+                   "finished results (a programme's Table 3 and sections, or console sections) at "
+                   "/replay. Binds to 127.0.0.1 unless --host says otherwise; Ctrl-C stops.")
+
+    def add_arguments(self, parser):
+        parser.add_argument("--port", type=int, default=5006, help="port (0: a free one; default 5006)")
+        parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+        parser.add_argument("--out", type=Path, default=Path("out/console"),
+                            help="where finished sections are saved (default out/console)")
+        parser.add_argument("--replay", type=Path, default=None, metavar="DIR",
+                            help="results to show at /replay (default: --out)")
+        parser.add_argument("--realtime", type=positive_float, default=1.0,
+                            help="pace: 1 = real time (default), 10 = ten times faster")
+
+    def config_from_args(self, args):
+        if not 0 <= args.port <= 65535:
+            raise UsageError(f"--port must lie in 0..65535, not {args.port}")
+        if args.replay is not None and not args.replay.is_dir():
+            raise UsageError(f"--replay {args.replay}: not a directory")
+        return args
+
+    def run(self, config, args):
+        from studies.console.server import serve
+
+        return {"exit": serve(args.host, args.port, args.out, args.replay, args.realtime)}
+
+    def print_summary(self, summary, args):
+        return summary["exit"]
+
+
 EXO_NILC, WAM_SECTION, WAM_PROGRAMME = ExoNilc(), WamSection(), WamProgramme()
-CALIBRATE, CHECK_GAINS, REPORT = Calibrate(), CheckGains(), Report()
+CALIBRATE, CHECK_GAINS, REPORT, CONSOLE = Calibrate(), CheckGains(), Report(), Console()

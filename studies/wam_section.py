@@ -116,7 +116,10 @@ def _targets(arm: ArmModel, distance: float):
     return x_a, x_b, arm.inverse_kinematics(x_a, POSTURE, fixed=2)
 
 
-def _wiring(config: SectionConfig, arm: ArmModel):
+def _wiring(config: SectionConfig, arm: ArmModel, therapist=None):
+    """The section's wiring; ``therapist``: a block with input ``f_in`` (the controller's
+    resistance command) and output ``f`` (what the WAM renders), put between the two (the
+    console's override)."""
     h, patient = config.step, config.patient_now
     x_a, x_b, q_a = _targets(arm, config.distance)
     T_move = round(reach_duration(patient, config.resistance, config.distance) / h) * h
@@ -154,13 +157,19 @@ def _wiring(config: SectionConfig, arm: ArmModel):
     safety = w.add("safety", SafetySupervisor(*joint_limits(start_values(paths["WAM4DOF"]), 4), TAU_MAX, h))
     for src, dst in (("wam.p", "patient.x"), ("wam.v", "patient.v"), ("patient.F", "wam.F_ext"),
                      ("wam.q", "gravity.q"), ("wam.q", "resistance.q"), ("wam.v", "resistance.v"),
-                     (f"f_cmd.{command}", "resistance.f_cmd"), ("resistance.f_res", "wam.f_res"),
+                     ("resistance.f_res", "wam.f_res"),
                      ("wam.q", "posture.q"), ("wam.qd", "posture.qd"), ("gravity.u", "torque.a"),
                      ("posture.u", "torque.b"), ("torque.y", "safety.u"), ("wam.q", "safety.q"),
                      ("safety.u", "wam.u"), ("cue.x", "deflection.a"), ("wam.p", "deflection.b"),
                      ("deflection.y", "rls.dx"), ("patient.F", "impedance_force.a"),
                      ("cue.F_load", "impedance_force.b"), ("impedance_force.y", "rls.f")):
         w.connect(src, dst)
+    if therapist is None:
+        w.connect(f"f_cmd.{command}", "resistance.f_cmd")
+    else:
+        w.add("therapist", therapist)
+        w.connect(f"f_cmd.{command}", "therapist.f_in")
+        w.connect("therapist.f", "resistance.f_cmd")
     w.add("perturbation", ForcePerturbation(arm, config.perturbation, h))
     for src, dst in (("wam.q", "perturbation.q"), ("perturbation.u", "wam.tau_ext")):
         w.connect(src, dst)

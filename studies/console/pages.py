@@ -1,0 +1,246 @@
+"""The console's two Bokeh pages: the live section (``/``) and the replay of finished results
+(``/replay``). Each browser tab is its own Bokeh document reading the one shared
+:class:`studies.console.session.Session` every 100 ms; closing a tab changes nothing else."""
+
+from __future__ import annotations
+
+import html
+import json
+from pathlib import Path
+
+import numpy as np
+from bokeh.layouts import column, row
+from bokeh.models import Button, ColumnDataSource, DataTable, Div, Range1d, Select, TableColumn, TextInput
+from bokeh.plotting import figure
+
+from ..wam_patients import PATIENTS
+from .session import CONTROLLERS, ConsoleError, Session
+
+__all__ = ["live_page", "replay_page"]
+
+EVERY = 10
+"""Plotted samples: every 10th of the 2 ms loop (50 points per second per line)."""
+
+
+def _plot(title: str, y_label: str, **kwargs):
+    p = figure(title=title, height=230, width=520, x_axis_label=kwargs.pop("x_label", "time / s"),
+               y_axis_label=y_label, tools="pan,wheel_zoom,box_zoom,reset,save", **kwargs)
+    p.toolbar.logo = None
+    return p
+
+
+def live_page(session: Session):
+    """A function that builds one tab's document."""
+
+    def build(doc):
+        traces = ColumnDataSource({k: [] for k in ("t", "y", "z", "speed", "f_cmd", "f_applied", "b_e", "k_e")},
+                                  name="traces")
+        cue = ColumnDataSource({"y": [], "z": []}, name="cue")
+        targets = ColumnDataSource({"y": [], "z": [], "label": []})
+        reaches = ColumnDataSource({k: [] for k in ("reach", "cycle", "completed", "S_m", "speed_cm_s", "force_N")},
+                                   name="reaches")
+        patient = Select(title="Virtual patient", value="R1", options=list(PATIENTS), name="patient")
+        controller = Select(title="Controller", value="hierarchical", options=list(CONTROLLERS), name="controller")
+        resistance = TextInput(title="Resistance, N (fixed controller, or a change while running)",
+                               value="", name="resistance")
+        buttons = {label: Button(label=label, name=label.lower().replace(" ", "-"), width=110)
+                   for label in ("Start", "Pause", "Resume", "Stop", "Set resistance")}
+        buttons["Start"].button_type, buttons["Stop"].button_type = "success", "danger"
+        notice = Div(text="", name="notice", styles={"color": "#a00"})
+        status = Div(text="", name="status", width=520)
+        safety = Div(text="", name="safety", width=520)
+        events = Div(text="", name="events", width=520)
+
+        path = _plot("Hand path in the plane of the reach", "height z / m", x_label="sideways y / m",
+                     match_aspect=True)
+        path.line("y", "z", source=traces, color="#1f77b4")
+        path.scatter("y", "z", source=targets, size=14, marker="square", color="#2ca02c")
+        path.text("y", "z", "label", source=targets, x_offset=8)
+        path.scatter("y", "z", source=cue, size=10, color="#d62728", legend_label="cue")
+        speed = _plot("Hand speed", "m/s")
+        speed.line("t", "speed", source=traces)
+        force = _plot("Resistance", "N")
+        force.line("t", "f_cmd", source=traces, color="#d62728", legend_label="commanded")
+        force.line("t", "f_applied", source=traces, color="#1f77b4", legend_label="applied")
+        # The estimator's start-up transient reaches -1e4 N/m: the initial view is the
+        # physiological range (zoom out, or reset, to see all of it).
+        impedance = _plot("Bio-impedance estimates (start-up transient off-scale)",
+                          "b_e / N s/m, k_e / N/m", y_range=Range1d(-50, 400))
+        impedance.line("t", "b_e", source=traces, color="#9467bd", legend_label="b_e")
+        impedance.line("t", "k_e", source=traces, color="#8c564b", legend_label="k_e")
+        table = DataTable(source=reaches, height=180, width=520, name="reach-table", columns=[
+            TableColumn(field=f, title=t) for f, t in (("reach", "reach"), ("cycle", "cycle"),
+                                                       ("completed", "completed"), ("S_m", "S_m"),
+                                                       ("speed_cm_s", "speed cm/s"), ("force_N", "force N"))])
+        cursor = {"sample": 0, "reaches": 0, "section": None}
+
+        def act(request):
+            try:
+                request()
+                notice.text = ""
+            except ConsoleError as exc:
+                notice.text = f"Refused: {html.escape(str(exc))}"
+            refresh()
+
+        def value():
+            text = resistance.value.strip()
+            try:
+                return None if text == "" else float(text)
+            except ValueError:
+                return text  # refused by the session, with its reason
+
+        buttons["Start"].on_click(lambda: act(lambda: session.start(patient.value, controller.value, value())))
+        buttons["Pause"].on_click(lambda: act(session.pause))
+        buttons["Resume"].on_click(lambda: act(session.resume))
+        buttons["Stop"].on_click(lambda: act(lambda: session.stop()))
+        buttons["Set resistance"].on_click(lambda: act(lambda: session.set_resistance(value())))
+
+        def refresh():
+            s = session.status()
+            if cursor["section"] != session.section_id:  # a new section
+                for source in (traces, cue, reaches, targets):
+                    source.data = {k: [] for k in source.data}
+                cursor.update(sample=0, reaches=0, section=session.section_id)
+            if session.setup is not None and not targets.data["y"]:
+                a, b = session.setup["x_A"], session.setup["x_B"]
+                targets.data = {"y": [a[1], b[1]], "z": [a[2], b[2]], "label": ["A", "B"]}
+            new = session.traces(cursor["sample"], EVERY)
+            if new["t"]:
+                p, v, F = (np.array(new[k]) for k in ("p", "v", "F"))
+                traces.stream({"t": new["t"], "y": p[:, 1].tolist(), "z": p[:, 2].tolist(),
+                               "speed": np.linalg.norm(v, axis=1).tolist(),
+                               "f_cmd": [f[0] for f in new["f_cmd"]],
+                               "f_applied": np.linalg.norm(F, axis=1).tolist(),
+                               "b_e": [b[0] for b in new["b_e"]], "k_e": [k[0] for k in new["k_e"]]})
+                cursor["sample"] += len(new["t"]) * EVERY
+                last = new["cue"][-1]
+                cue.data = {"y": [last[1]], "z": [last[2]]}
+            fresh = s["reaches"][cursor["reaches"]:]
+            if fresh:
+                reaches.stream({k: [r[k] if r[k] is not None else float("nan") for r in fresh]
+                                for k in reaches.data})
+                cursor["reaches"] = len(s["reaches"])
+            status.text = _status_html(s)
+            safety.text = f"<b>Safety:</b> {html.escape(s['safety'])}"
+            events.text = _events_html(s)
+
+        doc.add_root(row(
+            column(row(patient, controller), resistance,
+                   row(*(buttons[k] for k in ("Start", "Pause", "Resume", "Stop"))),
+                   buttons["Set resistance"], notice, status, safety, events, table),
+            column(path, speed), column(force, impedance)))
+        doc.title = "rehab-cosim therapist console"
+        refresh()
+        doc.add_periodic_callback(refresh, 100)
+
+    return build
+
+
+def _status_html(s: dict) -> str:
+    rt = s["realtime"] or {}
+    lag = (f"lag {1e3 * rt['mean_lag_s']:.1f} ms mean, {1e3 * rt['max_lag_s']:.1f} ms worst"
+           + ("" if rt.get("kept_up", True) else " — the simulation cannot keep up with the "
+              "wall clock: it runs as fast as it can")) if rt else ""
+    therapist = s["therapist_resistance_N"]
+    return (f"<b>{html.escape(s['state'])}</b>: {html.escape(s['message'])}<br>"
+            f"patient {s['patient'] or '-'}, controller {s['controller'] or '-'}, "
+            f"t = {s['time_s']:.1f} s, cycle {s['cycle']} of {s['cycles']}, "
+            f"completed reaches {s['completed_reaches']} of {2 * s['cycles']}<br>"
+            f"resistance {s['resistance_N'] if s['resistance_N'] is not None else '-'} N"
+            + (f", therapist's {therapist:g} N" if therapist is not None else "")
+            + (f" (WAM limit {s['robot_limit_N']:.1f} N)" if s["robot_limit_N"] else "")
+            + (f"<br>{lag}" if lag else ""))
+
+
+def _events_html(s: dict) -> str:
+    b, k = s["trigger_bands"]["b"], s["trigger_bands"]["k"]
+    rows = "".join(f"<li>t = {e['time']:.1f} s, window {e['window']}: Δb = {e['db']:.2f}, "
+                   f"Δk = {e['dk']:.2f} → <b>{e['decision']}</b></li>" for e in s["trigger_events"])
+    return (f"<b>Impedance trigger</b> (bands: Δb in {b}, Δk in {k}):"
+            f"<ul>{rows or '<li>no window compared yet</li>'}</ul>")
+
+
+# ---------------------------------------------------------------------- replay
+def replay_page(root: Path):
+    """A function that builds the replay document of the results under ``root``."""
+
+    def build(doc):
+        parts = [f"<h2>Replay of {html.escape(root.name)}</h2>"]
+        summary = _read(root / "summary.json")
+        if summary and "table3" in summary:
+            parts.append(_table3_html(summary["table3"]))
+        programmes = sorted(p.parent for p in root.glob("*/*/section_*.json"))
+        for directory in sorted(set(programmes)):
+            parts.append(_programme_html(root, directory))
+        doc.add_root(Div(text="".join(parts), name="replay", width=1100))
+        sections = sorted(root.glob("section_*/summary.json"))
+        if sections:
+            doc.add_root(_section_browser(root, sections))
+        doc.title = f"rehab-cosim replay: {root.name}"
+
+    return build
+
+
+def _read(path: Path):
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _table3_html(rows: list[dict]) -> str:
+    body = "".join(
+        f"<tr><td>{r['patient']}</td><td>{r['controller']}</td><td>{html.escape(r['measure'])}</td>"
+        f"<td>{r['pre']:.1f} / {r['paper_pre']}</td><td>{r['post']:.1f} / {r['paper_post']}</td>"
+        f"<td>{100 * r['relative_difference_post']:+.0f} %</td><td>{r['improved']}</td></tr>" for r in rows)
+    return ("<h3>Table 3: pre and post training, ours against the paper</h3>"
+            "<table id='table3' border='1' cellpadding='3'><tr><th>patient</th><th>controller</th>"
+            "<th>measure</th><th>pre (ours / paper)</th><th>post (ours / paper)</th>"
+            f"<th>post vs paper</th><th>improved</th></tr>{body}</table>")
+
+
+def _programme_html(root: Path, directory: Path) -> str:
+    """Section by section: base resistance, speed, S_m, strength, trigger decisions."""
+    rows = []
+    for path in sorted(directory.glob("section_*.json")):
+        r = _read(path) or {}
+        decisions = ", ".join(e.get("decision", "?") for e in r.get("trigger_events", [])) or "-"
+        strength = r.get("patient_state", {}).get("F_max_N", r.get("patient_state", {}).get("F_max"))
+        rows.append(f"<tr><td>{r.get('index', path.stem)}</td><td>{r.get('day', '')}</td>"
+                    f"<td>{_fmt(r.get('resistance_N'))}</td><td>{_fmt(r.get('vbar_cm_s'))}</td>"
+                    f"<td>{_fmt(r.get('S_m_mean'))}</td><td>{_fmt(strength)}</td><td>{decisions}</td></tr>")
+    name = " ".join(directory.relative_to(root).parts)
+    return (f"<h3>{html.escape(name)}</h3><table border='1' cellpadding='2'><tr><th>section</th>"
+            "<th>day</th><th>base resistance N</th><th>speed cm/s</th><th>S_m</th><th>strength N</th>"
+            f"<th>trigger</th></tr>{''.join(rows)}</table>")
+
+
+def _fmt(value) -> str:
+    return f"{value:.1f}" if isinstance(value, (int, float)) else "-"
+
+
+def _section_browser(root: Path, sections: list[Path]):
+    """Finished console sections: pick one to see its traces."""
+    names = [p.parent.name for p in sections]
+    pick = Select(title="Section", value=names[-1], options=names, name="section")
+    source = ColumnDataSource({"t": [], "f_cmd": [], "speed": []}, name="replay-traces")
+    info = Div(text="", width=520)
+    speed = _plot("Hand speed", "m/s")
+    speed.line("t", "speed", source=source)
+    force = _plot("Commanded resistance", "N")
+    force.line("t", "f_cmd", source=source, color="#d62728")
+
+    def show(name: str):
+        directory = root / name
+        summary = _read(directory / "summary.json") or {}
+        with np.load(directory / "traces.npz") as tr:
+            source.data = {"t": tr["time"].tolist(), "f_cmd": tr["therapist.f"][:, 0].tolist(),
+                           "speed": np.linalg.norm(tr["wam.v"], axis=1).tolist()}
+        reaches = summary.get("reaches", [])
+        info.text = (f"<b>{html.escape(name)}</b>: {html.escape(summary.get('config', {}).get('patient', '?'))}, "
+                     f"{html.escape(str(summary.get('controller')))}, {sum(r['completed'] for r in reaches)} of "
+                     f"{len(reaches)} reaches completed")
+
+    pick.on_change("value", lambda attr, old, new: show(new))
+    show(names[-1])
+    return column(pick, info, row(speed, force))

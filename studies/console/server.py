@@ -1,0 +1,161 @@
+"""``rehab-cosim console``: the therapist console's web server (Bokeh server on Tornado).
+
+Pages: ``/`` the live section, ``/replay`` the finished results (``--replay DIR``, else the
+console's own output directory). HTTP API (JSON; every refusal is a 400 with the reason and
+changes nothing):
+
+    GET  /api/status                      the state every page shows
+    GET  /api/traces?since=N&every=K      the shown signals from sample N
+    POST /api/start      {"patient": "R1", "controller": "hierarchical"|"constant"|"fixed",
+                          "resistance": N (optional; required for fixed), "cycles": 1-15}
+    POST /api/resistance {"value": N}     the therapist's resistance, from the next sample
+    POST /api/pause, /api/resume, /api/stop
+    GET  /api/replay/PATH                 a file under the replay directory (no way out of it)
+
+BokehJS is served by the server itself from the installed bokeh package: nothing is fetched
+from the internet. Binds to 127.0.0.1 unless told otherwise.
+"""
+
+from __future__ import annotations
+
+import json
+import mimetypes
+import socket
+import sys
+from pathlib import Path
+
+from bokeh.application import Application
+from bokeh.application.handlers.function import FunctionHandler
+from bokeh.server.server import Server
+from tornado.web import RequestHandler
+
+from .pages import live_page, replay_page
+from .session import ConsoleError, Session
+
+__all__ = ["serve", "make_server", "resolve_under"]
+
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+
+
+def resolve_under(root: Path, relative: str) -> Path:
+    """``relative`` inside ``root`` (ConsoleError for an absolute path, ``..`` or a link out)."""
+    if not relative or relative.startswith(("/", "\\")) or ".." in Path(relative).parts or "\x00" in relative:
+        raise ConsoleError(f"refused path {relative!r}: only files under the replay directory are served")
+    path = (root / relative).resolve()
+    if not path.is_relative_to(root.resolve()):
+        raise ConsoleError(f"refused path {relative!r}: it leads out of the replay directory")
+    if not path.is_file():
+        raise ConsoleError(f"no file {relative!r} under the replay directory")
+    return path
+
+
+class _Api(RequestHandler):
+    def initialize(self, session: Session, replay_root: Path):
+        self.session, self.replay_root = session, replay_root
+
+    def _reply(self, call):
+        try:
+            body = call()
+        except ConsoleError as exc:
+            self.set_status(400)
+            body = {"error": str(exc)}
+        if isinstance(body, Path):
+            self.set_header("Content-Type", mimetypes.guess_type(body.name)[0] or "application/octet-stream")
+            self.finish(body.read_bytes())
+            return
+        self.set_header("Content-Type", "application/json")
+        self.finish(json.dumps(body, default=float))
+
+    def _json(self) -> dict:
+        try:
+            data = json.loads(self.request.body or b"{}")
+        except ValueError as exc:
+            raise ConsoleError(f"the request body is not JSON: {exc}") from None
+        if not isinstance(data, dict):
+            raise ConsoleError("the request body must be a JSON object")
+        return data
+
+    def get(self, action: str):
+        s = self.session
+        if action == "status":
+            return self._reply(s.status)
+        if action == "traces":
+            def traces():
+                try:
+                    since, every = int(self.get_argument("since", "0")), int(self.get_argument("every", "1"))
+                except ValueError:
+                    raise ConsoleError("since and every must be whole numbers") from None
+                if since < 0 or every < 1:
+                    raise ConsoleError("since must be >= 0 and every >= 1")
+                return s.traces(since, every)
+            return self._reply(traces)
+        if action.startswith("replay/"):
+            return self._reply(lambda: resolve_under(self.replay_root, action[len("replay/"):]))
+        self._reply(lambda: _unknown(action))
+
+    def post(self, action: str):
+        s = self.session
+
+        def call():
+            data = self._json()
+            if action == "start":
+                unknown = set(data) - {"patient", "controller", "resistance", "cycles"}
+                if unknown:
+                    raise ConsoleError(f"unknown field(s) {sorted(unknown)}")
+                if "patient" not in data or "controller" not in data:
+                    raise ConsoleError("start needs patient and controller")
+                return s.start(data["patient"], data["controller"], data.get("resistance"),
+                               data.get("cycles", 15))
+            if action == "resistance":
+                if "value" not in data:
+                    raise ConsoleError("resistance needs value (N)")
+                return s.set_resistance(data["value"])
+            if action in ("pause", "resume", "stop"):
+                return getattr(s, action)()
+            return _unknown(action)
+
+        self._reply(call)
+
+
+def _unknown(action: str):
+    raise ConsoleError(f"unknown request {action!r}")
+
+
+def free_port(host: str) -> int:
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:
+        probe.bind((host, 0))
+        return probe.getsockname()[1]
+
+
+def make_server(session: Session, host: str = "127.0.0.1", port: int = 0,
+                replay_dir: Path | None = None) -> tuple[Server, str]:
+    """The Bokeh server (not started) and its URL."""
+    port = port or free_port(host)
+    root = Path(replay_dir or session.out_dir)
+    apps = {"/": Application(FunctionHandler(live_page(session))),
+            "/replay": Application(FunctionHandler(replay_page(root)))}
+    origins = [f"{host}:{port}"] + ([f"localhost:{port}", f"127.0.0.1:{port}"] if host in LOOPBACK else [])
+    server = Server(apps, address=host, port=port, allow_websocket_origin=origins,
+                    extra_patterns=[(r"/api/(.*)", _Api, {"session": session, "replay_root": root})])
+    return server, f"http://{'[' + host + ']' if ':' in host else host}:{port}/"
+
+
+def serve(host: str, port: int, out_dir: Path, replay_dir: Path | None, realtime: float) -> int:
+    """Run until interrupted; stopping stops a running section (finished ones stay saved)."""
+    if host not in LOOPBACK:
+        print(f"warning: serving on {host}: anyone who can reach this address can start and "
+              "stop sections; the console has no login", file=sys.stderr)
+    session = Session(out_dir, realtime)
+    server, url = make_server(session, host, port, replay_dir)
+    server.start()
+    print(f"rehab-cosim console at {url} (replay: {url}replay); Ctrl-C stops", flush=True)
+    try:
+        server.io_loop.start()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if session.state in ("preparing", "running", "paused"):
+            session.stop()
+        server.stop()
+    print(f"stopped; finished sections are in {out_dir}")
+    return 0

@@ -1,0 +1,203 @@
+"""The therapist console in a real browser (Debian's headless Chromium driven by Playwright):
+a live R1 section started, watched, steered, paused and stopped from the page, seen from a
+second page, the programme replay with Table 3, and bad input from the page and the HTTP API.
+Screenshots go to the test's directory (docs/console.md shows two)."""
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from studies.console.server import resolve_under
+from studies.console.session import ConsoleError
+
+ROOT = Path(__file__).resolve().parent.parent
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+SHOTS = Path(os.environ.get("CONSOLE_SCREENSHOTS", ""))
+
+pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="needs Debian's chromium (.ci/run installs it)")
+
+
+@pytest.fixture(scope="module")
+def console(tmp_path_factory):
+    """``rehab-cosim console --port 0`` as a user runs it; yields (url, out_dir)."""
+    out = tmp_path_factory.mktemp("console")
+    process = subprocess.Popen([sys.executable, "-m", "cosim", "console", "--port", "0", "--out", str(out)],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+    line = process.stdout.readline()
+    match = re.search(r"(http://127\.0\.0\.1:\d+/)", line)
+    assert match, line
+    yield match.group(1), out
+    process.terminate()
+    assert process.wait(30) == 0
+
+
+def api(url, path, body=None):
+    data = None if body is None else (body if isinstance(body, bytes) else json.dumps(body).encode())
+    request = urllib.request.Request(url + "api/" + path, data=data, method="GET" if body is None else "POST")
+    try:
+        with urllib.request.urlopen(request) as reply:
+            return reply.status, json.loads(reply.read())
+    except urllib.error.HTTPError as error:
+        return error.code, json.loads(error.read())
+
+
+def wait_for(condition, timeout, what):
+    start = time.monotonic()
+    while not condition():
+        assert time.monotonic() - start < timeout, f"timed out waiting for {what}"
+        time.sleep(0.2)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    playwright = pytest.importorskip("playwright.sync_api").sync_playwright().start()
+    chromium = playwright.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+    yield chromium
+    chromium.close()
+    playwright.stop()
+
+
+def open_page(browser, url):
+    page = browser.new_page(viewport={"width": 1600, "height": 900})
+    page.goto(url)
+    page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0 && "
+                           "Bokeh.documents[0].get_model_by_name('traces') != null", timeout=60000)
+    return page
+
+
+def points(page) -> int:
+    return page.evaluate("() => Bokeh.documents[0].get_model_by_name('traces').data.t.length")
+
+
+def shot(page, name, tmp_path):
+    path = (SHOTS if SHOTS.name else tmp_path) / name
+    page.screenshot(path=str(path))
+    return path
+
+
+def test_a_live_section_from_the_page(console, browser, tmp_path):
+    url, out = console
+    page = open_page(browser, url)
+    page.locator("select").nth(0).select_option("R1")
+    page.get_by_role("button", name="Start").click()
+    wait_for(lambda: api(url, "status")[1]["state"] == "running", 180, "the section to run")
+    wait_for(lambda: points(page) > 0, 10, "the first points")
+    before = points(page)
+    time.sleep(2.0)
+    assert points(page) > before  # the plots grow as the section runs
+
+    # The therapist changes the resistance from the page: the co-simulation's own recorded
+    # command (the Therapist block's output) follows within 0.1 s of simulated time.
+    page.locator("input").first.fill("8.5")
+    page.get_by_role("button", name="Set resistance").click()
+    wait_for(lambda: api(url, "status")[1]["resistance_changes"], 5, "the change")
+    change = api(url, "status")[1]["resistance_changes"][-1]
+    assert change["value_N"] == 8.5
+    time.sleep(0.5)
+    traces = api(url, "traces?since=0")[1]
+    after = [(t, f[0]) for t, f in zip(traces["t"], traces["f_cmd"]) if t > change["requested_at_s"]]
+    first = next(t for t, f in after if f == 8.5)
+    assert first - change["requested_at_s"] <= 0.1
+    assert all(f == 8.5 for t, f in after if t >= first)
+    shot(page, "console_live.png", tmp_path)
+
+    # Refused on the page with the reason; nothing changes.
+    page.locator("input").first.fill("-3")
+    page.get_by_role("button", name="Set resistance").click()
+    page.get_by_text("Refused: the resistance cannot be negative").wait_for(timeout=5000)
+    assert api(url, "status")[1]["therapist_resistance_N"] == 8.5
+
+    # A second page sees the same run.
+    other = open_page(browser, url)
+    wait_for(lambda: points(other) > 0, 10, "the second page's points")
+    status_text = other.evaluate("() => Bokeh.documents[0].get_model_by_name('status').text")
+    assert "<b>running</b>" in status_text and "therapist's 8.5 N" in status_text
+
+    page.get_by_role("button", name="Pause").click()
+    wait_for(lambda: api(url, "status")[1]["state"] == "paused", 5, "the pause")
+    time.sleep(0.5)  # what was simulated before the pause reaches the page
+    paused = points(page), api(url, "status")[1]["samples"]
+    time.sleep(1.5)
+    assert (points(page), api(url, "status")[1]["samples"]) == paused  # no growth while paused
+    other.close()  # closing a tab does not stop the run
+    page.get_by_role("button", name="Resume").click()
+    wait_for(lambda: api(url, "status")[1]["samples"] > paused[1], 5, "the run to go on")
+    page.get_by_role("button", name="Stop").click()
+    wait_for(lambda: api(url, "status")[1]["state"] == "stopped", 10, "the stop")
+    assert not list(out.glob("section_*"))  # an unfinished section is not saved
+    page.close()
+
+
+def test_the_programme_replay_renders_table_3(browser, tmp_path):
+    process = subprocess.Popen([sys.executable, "-m", "cosim", "console", "--port", "0", "--out", str(tmp_path),
+                                "--replay", str(ROOT / "docs" / "results" / "wam-programme")],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+    try:
+        url = re.search(r"(http://127\.0\.0\.1:\d+/)", process.stdout.readline()).group(1)
+        page = browser.new_page(viewport={"width": 1400, "height": 900})
+        page.goto(url + "replay")
+        table = page.locator("#table3")
+        table.wait_for(timeout=60000)
+        text = table.inner_text()
+        for patient in ("R1", "R2", "R3", "R4"):
+            assert patient in text
+        assert "max force N" in text and text.count("hierarchical") == 12
+        shot(page, "console_replay.png", tmp_path)
+        with urllib.request.urlopen(url + "api/replay/table3.md") as reply:
+            assert reply.read().decode().startswith("| patient | controller |")
+        page.close()
+    finally:
+        process.terminate()
+        process.wait(30)
+
+
+def test_bad_requests_are_refused_and_change_nothing(console):
+    url, _ = console
+    before = api(url, "status")[1]
+    bad = [("start", {"patient": "R9", "controller": "constant"}, "unknown patient"),
+           ("start", {"patient": 1, "controller": "constant"}, "unknown patient"),
+           ("start", {"controller": "constant"}, "needs patient and controller"),
+           ("start", {"patient": "R1", "controller": "fixed"}, "needs its value"),
+           ("start", {"patient": "R1", "controller": "fixed", "resistance": 1e308}, "above what the WAM"),
+           ("start", {"patient": "R1", "controller": "fixed", "resistance": "ten"}, "must be a number"),
+           ("start", {"patient": "R1", "controller": "magic"}, "unknown controller"),
+           ("start", {"patient": "R1", "controller": "constant", "cycles": 1e9}, "cycles must be"),
+           ("start", {"patient": "R1", "controller": "constant", "speed": 2}, "unknown field"),
+           ("start", b"{not json", "not JSON"),
+           ("start", b"[1, 2]", "must be a JSON object"),
+           ("resistance", {"value": 5}, "no section is running"),
+           ("resistance", {}, "needs value"),
+           ("pause", {}, "cannot pause")]
+    for path, body, message in bad:
+        status, reply = api(url, path, body)
+        assert status == 400 and message in reply["error"], (path, body, reply)
+    for path in ("replay/../../etc/passwd", "replay/%2e%2e/%2e%2e/etc/passwd", "replay//etc/passwd",
+                 "traces?since=-1", "traces?since=x", "nothing"):
+        status, reply = api(url, path)
+        assert status == 400 and reply["error"], (path, reply)
+    after = api(url, "status")[1]
+    assert {k: after[k] for k in ("state", "patient", "samples", "resistance_changes")} == \
+        {k: before[k] for k in ("state", "patient", "samples", "resistance_changes")}
+
+
+def test_replay_paths_stay_under_their_directory(tmp_path):
+    (tmp_path / "inside.json").write_text("{}")
+    (tmp_path / "sub").mkdir()
+    outside = tmp_path.parent / f"{tmp_path.name}-outside.txt"
+    outside.write_text("secret")
+    (tmp_path / "sub" / "link").symlink_to(outside)
+    assert resolve_under(tmp_path, "inside.json") == (tmp_path / "inside.json").resolve()
+    for bad in ("../x", "sub/../../x", "/etc/passwd", "sub/link", "", "missing.json", "a\x00b"):
+        with pytest.raises(ConsoleError):
+            resolve_under(tmp_path, bad)
