@@ -434,3 +434,45 @@ def test_an_int_block_output_must_be_integers():
                                                 r"type \(int64\), got list: \[0.5\] \(a int64 port "
                                                 r"takes integers, not float64\)"):
         master.run_trial(0.2)
+
+
+def _counting_wiring():
+    w = Wiring()
+    w.add("clock", Signal(lambda t: np.array([t]), 1, 0.01))
+    w.add("copy", Sum(1, 0.01))
+    w.add("zero", Constant([0.0], 0.01))
+    w.connect("clock.y", "copy.a")
+    w.connect("zero.y", "copy.b")
+    return w
+
+
+def test_realtime_pacing_never_runs_ahead_of_the_wall_clock():
+    """Factor 4: 0.4 s simulated take at least 0.1 s of wall time (a lower bound: load only
+    makes it later), the same numbers as unpaced, and the lag is reported."""
+    import time as wall
+
+    paced = Master(_counting_wiring(), 0.01, record=["copy.y"], realtime=4.0)
+    start = wall.perf_counter()
+    result = paced.run_trial(0.4)
+    assert wall.perf_counter() - start >= 0.1
+    free = Master(_counting_wiring(), 0.01, record=["copy.y"]).run_trial(0.4)
+    np.testing.assert_array_equal(result["copy.y"], free["copy.y"])
+    report = result.metadata["realtime"]
+    assert report["factor"] == 4.0 and report["points"] == 41 and report["max_lag_s"] >= report["mean_lag_s"] >= 0
+    with pytest.raises(ValueError, match="real-time factor must be positive"):
+        Master(_counting_wiring(), 0.01, realtime=0.0)
+
+
+def test_a_paused_then_stopped_pacer_ends_the_trial_where_it_is():
+    import threading
+
+    from cosim.realtime import Pacer
+
+    pacer = Pacer(10.0)
+    master = Master(_counting_wiring(), 0.01, record=["copy.y"], realtime=pacer)
+    threading.Timer(0.05, pacer.pause).start()
+    threading.Timer(0.3, pacer.stop).start()
+    result = master.run_trial(100.0)  # 10 s of wall time unpaused: ends long before
+    stopped = result.metadata["stopped"]
+    assert 0 < stopped < 5.0 and len(result.time) == round(stopped / 0.01)
+    np.testing.assert_allclose(result["copy.y"][:, 0], result.time)
