@@ -201,3 +201,29 @@ def test_replay_paths_stay_under_their_directory(tmp_path):
     for bad in ("../x", "sub/../../x", "/etc/passwd", "sub/link", "", "missing.json", "a\x00b"):
         with pytest.raises(ConsoleError):
             resolve_under(tmp_path, bad)
+
+
+def test_a_finished_section_is_saved_and_stopping_the_server_keeps_it(tmp_path):
+    """Through the API at ten times real time: one finished section written whole; the
+    server stopped during the next: it exits cleanly, the first stays, the second is not saved."""
+    process = subprocess.Popen([sys.executable, "-m", "cosim", "console", "--port", "0", "--out", str(tmp_path),
+                                "--realtime", "10"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               text=True, cwd=ROOT)
+    try:
+        url = re.search(r"(http://127\.0\.0\.1:\d+/)", process.stdout.readline()).group(1)
+        status, reply = api(url, "start", {"patient": "R2", "controller": "fixed", "resistance": 4.0, "cycles": 1})
+        assert status == 200, reply
+        wait_for(lambda: api(url, "status")[1]["state"] == "finished", 180, "the section to finish")
+        saved = json.loads((tmp_path / "section_001" / "summary.json").read_text())
+        assert saved["config"]["patient"] == "R2" and saved["config"]["resistance"] == 4.0
+        assert len(saved["reaches"]) == 2 and saved["realtime"]["factor"] == 10.0
+        import numpy as np
+
+        with np.load(tmp_path / "section_001" / "traces.npz") as traces:
+            assert np.all(traces["therapist.f"] == 4.0) and len(traces["time"]) > 100
+        assert api(url, "start", {"patient": "R2", "controller": "constant", "cycles": 15})[0] == 200
+        wait_for(lambda: api(url, "status")[1]["state"] == "running", 60, "the second section")
+    finally:
+        process.terminate()
+        assert process.wait(30) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["section_001"]
