@@ -4,7 +4,10 @@ patient would do it (and the same serves hardware in the loop).
 
 ``factor`` 1.0 is real time, 10 ten times faster. The lag of a point is how late the master
 reaches it: wall time at the point less its due time, start + (t - t0) / factor (the wait
-itself overshoots by the scheduler's wake-up latency). A master that falls behind does not
+itself overshoots by the scheduler's wake-up latency). A point less than ``min_sleep``
+(1 ms) early is not waited for: a sleep that short overshoots by about its own length, and
+at a fast factor those overshoots would add up to a lag the simulation itself does not
+have; no point is ever reached more than ``min_sleep`` early. A master that falls behind does not
 wait: it runs as fast as it can, and :attr:`Pacer.kept_up` (in the trial's metadata) says it
 did not keep up — a lag above ``tolerance`` s at any point.
 
@@ -28,10 +31,10 @@ class RunStopped(Exception):
 class Pacer:
     """Waits until each communication point is due on the wall clock."""
 
-    def __init__(self, factor: float = 1.0, tolerance: float = 0.05):
+    def __init__(self, factor: float = 1.0, tolerance: float = 0.05, min_sleep: float = 1e-3):
         if not factor > 0:
             raise ValueError(f"the real-time factor must be positive, not {factor}")
-        self.factor, self.tolerance = float(factor), float(tolerance)
+        self.factor, self.tolerance, self.min_sleep = float(factor), float(tolerance), float(min_sleep)
         self._resume = threading.Event()
         self._resume.set()
         self._stopped = threading.Event()
@@ -41,6 +44,8 @@ class Pacer:
         """Begin a trial at simulated time ``t0`` now."""
         self._t0, self._wall0 = float(t0), time.perf_counter()
         self.points, self.total_lag, self.max_lag, self.lag = 0, 0.0, 0.0, 0.0
+        self.worst_at = None
+        """The simulated time of the worst lag."""
 
     # --------------------------------------------------------------- from other threads
     def pause(self) -> None:
@@ -72,12 +77,13 @@ class Pacer:
             raise RunStopped(f"stopped at t = {t:.6g} s")
         due = self._wall0 + (float(t) - self._t0) / self.factor
         ahead = due - time.perf_counter()
-        if ahead > 0:
+        if ahead > self.min_sleep:
             time.sleep(ahead)
         self.lag = max(time.perf_counter() - due, 0.0)
         self.points += 1
         self.total_lag += self.lag
-        self.max_lag = max(self.max_lag, self.lag)
+        if self.lag > self.max_lag:
+            self.max_lag, self.worst_at = self.lag, float(t)
 
     @property
     def mean_lag(self) -> float:
@@ -89,4 +95,4 @@ class Pacer:
 
     def report(self) -> dict:
         return {"factor": self.factor, "mean_lag_s": self.mean_lag, "max_lag_s": self.max_lag,
-                "kept_up": self.kept_up, "tolerance_s": self.tolerance, "points": self.points}
+                "kept_up": self.kept_up, "tolerance_s": self.tolerance, "points": self.points, "worst_at_s": self.worst_at}

@@ -110,13 +110,14 @@ def test_a_live_section_from_the_page(console, browser, tmp_path):
     first = next(t for t, f in after if f == 8.5)
     assert first - change["requested_at_s"] <= 0.1
     assert all(f == 8.5 for t, f in after if t >= first)
-    shot(page, "console_live.png", tmp_path)
 
     # Refused on the page with the reason; nothing changes.
     page.locator("input").first.fill("-3")
     page.get_by_role("button", name="Set resistance").click()
     page.get_by_text("Refused: the resistance cannot be negative").wait_for(timeout=5000)
     assert api(url, "status")[1]["therapist_resistance_N"] == 8.5
+    time.sleep(1.0)  # the change in the plots
+    shot(page, "console_live.png", tmp_path)
 
     # A second page sees the same run.
     other = open_page(browser, url)

@@ -447,14 +447,15 @@ def _counting_wiring():
 
 
 def test_realtime_pacing_never_runs_ahead_of_the_wall_clock():
-    """Factor 4: 0.4 s simulated take at least 0.1 s of wall time (a lower bound: load only
-    makes it later), the same numbers as unpaced, and the lag is reported."""
+    """Factor 4: 0.4 s simulated take at least 0.1 s of wall time, less the 1 ms a point may
+    be early (a lower bound: load only makes it later), the same numbers as unpaced, and the
+    lag is reported."""
     import time as wall
 
     paced = Master(_counting_wiring(), 0.01, record=["copy.y"], realtime=4.0)
     start = wall.perf_counter()
     result = paced.run_trial(0.4)
-    assert wall.perf_counter() - start >= 0.1
+    assert wall.perf_counter() - start >= 0.1 - 1e-3
     free = Master(_counting_wiring(), 0.01, record=["copy.y"]).run_trial(0.4)
     np.testing.assert_array_equal(result["copy.y"], free["copy.y"])
     report = result.metadata["realtime"]

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 from bokeh.layouts import column, row
-from bokeh.models import Button, ColumnDataSource, DataTable, Div, Range1d, Select, TableColumn, TextInput
+from bokeh.models import (Button, ColumnDataSource, DataTable, Div, NumberFormatter, Range1d, Select,
+                          TableColumn, TextInput)
 from bokeh.plotting import figure
 
 from ..wam_patients import PATIENTS
@@ -68,10 +69,13 @@ def live_page(session: Session):
                           "b_e / N s/m, k_e / N/m", y_range=Range1d(-50, 400))
         impedance.line("t", "b_e", source=traces, color="#9467bd", legend_label="b_e")
         impedance.line("t", "k_e", source=traces, color="#8c564b", legend_label="k_e")
-        table = DataTable(source=reaches, height=180, width=520, name="reach-table", columns=[
-            TableColumn(field=f, title=t) for f, t in (("reach", "reach"), ("cycle", "cycle"),
-                                                       ("completed", "completed"), ("S_m", "S_m"),
-                                                       ("speed_cm_s", "speed cm/s"), ("force_N", "force N"))])
+        one_decimal = NumberFormatter(format="0.0")
+        table = DataTable(source=reaches, height=180, width=520, name="reach-table", index_position=None,
+                          columns=[TableColumn(field=f, title=t, **({"formatter": one_decimal} if decimals else {}))
+                                   for f, t, decimals in (("reach", "reach", False), ("cycle", "cycle", False),
+                                                          ("completed", "completed", False), ("S_m", "S_m", True),
+                                                          ("speed_cm_s", "speed cm/s", True),
+                                                          ("force_N", "force N", True))])
         cursor = {"sample": 0, "reaches": 0, "section": None}
 
         def act(request):
@@ -120,9 +124,10 @@ def live_page(session: Session):
                 reaches.stream({k: [r[k] if r[k] is not None else float("nan") for r in fresh]
                                 for k in reaches.data})
                 cursor["reaches"] = len(s["reaches"])
-            status.text = _status_html(s)
-            safety.text = f"<b>Safety:</b> {html.escape(s['safety'])}"
-            events.text = _events_html(s)
+            for div, text in ((status, _status_html(s)), (safety, f"<b>Safety:</b> {html.escape(s['safety'])}"),
+                              (events, _events_html(s))):
+                if div.text != text:  # every change is a message to the browser
+                    div.text = text
 
         doc.add_root(row(
             column(row(patient, controller), resistance,

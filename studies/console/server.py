@@ -146,6 +146,9 @@ def serve(host: str, port: int, out_dir: Path, replay_dir: Path | None, realtime
         print(f"warning: serving on {host}: anyone who can reach this address can start and "
               "stop sections; the console has no login", file=sys.stderr)
     session = Session(out_dir, realtime)
+    # The section's thread shares the interpreter with the pages: let it take the GIL back
+    # within 1 ms of waking (default 5 ms), so that serving pages delays it less.
+    sys.setswitchinterval(1e-3)
     server, url = make_server(session, host, port, replay_dir)
     server.start()
     print(f"rehab-cosim console at {url} (replay: {url}replay); Ctrl-C stops", flush=True)
