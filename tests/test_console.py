@@ -115,6 +115,10 @@ def test_a_live_section_from_the_page(console, browser, tmp_path):
     page.locator("input").first.fill("-3")
     page.get_by_role("button", name="Set resistance").click()
     page.get_by_text("Refused: the resistance cannot be negative").wait_for(timeout=5000)
+    for text, reason in (("lots", "must be a number of newtons"), ("1e9", "above what the WAM can render")):
+        page.locator("input").first.fill(text)
+        page.get_by_role("button", name="Set resistance").click()
+        page.get_by_text("Refused: ").filter(has_text=reason).wait_for(timeout=5000)
     assert api(url, "status")[1]["therapist_resistance_N"] == 8.5
     time.sleep(1.0)  # the change in the plots
     shot(page, "console_live.png", tmp_path)
@@ -228,3 +232,15 @@ def test_a_finished_section_is_saved_and_stopping_the_server_keeps_it(tmp_path):
         process.terminate()
         assert process.wait(30) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["section_001"]
+
+
+def test_another_host_than_loopback_is_warned_about(tmp_path):
+    process = subprocess.Popen([sys.executable, "-m", "cosim", "console", "--host", "0.0.0.0", "--port", "0",
+                                "--out", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, cwd=ROOT)
+    try:
+        assert "http://0.0.0.0:" in process.stdout.readline()
+    finally:
+        process.terminate()
+        process.wait(30)
+    assert "warning: serving on 0.0.0.0" in process.stderr.read()
