@@ -244,3 +244,33 @@ def test_another_host_than_loopback_is_warned_about(tmp_path):
         process.terminate()
         process.wait(30)
     assert "warning: serving on 0.0.0.0" in process.stderr.read()
+
+
+def test_the_replay_shows_a_programme_section_by_section(browser, tmp_path):
+    """A programme's directory (the layout `study wam-programme` writes: PATIENT/CONTROLLER/
+    section_NNN.json): one row per section, and the course over sections plotted."""
+    from studies.wam_patients import PATIENTS
+
+    programme = tmp_path / "R3" / "hierarchical"
+    programme.mkdir(parents=True)
+    for index, (resistance, speed, decision) in enumerate([(5.4, 8.1, "quiet"), (5.9, 8.6, "fired")], 1):
+        (programme / f"section_{index:03d}.json").write_text(json.dumps({
+            "index": index, "day": 1, "resistance_N": resistance, "vbar_cm_s": speed, "S_m_mean": 800.0,
+            "patient_state": PATIENTS["R3"].describe(),
+            "trigger_events": [{"time": 20.0, "window": 2, "db": 1.0, "dk": 2.0, "decision": decision}]}))
+    process = subprocess.Popen([sys.executable, "-m", "cosim", "console", "--port", "0", "--out", str(tmp_path / "out"),
+                                "--replay", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               text=True, cwd=ROOT)
+    try:
+        url = re.search(r"(http://127\.0\.0\.1:\d+/)", process.stdout.readline()).group(1)
+        page = browser.new_page()
+        page.goto(url + "replay")
+        page.get_by_text("R3 hierarchical").first.wait_for(timeout=60000)
+        text = page.locator("table").first.inner_text()
+        assert "5.9" in text and "fired" in text and "9.0" in text  # resistance, trigger, strength
+        course = page.evaluate("() => Bokeh.documents[0].get_model_by_name('programme-course').data.resistance")
+        assert course == [5.4, 5.9]
+        page.close()
+    finally:
+        process.terminate()
+        process.wait(30)

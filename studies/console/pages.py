@@ -174,10 +174,12 @@ def replay_page(root: Path):
         summary = _read(root / "summary.json")
         if summary and "table3" in summary:
             parts.append(_table3_html(summary["table3"]))
-        programmes = sorted(p.parent for p in root.glob("*/*/section_*.json"))
-        for directory in sorted(set(programmes)):
+        programmes = sorted({p.parent for p in root.glob("*/*/section_*.json")})
+        for directory in programmes:
             parts.append(_programme_html(root, directory))
         doc.add_root(Div(text="".join(parts), name="replay", width=1100))
+        if programmes:
+            doc.add_root(_programme_course(root, programmes))
         sections = sorted(root.glob("section_*/summary.json"))
         if sections:
             doc.add_root(_section_browser(root, sections))
@@ -210,7 +212,7 @@ def _programme_html(root: Path, directory: Path) -> str:
     for path in sorted(directory.glob("section_*.json")):
         r = _read(path) or {}
         decisions = ", ".join(e.get("decision", "?") for e in r.get("trigger_events", [])) or "-"
-        strength = r.get("patient_state", {}).get("F_max_N", r.get("patient_state", {}).get("F_max"))
+        strength = _strength(r)
         rows.append(f"<tr><td>{r.get('index', path.stem)}</td><td>{r.get('day', '')}</td>"
                     f"<td>{_fmt(r.get('resistance_N'))}</td><td>{_fmt(r.get('vbar_cm_s'))}</td>"
                     f"<td>{_fmt(r.get('S_m_mean'))}</td><td>{_fmt(strength)}</td><td>{decisions}</td></tr>")
@@ -218,6 +220,35 @@ def _programme_html(root: Path, directory: Path) -> str:
     return (f"<h3>{html.escape(name)}</h3><table border='1' cellpadding='2'><tr><th>section</th>"
             "<th>day</th><th>base resistance N</th><th>speed cm/s</th><th>S_m</th><th>strength N</th>"
             f"<th>trigger</th></tr>{''.join(rows)}</table>")
+
+
+def _programme_course(root: Path, programmes: list[Path]):
+    """Pick a programme: its base resistance, speed and strength section by section."""
+    names = [" ".join(d.relative_to(root).parts) for d in programmes]
+    pick = Select(title="Programme", value=names[0], options=names, name="programme")
+    source = ColumnDataSource({"section": [], "resistance": [], "speed": [], "strength": []},
+                              name="programme-course")
+    plot = _plot("Section by section", "N, cm/s", x_label="section")
+    plot.line("section", "resistance", source=source, color="#d62728", legend_label="base resistance N")
+    plot.line("section", "speed", source=source, color="#1f77b4", legend_label="mean speed cm/s")
+    plot.line("section", "strength", source=source, color="#2ca02c", legend_label="strength N")
+
+    def show(name: str):
+        records = [_read(p) or {} for p in sorted(programmes[names.index(name)].glob("section_*.json"))]
+        nan = float("nan")
+        source.data = {"section": list(range(1, len(records) + 1)),
+                       "resistance": [r.get("resistance_N", nan) for r in records],
+                       "speed": [r.get("vbar_cm_s", nan) for r in records],
+                       "strength": [_strength(r) or nan for r in records]}
+
+    pick.on_change("value", lambda attr, old, new: show(new))
+    show(names[0])
+    return column(pick, plot)
+
+
+def _strength(record: dict):
+    state = record.get("patient_state", {})
+    return state.get("F_max_N", state.get("F_max"))
 
 
 def _fmt(value) -> str:
