@@ -50,6 +50,8 @@ examples:
   rehab-cosim simulate exo.ssp --output exo.csv    # any SSP 1.0 system
   rehab-cosim study wam-section --patient R3 --resistance 5
   rehab-cosim study wam-programme --weeks 1 --patients R1,R3
+  rehab-cosim report convergence my_plant.toml   # ILC analysis + co-simulation of your own FMU and law
+  rehab-cosim console                    # the therapist console in a browser (prints its URL)
 """
 
 
