@@ -1,6 +1,6 @@
 """The console's two Bokeh pages: the live section (``/``) and the replay of finished results
 (``/replay``). Each browser tab is its own Bokeh document reading the one shared
-:class:`studies.console.session.Session` every 100 ms; closing a tab changes nothing else."""
+:class:`studies.console.session.Session` every 200 ms; closing a tab changes nothing else."""
 
 from __future__ import annotations
 
@@ -21,6 +21,9 @@ __all__ = ["live_page", "replay_page"]
 
 EVERY = 10
 """Plotted samples: every 10th of the 2 ms loop (50 points per second per line)."""
+REFRESH_MS = 200
+"""How often a page takes the new samples: 5 Hz is fluid to watch, and each refresh of each
+page takes time from the section's thread (docs/console.md: lag)."""
 
 
 def _plot(title: str, y_label: str, **kwargs):
@@ -136,7 +139,7 @@ def live_page(session: Session):
             column(path, speed), column(force, impedance)))
         doc.title = "rehab-cosim therapist console"
         refresh()
-        doc.add_periodic_callback(refresh, 100)
+        doc.add_periodic_callback(refresh, REFRESH_MS)
 
     return build
 

@@ -159,6 +159,7 @@ def serve(host: str, port: int, out_dir: Path, replay_dir: Path | None, realtime
     finally:
         if session.state in ("preparing", "running", "paused"):
             session.stop()
+        session.wait()
         server.stop()
     print(f"stopped; finished sections are in {out_dir}")
     return 0

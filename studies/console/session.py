@@ -153,13 +153,13 @@ class Session:
             return self.status()
 
     def stop(self) -> dict:
+        """Ask the section to stop at its next sample (does not wait: :meth:`wait`)."""
         with self.lock:
             if self.state not in ("preparing", "running", "paused"):
                 raise ConsoleError(f"cannot stop: the section is {self.state}")
             self.pacer.stop()
             self.message = "stopping"
-        self.wait()
-        return self.status()
+            return self.status()
 
     def wait(self, timeout: float | None = None) -> None:
         thread = self.thread
