@@ -391,7 +391,9 @@ class Report(Command):
     def print_summary(self, summary, args):
         if args.config is not None:
             d = summary["design"]
-            print(f"{summary['plant']}, {summary['law']}: {d.get('verdict', 'norm-optimal')}")
+            from studies.ilc_report import NORM_OPTIMAL_VERDICT
+
+            print(f"{summary['plant']}, {summary['law']}: {d.get('verdict', NORM_OPTIMAL_VERDICT)}")
             print(f"  suggested: {summary['suggestion']}")
             for k, (p, c) in enumerate(zip(summary["predicted_error_norm"], summary["cosimulated_error_norm"])):
                 print(f"  iteration {k + 1:2d}: ||e|| predicted {p:.4g}, co-simulated {c:.4g}")

@@ -287,8 +287,24 @@ def cosimulate(config: ReportConfig, fmu: Path, law, reference: np.ndarray) -> n
     return np.array(errors)
 
 
-def suggestion(analysis) -> str:
-    """Which design would fix a failing law."""
+MODEL_AGREEMENT = 0.5
+"""Predicted and co-simulated error norms further apart than this (relative) are flagged."""
+NORM_OPTIMAL_VERDICT = "norm-optimal: the error 2-norm falls at every trial on the model"
+
+
+def suggestion(analysis, predicted: np.ndarray, cosimulated: np.ndarray) -> str:
+    """Which design would fix a failing law, and whether the model can be trusted."""
+    gap = float(np.max(np.abs(predicted - cosimulated) / np.maximum(cosimulated, 1e-300)))
+    if gap > MODEL_AGREEMENT:
+        worst = int(np.argmax(np.abs(predicted - cosimulated) / np.maximum(cosimulated, 1e-300)))
+        return (f"first make the model fit: at iteration {worst + 1} the co-simulated error norm is "
+                f"{cosimulated[worst]:.3g} against {predicted[worst]:.3g} predicted, so the plant "
+                "departs from its linearisation at the initial state (linearise where it operates, "
+                "close more of it by feedback, or weight the law more cautiously: a larger S)")
+    return _fix(analysis)
+
+
+def _fix(analysis) -> str:
     if analysis is None or analysis.monotonic:
         return "none needed: the law converges monotonically on the model"
     if analysis.freq_sup < 1.0:
@@ -327,7 +343,7 @@ def run_report(config_path: str | Path, out_dir: str | Path) -> dict:
         "model": {"states": G.nstates, "inputs": G.ninputs, "outputs": G.noutputs, "dt": config.step},
         "design": chosen.summary(),
         "failing_band_hz": a.failing_band_hz if a is not None else [],
-        "suggestion": suggestion(a),
+        "suggestion": suggestion(a, predicted, cosimulated),
         "predicted_error_norm": predicted.tolist(),
         "cosimulated_error_norm": cosimulated.tolist(),
         "relative_difference": (np.abs(predicted - cosimulated) / np.maximum(cosimulated, 1e-300)).tolist(),
@@ -376,7 +392,7 @@ def _html(summary: dict, analysis) -> str:
                    for k, (p, c, r) in enumerate(zip(summary["predicted_error_norm"],
                                                      summary["cosimulated_error_norm"],
                                                      summary["relative_difference"])))
-    verdict = d.get("verdict", "norm-optimal: the error 2-norm falls at every trial on the model")
+    verdict = d.get("verdict", NORM_OPTIMAL_VERDICT)
     band = ", ".join(f"{a:.3g}-{b:.3g} Hz" for a, b in summary["failing_band_hz"]) or "none"
     facts = "".join(f"<li>{html.escape(k)}: {html.escape(str(v))}</li>" for k, v in d.items())
     return "\n".join([

@@ -166,3 +166,18 @@ def test_bad_report_configurations_are_named(report_dir, edit, message):
     with pytest.raises(ReportConfigError, match=message):
         run_report(config, report_dir / "out")
     assert not (report_dir / "out" / "summary.json").exists()
+
+
+def test_the_report_builds_a_modelica_plant_and_says_when_its_model_does_not_fit(tmp_path):
+    """modelica = "Exoskeleton5DOF": the FMU is built for the report; driving only the wrist
+    while gravity moves the rest of the arm, the linearisation at the initial state does not
+    describe the co-simulation, and the suggestion says so (by the report's own criterion)."""
+    config = tmp_path / "arm.toml"
+    config.write_text(REPORT_TOML.replace('fmu = "DecoupledArm.fmu"', 'modelica = "Exoskeleton5DOF"')
+                      .replace('"torque_1"', '"u[5]"').replace('"angle_1"', '"q[5]"')
+                      .replace('"rate_1"', '"qd[5]"').format(learning='law = "norm-optimal"\nS = 1e-6'))
+    summary = run_report(config, tmp_path / "out")
+    assert (tmp_path / "out" / "fmu").is_dir() and summary["plant"] == "Exoskeleton5DOF.fmu"
+    assert summary["model"]["states"] >= 10
+    departs = max(summary["relative_difference"]) > 0.5
+    assert departs and summary["suggestion"].startswith("first make the model fit")
