@@ -38,7 +38,8 @@ import control
 import numpy as np
 from scipy.sparse.linalg import LinearOperator, eigsh
 
-from .ilc import _as_ss, markov, relative_degree, shifted
+from .ilc import _as_ss, _dense, markov, relative_degree, shifted
+from .ltv import simulate
 
 __all__ = ["NormOptimalDesign", "design", "lifted_matrix"]
 
@@ -90,7 +91,7 @@ class NormOptimalDesign:
     def response(self, du: np.ndarray) -> np.ndarray:
         """G du on the model, aligned with the error (the first ``shift`` samples are 0)."""
         y = np.zeros((self.horizon, self.outputs))
-        y[self.shift:] = _simulate(self.matrices, du)[:self.horizon - self.shift]
+        y[self.shift:] = simulate(self.matrices, du)[:self.horizon - self.shift]
         return y
 
     @property
@@ -217,21 +218,4 @@ def _at(matrices, t: int):
 def lifted_matrix(G, horizon: int) -> np.ndarray:
     """The dense lifted matrix of G over ``horizon`` samples (block lower-triangular Toeplitz
     of its Markov parameters) — a reference for short trials."""
-    h = markov(G, horizon)
-    p, m = h.shape[1], h.shape[2]
-    out = np.zeros((horizon * p, horizon * m))
-    for i in range(horizon):
-        for j in range(i + 1):
-            out[i * p:(i + 1) * p, j * m:(j + 1) * m] = h[i - j]
-    return out
-
-
-def _simulate(matrices, u: np.ndarray) -> np.ndarray:
-    """The model's response from rest to u (samples x inputs)."""
-    x = np.zeros(matrices[0].shape[1])
-    y = np.empty((len(u), matrices[2].shape[1]))
-    for t, ut in enumerate(np.asarray(u, float).reshape(len(u), -1)):
-        A, B, C, D = _at(matrices, t)
-        y[t] = C @ x + D @ ut
-        x = A @ x + B @ ut
-    return y
+    return _dense(markov(G, horizon))
