@@ -313,30 +313,28 @@ def analyze(P, L, Q=None, horizon: int = 1000, shift: int | None = None,
     identity = control.ss([], [], [], np.eye(n_in), dt)
     T = identity - L * Ps
     model = {"P": markov(Ps, horizon), "L": markov(L, horizon)}
-    f, t_gain, _ = _frequency_gain(T, dt)
+    f, t_gain, response = _frequency_gain(T, dt)
     _, lp_gain, _ = _frequency_gain(L * Ps, dt, f)
-    if Q is not None and zero_phase:
+    gain, q_gain, scale = t_gain, 1.0, None
+    if Q is not None:
         Q = _as_ss(Q)
-        q_gain = np.abs(_response(Q, f, dt)) ** 2  # Q(z) Q(1/z) on the unit circle
-        model["Q_zero_phase"] = _coefficients(Q)
-        q_markov = markov(Q, horizon)
-    else:
-        if Q is not None:
-            T = _as_ss(Q) * T
+        if zero_phase:  # Q(z) Q(1/z) = |Q|^2 on the unit circle, T itself stays causal
+            q_gain = np.abs(_response(Q, f, dt)) ** 2
+            gain, response = t_gain * q_gain, response * q_gain
+            model["Q_zero_phase"] = _coefficients(Q)
+            scale = lambda freq: np.abs(_response(Q, [freq], dt)[0]) ** 2  # noqa: E731
+        else:
+            T = Q * T
             model["Q"] = markov(Q, horizon)
-        q_gain = 1.0 if Q is None else np.abs(_frequency_gain(_as_ss(Q), dt, f)[1])
-        q_markov = None
-    h = markov(T, horizon)
-    _, gain, response = _frequency_gain(T, dt, f)
-    gain, response = gain * (q_gain if q_markov is not None else 1.0), \
-        response * (q_gain if q_markov is not None else 1.0)
+            q_gain = _frequency_gain(Q, dt, f)[1]
+            _, gain, response = _frequency_gain(T, dt, f)
     model.update(q_gain=q_gain, t_gain=t_gain, lp_gain=lp_gain)
-    if q_markov is None:
+    h = markov(T, horizon)
+    if "Q_zero_phase" in model:
+        rho, sigma = _zero_phase_lifted(h, markov(Q, horizon))
+    else:
         rho = float(np.max(np.abs(np.linalg.eigvals(h[0]))))
         sigma = _sigma_max(h)
-    else:
-        rho, sigma = _zero_phase_lifted(h, q_markov)
-    scale = (lambda freq: np.abs(_response(Q, [freq], dt)[0]) ** 2) if q_markov is not None else None
     sup = _peak(T, dt, f, gain, scale)
     failing = gain >= 1.0
     result = ILCAnalysis(rho, sigma, sup, rho < 1.0, sigma < 1.0, horizon, r, dt, f, gain,
