@@ -23,7 +23,7 @@ from scipy.signal import butter, filtfilt
 
 from cosim.blocks import Block
 
-__all__ = ["LearningFeedforward", "LearningOperators"]
+__all__ = ["Feedforward", "LearningFeedforward", "LearningOperators"]
 
 
 @dataclass(frozen=True)
@@ -37,25 +37,51 @@ class LearningOperators:
     zero_phase: bool = True
 
 
-class LearningFeedforward(Block):
+class Feedforward(Block):
+    """A feed-forward learnt between trials: inputs ``r`` and ``y`` (outputs channels),
+    output ``u`` (inputs channels), replayed sample by sample over ``horizon`` samples; after
+    each trial :meth:`learn` turns the trial's u and recorded error r - y into the next u.
+    (Declared direct-feedthrough, although u does not depend on r and y, so that the master
+    samples r and y before it.)"""
+
+    def __init__(self, inputs: int, outputs: int, sample_time: float, horizon: int):
+        super().__init__(inputs={"r": outputs, "y": outputs}, outputs={"u": inputs},
+                         sample_time=sample_time)
+        self.horizon = int(horizon)
+        self.feedforward = np.zeros((self.horizon, inputs))
+        self._error = np.zeros((self.horizon, outputs))
+        self.trials = 0
+
+    def learn(self, u: np.ndarray, error: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        if self.trials > 0:
+            self.feedforward = self.learn(self.feedforward, self._error)
+        self._error[:] = 0.0
+        self.trials += 1
+
+    def update(self, t, inputs):
+        k = min(int(round(t / self.sample_time)), self.horizon - 1)
+        self._error[k] = inputs["r"] - inputs["y"]
+        return {"u": self.feedforward[k].copy()}
+
+
+class LearningFeedforward(Feedforward):
     """Learns u from trial to trial; ``L``: a scalar or matrix gain, or a discrete system."""
 
     def __init__(self, L, sample_time: float, horizon: int, lead: int = 0,
                  q_filter_hz: float | None = None):
         self.L = _as_system(L, sample_time)
-        m, p = self.L.noutputs, self.L.ninputs
-        super().__init__(inputs={"r": p, "y": p}, outputs={"u": m}, sample_time=sample_time)
         if lead < 0 or lead >= horizon:
             raise ValueError(f"lead must lie in 0..{horizon - 1} samples, not {lead}")
-        self.lead, self.horizon = int(lead), int(horizon)
+        super().__init__(self.L.noutputs, self.L.ninputs, sample_time, horizon)
+        self.lead = int(lead)
         self.q_filter_hz, self._q = q_filter_hz, None
         if q_filter_hz is not None:
             if not 0 < q_filter_hz < 0.5 / sample_time:
                 raise ValueError(f"Q-filter cut-off {q_filter_hz} Hz must lie in (0, {0.5 / sample_time:g}) Hz")
             self._q = butter(2, q_filter_hz, fs=1.0 / sample_time)
-        self.feedforward = np.zeros((horizon, m))
-        self._error = np.zeros((horizon, p))
-        self.trials = 0
 
     @property
     def operators(self) -> LearningOperators:
@@ -69,17 +95,6 @@ class LearningFeedforward(Block):
         _, du = control.forced_response(self.L, U=ahead.T, squeeze=False)[:2]
         learnt = u + np.asarray(du).T
         return learnt if self._q is None else filtfilt(*self._q, learnt, axis=0)
-
-    def reset(self) -> None:
-        if self.trials > 0:
-            self.feedforward = self.learn(self.feedforward, self._error)
-        self._error[:] = 0.0
-        self.trials += 1
-
-    def update(self, t, inputs):
-        k = min(int(round(t / self.sample_time)), self.horizon - 1)
-        self._error[k] = inputs["r"] - inputs["y"]
-        return {"u": self.feedforward[k].copy()}
 
 
 def _as_system(L, dt: float) -> control.StateSpace:

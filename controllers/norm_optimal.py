@@ -21,38 +21,24 @@ from __future__ import annotations
 import numpy as np
 
 from cosim.analysis.norm_optimal import NormOptimalDesign
-from cosim.blocks import Block
-
 from .ilc import PIDILC
+from .learning import Feedforward
 
 __all__ = ["NormOptimalFeedforward", "NormOptimalILC"]
 
 
-class NormOptimalFeedforward(Block):
+class NormOptimalFeedforward(Feedforward):
     """Inputs ``r`` (reference) and ``y`` (measured output), output ``u`` (the feed-forward).
-    Learns after every trial: u_ff <- u_ff + du(r - y). (Declared direct-feedthrough,
-    although u does not depend on r and y, so that the master samples r and y before it.)"""
+    Learns after every trial: u_ff <- u_ff + du(r - y)."""
 
     def __init__(self, design: NormOptimalDesign, sample_time: float):
         if abs(design.dt - sample_time) > 1e-12 * sample_time:
             raise ValueError(f"the design's step is {design.dt}, the block's {sample_time}")
-        super().__init__(inputs={"r": design.outputs, "y": design.outputs},
-                         outputs={"u": design.inputs}, sample_time=sample_time)
+        super().__init__(design.inputs, design.outputs, sample_time, design.horizon)
         self.design = design
-        self.feedforward = np.zeros((design.horizon, design.inputs))
-        self._error = np.zeros((design.horizon, design.outputs))
-        self.trials = 0
 
-    def reset(self) -> None:
-        if self.trials > 0:
-            self.feedforward = self.feedforward + self.design.update(self._error, self.feedforward)
-        self._error[:] = 0.0
-        self.trials += 1
-
-    def update(self, t, inputs):
-        k = min(int(round(t / self.sample_time)), self.design.horizon - 1)
-        self._error[k] = inputs["r"] - inputs["y"]
-        return {"u": self.feedforward[k].copy()}
+    def learn(self, u: np.ndarray, error: np.ndarray) -> np.ndarray:
+        return u + self.design.update(error, u)
 
 
 class NormOptimalILC(PIDILC):
