@@ -28,7 +28,8 @@ import numpy as np
 from cosim.analysis import ltv
 from cosim.analysis.norm_optimal import design
 from studies import exo_nilc as ex
-from studies.exo_linear import closed_loop, closed_loop_along, joint_plants, learning_operator
+from studies.exo_linear import (closed_loop, closed_loop_along, joint_plants, learning_operator,
+                                learning_operators)
 
 
 def best(f, repeat=2):
@@ -65,7 +66,7 @@ def main():
     for kind in ("ilc", "nilc"):
         paper_law = ex.learning_law(config, kind)
         G_ltv = closed_loop_along(config, paper_law, estimator, q, qd)
-        L = control.append(*(control.ss(learning_operator(paper_law, estimator, j)) for j in range(5)))
+        L = learning_operators(paper_law, estimator)
         rows[f"F  LTV lifted sigma_max, {kind}"], sigmas[kind] = best(
             lambda: ltv.error_operator_sigma_max(G_ltv, L, n), repeat=1)
     trial_config = replace(ex.StudyConfig(), iterations=1, controllers=["ilc"])

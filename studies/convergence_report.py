@@ -41,7 +41,7 @@ from cosim.atomic import write_atomic
 from cosim.analysis import ltv
 from cosim.analysis.ilc import analyze
 
-from .exo_linear import closed_loop_along, joint_plants, learning_operator
+from .exo_linear import closed_loop_along, joint_plants, learning_operator, learning_operators
 from .exo_nilc import (StudyConfig, desired_trajectory, learning_law, mean_posture, run_controller,
                        velocity_estimator)
 
@@ -79,7 +79,7 @@ def along_trajectory(config: StudyConfig, law, estimator, e1: np.ndarray, iterat
     samples = len(e1)
     q, qd = desired_trajectory(config.step * np.arange(samples), config.omega)
     G = closed_loop_along(config, law, estimator, q, qd)
-    L = control.append(*(control.ss(learning_operator(law, estimator, j)) for j in range(len(JOINTS))))
+    L = learning_operators(law, estimator)
     tic = time.perf_counter()
     sigma = ltv.error_operator_sigma_max(G, L, samples)
     return {"spectral_radius": ltv.spectral_radius(G, L), "lifted_sigma_max": sigma,

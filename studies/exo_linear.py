@@ -19,7 +19,8 @@ from cosim.analysis.linearize import Linearizer, discretize, discretize_along, j
 from cosim.causalize import causalize
 from cosim.modelica import library_path, load
 
-__all__ = ["arm_model", "joint_plants", "learning_operator", "closed_loop", "closed_loop_along"]
+__all__ = ["arm_model", "joint_plants", "learning_operator", "learning_operators", "closed_loop",
+           "closed_loop_along"]
 
 
 N = 5
@@ -55,12 +56,16 @@ def learning_operator(law, estimator, j: int) -> control.TransferFunction:
     return c_error + c_rate * estimator.transfer_function()
 
 
+def learning_operators(law, estimator) -> control.StateSpace:
+    """C(z) of all joints, diag(C_1, ..., C_N), as one MIMO system."""
+    return control.append(*(control.ss(learning_operator(law, estimator, j)) for j in range(N)))
+
+
 def closed_loop(config, law, estimator, posture) -> control.StateSpace:
     """The MIMO closed loop from a feed-forward torque to the joint angles with the law's
     feedback terms in place, at rest in ``posture``: G = (I + P C)^-1 P, C = diag(C_j)."""
     arm = arm_model(config, posture)
-    C = control.append(*(control.ss(learning_operator(law, estimator, j)) for j in range(N)))
-    return control.feedback(arm, C)
+    return control.feedback(arm, learning_operators(law, estimator))
 
 
 def closed_loop_along(config, law, estimator, q, qd) -> tuple[np.ndarray, ...]:
@@ -72,7 +77,7 @@ def closed_loop_along(config, law, estimator, q, qd) -> tuple[np.ndarray, ...]:
     samples = len(q)
     times = config.step * np.arange(samples)
     qdd = np.gradient(qd, config.step, axis=0)
-    controller = control.append(*(control.ss(learning_operator(law, estimator, j)) for j in range(N)))
+    controller = learning_operators(law, estimator)
     Ac, Bc, Cc, Dc = (np.atleast_2d(np.asarray(m, float)) for m in
                       (controller.A, controller.B, controller.C, controller.D))
     n_p, n_c = 2 * N, Ac.shape[0]
