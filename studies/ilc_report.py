@@ -61,7 +61,7 @@ from controllers.ilc_design import inversion_design, lead_design, norm_optimal, 
 from cosim.analysis.fmu_linearize import LinearizationError, linearize_fmu
 from cosim.analysis.linearize import discretize
 from cosim.atomic import write_atomic
-from cosim.blocks import Block, PDController, Sum
+from cosim.blocks import PDController, Sum, Table
 from cosim.errors import UsageError
 from cosim.master import Master, Wiring
 from cosim.plant import Plant, PortMap
@@ -200,18 +200,6 @@ def reference_samples(config: ReportConfig, times: np.ndarray) -> np.ndarray:
     return values
 
 
-class Samples(Block):
-    """Replays sampled values (a reference and its rate), one row per sample."""
-
-    def __init__(self, values: np.ndarray, sample_time: float):
-        super().__init__(inputs={}, outputs={"y": values.shape[1]}, sample_time=sample_time,
-                         feedthrough=False)
-        self.values = values
-
-    def update(self, t, inputs):
-        return {"y": self.values[min(int(round(t / self.sample_time)), len(self.values) - 1)]}
-
-
 def model(config: ReportConfig, fmu: Path) -> control.StateSpace:
     """The discrete model from the learnt input to the tracked outputs, feedback closed."""
     try:
@@ -255,15 +243,16 @@ def design(config: ReportConfig, G: control.StateSpace):
         config.fail(f"[learning] {exc}")
 
 
-def cosimulate(config: ReportConfig, fmu: Path, law, reference: np.ndarray) -> np.ndarray:
-    """Error r - y of every iteration through the master, (iterations, samples, outputs)."""
+def cosimulate(config: ReportConfig, fmu: Path, law, times: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Error r - y of every iteration through the master, (iterations, samples, outputs);
+    ``reference`` sampled at ``times``."""
     n, h = len(config.outputs), config.step
     ports = PortMap(inputs={"u": config.inputs},
                     outputs={"y": config.outputs, **({"yd": config.rates} if config.rates else {})},
                     start=config.start, feedthrough=config.feedthrough)
     w = Wiring()
     w.add("plant", Plant(fmu, ports, interface=config.interface))
-    w.add("reference", Samples(reference, h))
+    w.add("reference", Table(times, reference, h))
     w.add("learning", law)
     w.connect("reference.y", "learning.r")
     w.connect("plant.y", "learning.y")
@@ -271,7 +260,7 @@ def cosimulate(config: ReportConfig, fmu: Path, law, reference: np.ndarray) -> n
         w.connect("learning.u", "plant.u")
     else:
         rate = np.gradient(reference, h, axis=0)
-        w.add("reference_rate", Samples(rate, h))
+        w.add("reference_rate", Table(times, rate, h))
         w.add("feedback", PDController(config.gains("kp"), config.gains("kd"), h, n))
         w.add("sum", Sum(n, h))
         for src, dst in [("reference.y", "feedback.r"), ("reference_rate.y", "feedback.r_dot"),
@@ -292,11 +281,11 @@ MODEL_AGREEMENT = 0.5
 NORM_OPTIMAL_VERDICT = "norm-optimal: the error 2-norm falls at every trial on the model"
 
 
-def suggestion(analysis, predicted: np.ndarray, cosimulated: np.ndarray) -> str:
-    """Which design would fix a failing law, and whether the model can be trusted."""
-    gap = float(np.max(np.abs(predicted - cosimulated) / np.maximum(cosimulated, 1e-300)))
-    if gap > MODEL_AGREEMENT:
-        worst = int(np.argmax(np.abs(predicted - cosimulated) / np.maximum(cosimulated, 1e-300)))
+def suggestion(analysis, predicted: np.ndarray, cosimulated: np.ndarray, difference: np.ndarray) -> str:
+    """Which design would fix a failing law, and whether the model can be trusted
+    (``difference``: |predicted - co-simulated| / co-simulated per iteration)."""
+    worst = int(np.argmax(difference))
+    if difference[worst] > MODEL_AGREEMENT:
         return (f"first make the model fit: at iteration {worst + 1} the co-simulated error norm is "
                 f"{cosimulated[worst]:.3g} against {predicted[worst]:.3g} predicted, so the plant "
                 "departs from its linearisation at the initial state (linearise where it operates, "
@@ -328,13 +317,14 @@ def run_report(config_path: str | Path, out_dir: str | Path) -> dict:
     chosen = design(config, G)
     times = np.arange(config.samples) * config.step
     reference = reference_samples(config, times)
-    errors = cosimulate(config, fmu, chosen.law, reference)
+    errors = cosimulate(config, fmu, chosen.law, times, reference)
     e1 = errors[0]
     if chosen.analysis is not None:
         predicted = chosen.analysis.predict(e1, config.iterations)
     else:
         predicted = chosen.law.design.predict(e1, config.iterations)
     cosimulated = np.linalg.norm(errors.reshape(config.iterations, -1), axis=1)
+    difference = np.abs(predicted - cosimulated) / np.maximum(cosimulated, 1e-300)
     a = chosen.analysis
     summary = {
         "config": str(config.path), "plant": str(fmu.name), "law": config.law,
@@ -343,10 +333,10 @@ def run_report(config_path: str | Path, out_dir: str | Path) -> dict:
         "model": {"states": G.nstates, "inputs": G.ninputs, "outputs": G.noutputs, "dt": config.step},
         "design": chosen.summary(),
         "failing_band_hz": a.failing_band_hz if a is not None else [],
-        "suggestion": suggestion(a, predicted, cosimulated),
+        "suggestion": suggestion(a, predicted, cosimulated, difference),
         "predicted_error_norm": predicted.tolist(),
         "cosimulated_error_norm": cosimulated.tolist(),
-        "relative_difference": (np.abs(predicted - cosimulated) / np.maximum(cosimulated, 1e-300)).tolist(),
+        "relative_difference": difference.tolist(),
         "wall_time_s": time.perf_counter() - start,
     }
     out_dir.mkdir(parents=True, exist_ok=True)
