@@ -261,13 +261,19 @@ def mean_resistance_overcome(reaches: list[dict]) -> float:
     return float(np.mean(moving)) if moving else 0.0
 
 
+def reach_number(index: int, t, p, v, f_res, setup: dict) -> dict:
+    """:func:`reach_measures` of reach ``index`` (0-based) of a section: alternately A to B
+    and B to A, each half a cycle long."""
+    half = setup["cycle"] / 2
+    target, origin = (setup["x_B"], setup["x_A"]) if index % 2 == 0 else (setup["x_A"], setup["x_B"])
+    return reach_measures(t, p, v, f_res, index * half, half, target, origin)
+
+
 def all_reaches(run: dict) -> list[dict]:
     """Measures of every simulated reach, alternately A to B and B to A."""
     tr, setup = run["traces"], run["setup"]
-    half = run["cycle"] / 2
-    ends = ((setup["x_B"], setup["x_A"]), (setup["x_A"], setup["x_B"]))
-    return [reach_measures(tr["time"], tr["wam.p"], tr["wam.v"], tr["resistance.F"], r * half, half, *ends[r % 2])
-            for r in range(int(round(tr["time"][-1] / half)))]
+    return [reach_number(r, tr["time"], tr["wam.p"], tr["wam.v"], tr["resistance.F"], setup)
+            for r in range(int(round(tr["time"][-1] / (run["cycle"] / 2))))]
 
 
 def cycle_measures(run: dict) -> list[dict]:

@@ -9,7 +9,7 @@ Two blocks join the section's loop (:func:`studies.wam_section._wiring`):
   output is recorded like any other signal (``therapist.f``);
 - :class:`Monitor` takes the signals the page shows (hand position and velocity, the cue,
   commanded and applied resistance, the impedance estimates) into buffers the pages read,
-  and scores each reach as its window closes (:func:`studies.wam_section.reach_measures`).
+  and scores each reach as its window closes (:func:`studies.wam_section.reach_number`).
 
 Every request is checked here (:meth:`Session.start`, :meth:`Session.set_resistance`) and
 refused with the reason before anything changes: the page and the HTTP API share these
@@ -36,7 +36,7 @@ from cosim.realtime import Pacer
 
 from ..wam_patients import PATIENTS
 from ..wam_section import (REACH_DIRECTION, SectionConfig, _arm, _targets, _torque_share, _wiring,
-                           reach_measures)
+                           reach_number)
 
 __all__ = ["Session", "ConsoleError", "CONTROLLERS"]
 
@@ -238,17 +238,13 @@ class Session:
         for name, buffer in self.buffers.items():
             buffer[k] = inputs[name]
         self.count = k + 1
-        half = self.cycle / 2
-        if self.count > 1 and int((t + 1e-9) // half) > len(self.reaches):
-            self._score(len(self.reaches), half)
+        if self.count > 1 and int((t + 1e-9) // (self.cycle / 2)) > len(self.reaches):
+            self._score(len(self.reaches))
 
-    def _score(self, index: int, half: float) -> None:
-        x_a, x_b = self.setup["x_A"], self.setup["x_B"]
-        target, origin = (x_b, x_a) if index % 2 == 0 else (x_a, x_b)
+    def _score(self, index: int) -> None:
         n = self.count
-        force = np.linalg.norm(self.buffers["F"][:n], axis=1)[:, None]
-        r = reach_measures(self.time[:n], self.buffers["p"][:n], self.buffers["v"][:n], force,
-                           index * half, half, target, origin)
+        r = reach_number(index, self.time[:n], self.buffers["p"][:n], self.buffers["v"][:n],
+                         self.buffers["F"][:n], self.setup)
         self.reaches.append({"reach": index + 1, "cycle": index // 2 + 1, "completed": r["completed"],
                              "S_m": r["S_m"], "speed_cm_s": 100 * r["mean_speed_m_s"],
                              "force_N": r["mean_resistance_N"]})
