@@ -49,7 +49,7 @@ from typing import Callable, Iterable, Union
 import numpy as np
 
 from .blocks import Block
-from .port_types import can_connect, canonical_type, empty, kind_of
+from .port_types import can_connect, canonical_type, dtype_of, empty, kind_of
 from .plant import Plant, PlantError, PlantTerminated
 from .realtime import Pacer, RunStopped
 from .results import Results, TrialResult
@@ -58,6 +58,7 @@ __all__ = ["WiringError", "CosimulationError", "Wiring", "Master"]
 
 Component = Union[Plant, Block]
 ALGORITHMS = ("gauss-seidel", "jacobi")
+_sum = np.add.reduce  # (ndarray.sum goes through a Python wrapper: this is the hot loop)
 
 
 class WiringError(ValueError):
@@ -229,11 +230,23 @@ class Master:
             plant.start_time = self.start_time
             plant.open()
         self._buffers = {}
+        # The blocks' float outputs are views into one array, checked finite once a step.
+        floats = [(name, port, size) for name in self.order if name in self.blocks
+                  for port, size in self.blocks[name].outputs.items()
+                  if _is_float64(self.blocks[name].output_types[port])]
+        self._block_floats = np.zeros(sum(size for *_, size in floats))
+        self._float_outputs, at = [], 0  # (block, port, view), in evaluation order
+        for name, port, size in floats:
+            view = self._block_floats[at:at + size]
+            self._buffers[_End(name, port)] = view
+            self._float_outputs.append((name, port, view))
+            at += size
         for name, c in self.wiring.components.items():
             for port, size in c.outputs.items():
-                self._buffers[_End(name, port)] = (
-                    c.output_ports[port] if isinstance(c, Plant)
-                    else empty(size, canonical_type(c.output_types[port])))
+                if _End(name, port) not in self._buffers:
+                    self._buffers[_End(name, port)] = (
+                        c.output_ports[port] if isinstance(c, Plant)
+                        else empty(size, canonical_type(c.output_types[port])))
         self._previous = {end: buf.copy() for end, buf in self._buffers.items()}  # Jacobi
         self._opened = True
 
@@ -373,9 +386,13 @@ class Master:
         snapshot = [(self._previous[end], buf) for end, buf in self._buffers.items()] if jacobi else []
         h = self.step
 
+        floats = self._block_floats
+
         def evaluate(t, k):
             for action in actions:
                 action(t, k)
+            if not math.isfinite(_sum(floats)):  # NaN or Inf in some block's output (or overflow)
+                self._check_block_outputs(t)
             for previous, buf in snapshot:
                 previous[:] = buf
 
@@ -408,6 +425,7 @@ class Master:
         def action(t, k):
             try:
                 if write:
+                    self._check_block_outputs(t)  # (a NaN must not reach the FMU)
                     for dst, src, scale in feed:
                         _carry(dst, src, scale)
                     plant.write_inputs(t)
@@ -425,7 +443,9 @@ class Master:
                 scaled.append((np.empty(len(src)), src, scale))
                 src = scaled[-1][0]
             inputs[port] = _read_only(src)
-        outputs = {port: self._buffers[_End(name, port)] for port in block.outputs}
+        outputs = [(port, buf, buf.dtype == np.float64)
+                   for port, buf in ((p, self._buffers[_End(name, p)]) for p in block.outputs)]
+        ndarray, float64 = np.ndarray, np.float64
 
         def action(t, k):
             if k % ratio or (skip_first and k == 0):
@@ -435,20 +455,45 @@ class Master:
             try:
                 values = block.update(t, inputs)
             except Exception as exc:
+                self._check_block_outputs(t)  # a NaN upstream is the cause to name
                 hint = " (block inputs are read-only: copy one to change it)" \
                     if "read-only" in str(exc) else ""
                 raise CosimulationError(f"block {name!r} raised {type(exc).__name__} at t = {t:.9g}: "
                                         f"{exc}{hint}", name, "", t) from exc
-            if type(values) is not dict and not isinstance(values, Mapping):
-                raise CosimulationError(f"block {name!r}: update returned {type(values).__name__}, "
-                                        f"not a mapping of its outputs, at t = {t:.9g}", name, "", t)
-            for port, buf in outputs.items():
-                if port not in values:
-                    raise CosimulationError(f"block {name!r} returned no value for output {port!r} "
-                                            f"at t = {t:.9g}", name, port, t)
-                _store(buf, values[port], name, port, t)
+            try:
+                for port, buf, fast in outputs:
+                    value = values[port]
+                    if fast and type(value) is ndarray and value.dtype == float64 and value.shape == buf.shape:
+                        buf[:] = value  # the usual case, cheaply (finite: checked once a step)
+                    else:
+                        _store(buf, value, name, port, t)
+            except (KeyError, TypeError, IndexError):
+                _check_returned(values, [port for port, *_ in outputs], name, t)
+                raise
 
         return action
+
+    def _check_block_outputs(self, t: float) -> None:
+        """CosimulationError naming the first block output (in evaluation order) that is not
+        finite, if any."""
+        if not math.isfinite(_sum(self._block_floats)):
+            for name, port, buf in self._float_outputs:
+                _check_finite(buf, name, port, t)
+
+
+def _check_returned(values, outputs, name: str, t: float) -> None:
+    """A block's update must return a mapping with a value for every output."""
+    if type(values) is not dict and not isinstance(values, Mapping):
+        raise CosimulationError(f"block {name!r}: update returned {type(values).__name__}, "
+                                f"not a mapping of its outputs, at t = {t:.9g}", name, "", t)
+    for port in outputs:
+        if port not in values:
+            raise CosimulationError(f"block {name!r} returned no value for output {port!r} "
+                                    f"at t = {t:.9g}", name, port, t)
+
+
+def _is_float64(port_type: str) -> bool:
+    return kind_of(port_type) == "float" and dtype_of(canonical_type(port_type)) == np.float64
 
 
 def _carry(destination: np.ndarray, source: np.ndarray, scale: tuple[float, float] | None) -> None:
@@ -474,7 +519,7 @@ def _store(buffer: np.ndarray, value, name: str, port: str, t: float) -> None:
     if (type(value) is np.ndarray and value.dtype == buffer.dtype == np.float64
             and value.shape == buffer.shape):  # the usual case, checked cheaply
         buffer[:] = value
-        if math.isfinite(buffer.sum()):  # NaN or Inf make the sum non-finite
+        if math.isfinite(_sum(buffer)):  # NaN or Inf make the sum non-finite
             return
     try:
         array = np.asarray(value, dtype=buffer.dtype if buffer.dtype.kind in "fO" else None)
@@ -494,7 +539,14 @@ def _store(buffer: np.ndarray, value, name: str, port: str, t: float) -> None:
                                 f"{buffer.size} value(s) of its type ({buffer.dtype}), got {got}: "
                                 f"{value!r:.80}{reason}", name, port, t)
     buffer[:] = array
-    if buffer.dtype.kind == "f" and not np.isfinite(buffer).all():  # (a sum can overflow: look)
-        i = int(np.flatnonzero(~np.isfinite(buffer))[0])
+    if buffer.dtype.kind == "f":
+        _check_finite(buffer, name, port, t)
+
+
+def _check_finite(buffer: np.ndarray, name: str, port: str, t: float) -> None:
+    """CosimulationError naming the first element of a block output that is NaN or Inf."""
+    bad = np.flatnonzero(~np.isfinite(buffer))
+    if len(bad):
+        i = int(bad[0])
         raise CosimulationError(f"block {name!r}: output {port}[{i + 1}] is {buffer[i]} "
                                 f"at t = {t:.9g}", name, f"{port}[{i + 1}]", t)

@@ -48,7 +48,14 @@ __all__ = ["PlantError", "PlantTerminated", "PortMap", "Plant", "expand_names"]
 _RANGE = re.compile(r"^(?P<base>.+)\[(?P<lo>\d+):(?P<hi>\d+)\]$")
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 MAX_EXTRACT_BYTES = 2 ** 30
+_sum = np.add.reduce  # (ndarray.sum goes through a Python wrapper: this is the hot path)
 """Default cap on the unpacked size of an FMU archive (1 GiB; ``Plant(max_extract_bytes=)``)."""
+
+
+def _unconverted(dll, name: str):
+    """The FMU library's function ``name`` called with ctypes objects as they are (no per-call
+    argument conversion), returning the int status."""
+    return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(getattr(dll, name), ctypes.c_void_p).value)
 
 
 class PlantError(RuntimeError):
@@ -396,22 +403,36 @@ class Plant:
         self._typed_out = [(port, self.output_ports[p], self._accessor("get", port.fmi_type))
                            for p, port in self._out.items() if port.fmi_type not in _REAL_TYPES]
         self._has_inputs = bool(self._in)
+        # The hot-path calls go to the FMU's functions directly, with their arguments made
+        # ctypes objects once (fmpy's wrappers and ctypes' per-call argument conversion cost
+        # more than the call). The doubles of a step are set in place.
+        c, t_c, h_c = ctypes.c_void_p(fmu.component), ctypes.c_double(), ctypes.c_double()
+        n_in_c, n_out_c, v_in_c, v_out_c = (ctypes.c_size_t(n) for n in (n_in, n_out, v_in, v_out))
+        in_vr, in_values, out_vr, out_values = self._in_vr_c, self._in_c, self._out_vr_c, self._out_c
         if self.version == 2:
-            self._raw_get = lambda: fmu.fmi2GetReal(fmu.component, self._out_vr_c, n_out, self._out_c)
-            self._raw_set = lambda: fmu.fmi2SetReal(fmu.component, self._in_vr_c, n_in, self._in_c)
-            if self._me is None:
-                self._raw_step = lambda t, h: fmu.fmi2DoStep(fmu.component, t, h, 1)
+            names = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep")
+            get_, set_, step_ = (_unconverted(fmu.dll, f) for f in names)
+            self._raw_get = lambda: get_(c, out_vr, n_out_c, out_values)
+            self._raw_set = lambda: set_(c, in_vr, n_in_c, in_values)
+            step_args = (c, t_c, h_c, ctypes.c_int(1))
         else:
             from fmpy.fmi3 import fmi3Boolean, fmi3Float64
 
             flags = [fmi3Boolean() for _ in range(3)]
             last = fmi3Float64()
             self._step_flags = (*flags, last)  # event, terminate, early return, last time
-            refs = [ctypes.byref(f) for f in flags] + [ctypes.byref(last)]
-            self._raw_get = lambda: fmu.fmi3GetFloat64(fmu.component, self._out_vr_c, n_out, self._out_c, v_out)
-            self._raw_set = lambda: fmu.fmi3SetFloat64(fmu.component, self._in_vr_c, n_in, self._in_c, v_in)
-            if self._me is None:
-                self._raw_step = lambda t, h: fmu.fmi3DoStep(fmu.component, t, h, fmi3Boolean(True), *refs)
+            names = ("fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep")
+            get_, set_, step_ = (_unconverted(fmu.dll, f) for f in names)
+            self._raw_get = lambda: get_(c, out_vr, n_out_c, out_values, v_out_c)
+            self._raw_set = lambda: set_(c, in_vr, n_in_c, in_values, v_in_c)
+            step_args = (c, t_c, h_c, fmi3Boolean(True), *(ctypes.byref(f) for f in (*flags, last)))
+        if self._me is None:
+            def raw_step(t, h):
+                t_c.value, h_c.value = t, h
+                return step_(*step_args)
+
+            self._raw_step = raw_step
+        self._raw_names = dict(zip(("get outputs", "set inputs", "do step"), names))
         if self._me is not None:
             self._raw_step = lambda t, h: self._me.advance(t, t + h)
 
@@ -486,8 +507,10 @@ class Plant:
     def read_outputs(self, t: float) -> None:
         """Fill :attr:`output_ports` with the outputs at ``t``."""
         if self._real_out:
-            self._call("get outputs", self._raw_get, t)
-            if not math.isfinite(self._real_out_values.sum()):  # NaN or Inf somewhere (or overflow)
+            status = self._raw_get()
+            if status > 1:
+                self._failed("get outputs", status, t)
+            if not math.isfinite(_sum(self._real_out_values)):  # NaN or Inf somewhere (or overflow)
                 self._check_finite(self._real_out_values, self._real_out_names, t)
         for port, array, get in self._typed_out:
             array[:] = self._call(f"get {port.fmi_type} outputs", lambda: self._get(get, port), t)
@@ -534,7 +557,9 @@ class Plant:
 
     def _send_inputs(self, t: float) -> None:
         if self._real_in:
-            self._call("set inputs", self._raw_set, t)
+            status = self._raw_set()
+            if status > 1:
+                self._failed("set inputs", status, t)
         for port, array, set_ in self._typed_in:
             self._call(f"set {port.fmi_type} inputs",
                        lambda: set_(port.refs, to_fmi(port.fmi_type, array)), t)
@@ -545,7 +570,9 @@ class Plant:
             if self._me is not None:
                 self._iterate_or_terminate(lambda: self._raw_step(t, h), t)
                 return
-            self._call("do step", lambda: self._raw_step(t, h), t)
+            status = self._raw_step(t, h)
+            if status > 1:
+                self._failed("do step", status, t)
         except PlantError as exc:
             if self.version == 2 and exc.status == "discard" and self._fmi2_terminated():
                 from fmpy.fmi2 import fmi2LastSuccessfulTime
@@ -584,14 +611,22 @@ class Plant:
             suffix = "Int64" if fmi_type == "Enumeration" else fmi_type
         return getattr(self._fmu, verb + suffix)
 
+    def _failed(self, what: str, status: int, t: float):
+        """Raise for a hot-path FMI call (made on the ctypes function itself) that returned
+        ``status`` (discard or worse), as :meth:`_call` does for the others."""
+        raise self._status_error(what, FMICallException(function=self._raw_names[what], status=status), t)
+
+    def _status_error(self, what: str, exc: FMICallException, t: float, variable: str = "") -> PlantError:
+        status = _STATUS[exc.status] if 0 <= exc.status < len(_STATUS) else str(exc.status)
+        message = self.log[-1] if self.log else "no message logged"
+        return PlantError(f"plant {self.name!r}: {what} ({exc.function}) returned {status} at "
+                          f"t = {t:.9g}: {message}", self.name, variable, t, status)
+
     def _call(self, what: str, fn, t: float, variable: str = ""):
         try:
             return fn()
         except FMICallException as exc:
-            status = _STATUS[exc.status] if 0 <= exc.status < len(_STATUS) else str(exc.status)
-            message = self.log[-1] if self.log else "no message logged"
-            raise PlantError(f"plant {self.name!r}: {what} ({exc.function}) returned {status} at "
-                             f"t = {t:.9g}: {message}", self.name, variable, t, status) from None
+            raise self._status_error(what, exc, t, variable) from None
         except (PlantError, METerminated):
             raise
         except Exception as exc:
