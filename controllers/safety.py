@@ -13,6 +13,8 @@ from cosim.blocks import Block
 
 __all__ = ["SafetySupervisor"]
 
+_any = np.logical_or.reduce  # (ndarray.any goes through a Python wrapper; this runs every sample)
+
 
 class SafetySupervisor(Block):
     """Inputs ``u`` (command) and ``q`` (measured angles); output ``u`` (what the motors get)."""
@@ -37,12 +39,13 @@ class SafetySupervisor(Block):
     def update(self, t, inputs):
         q, command = inputs["q"], inputs["u"]
         outside = (q < self.q_min) | (q > self.q_max)
-        if outside.any():
+        any_outside = _any(outside)
+        if any_outside:
             for j in np.flatnonzero(outside & ~self._tripped):
                 self.events.append({"time": float(t), "joint": int(j + 1), "angle": float(q[j]),
                                     "limit": "lower" if q[j] < self.q_min[j] else "upper"})
         self._tripped = outside
         u = np.minimum(np.maximum(command, self._u_min), self.u_max)  # np.clip, without its overhead
-        if (u != command).any():
+        if _any(u != command):
             self.saturated += 1
-        return {"u": np.where(outside, 0.0, u) if outside.any() else u}
+        return {"u": np.where(outside, 0.0, u) if any_outside else u}

@@ -21,10 +21,13 @@ which is continuous, with F' = f everywhere (tests check both).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 __all__ = ["Saturation"]
+
+_max = np.maximum.reduce  # (ndarray.max goes through a Python wrapper; f runs every sample)
 
 
 @dataclass(frozen=True)
@@ -42,10 +45,13 @@ class Saturation:
 
     def f(self, x):
         """Eq. 9, element-wise. (min(|x|, beta)^alpha covers both outer pieces at once.)"""
-        x = np.asarray(x, dtype=float)
+        if type(x) is not np.ndarray or x.dtype != np.float64:
+            x = np.asarray(x, dtype=float)
         ax = np.abs(x)
+        if _max(ax) <= self.delta:  # all on the linear piece (the usual case once learnt)
+            return self.slope_at_zero * x
         return np.where(ax <= self.delta, self.slope_at_zero * x,
-                        np.sign(x) * np.minimum(ax, self.beta) ** self.alpha)
+                        np.copysign(np.minimum(ax, self.beta) ** self.alpha, x))
 
     def F(self, x):
         """The antiderivative of f with F(0) = 0 (corrected eq. 8), element-wise."""
@@ -72,6 +78,6 @@ class Saturation:
         """|f(x)| <= beta^alpha."""
         return self.beta ** self.alpha
 
-    @property
+    @cached_property
     def slope_at_zero(self) -> float:
         return self.delta ** (self.alpha - 1)

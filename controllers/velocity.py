@@ -35,6 +35,7 @@ class VelocityEstimator(Block):
         num, den, _ = cont2discrete(([1.0, 0.0], [1.0 / wc, 1.0]), sample_time, method="bilinear")
         self.b = np.ravel(num) / den[0]
         self.a = np.ravel(den) / den[0]
+        self._coefficients = (float(self.b[0]), float(self.b[1]), float(self.a[1]))
         self.initial_velocity = np.zeros(n) if initial_velocity is None else \
             np.broadcast_to(np.asarray(initial_velocity, float), (n,)).copy()
         self._q_prev = None
@@ -51,11 +52,14 @@ class VelocityEstimator(Block):
         self._v_prev = self.initial_velocity.copy()
 
     def update(self, t, inputs):
-        q = np.asarray(inputs["q"], dtype=float)
+        q = inputs["q"]
+        if type(q) is not np.ndarray:
+            q = np.asarray(q, dtype=float)
         if self._q_prev is None:  # the first sample: the known initial velocity
-            self._q_prev = q.copy()
+            self._q_prev = np.array(q, dtype=float)
             return {"qd": self._v_prev.copy()}
-        v = self.b[0] * q + self.b[1] * self._q_prev - self.a[1] * self._v_prev
-        self._q_prev = q.copy()
+        b0, b1, a1 = self._coefficients
+        v = b0 * q + b1 * self._q_prev - a1 * self._v_prev
+        self._q_prev[:] = q
         self._v_prev = v
         return {"qd": v}

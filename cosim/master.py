@@ -280,8 +280,10 @@ class Master:
         pairs = [(records[spec], self._buffers[end]) for spec, end in self.record]
         every = max(1, n // 50)
 
+        at = times.tolist()  # the same times as Python floats: cheaper for blocks to compute with
+
         def sample(k):  # every output at times[k], recorded
-            evaluate(times[k], k)
+            evaluate(at[k], k)
             for rec, buf in pairs:
                 rec[k] = buf
 
@@ -290,7 +292,7 @@ class Master:
         if pacer is not None:
             pacer.start(self.start_time)
         for k in range(n + 1):
-            t = times[k]
+            t = at[k]
             if pacer is not None:
                 try:
                     pacer.wait(t)
@@ -380,8 +382,9 @@ class Master:
                 actions.append(self._plant_outputs(name, component, links, write=not jacobi))
             else:
                 actions.append(self._block_update(name, component, links, skip_first=jacobi))
-        feeds = [(name, plant, [(plant.input_ports[port], *self._link(name, port, self._buffers))
-                                for port in plant.inputs])
+        # Gauss-Seidel: a feedthrough plant got its inputs at t when its outputs were read.
+        feeds = [(name, plant, jacobi or not plant.feedthrough,
+                  [(plant.input_ports[port], *self._link(name, port, self._buffers)) for port in plant.inputs])
                  for name, plant in self.plants.items()]
         snapshot = [(self._previous[end], buf) for end, buf in self._buffers.items()] if jacobi else []
         h = self.step
@@ -397,14 +400,15 @@ class Master:
                 previous[:] = buf
 
         def step_plants(t):
-            for name, plant, links in feeds:
-                for dst, src, scale in links:
-                    if scale is None:  # (inline: the hot loop)
-                        dst[:] = src
-                    else:
-                        _carry(dst, src, scale)
+            for name, plant, write, links in feeds:
                 try:
-                    plant.write_inputs(t)
+                    if write:
+                        for dst, src, scale in links:
+                            if scale is None:  # (inline: the hot loop)
+                                dst[:] = src
+                            else:
+                                _carry(dst, src, scale)
+                        plant.write_inputs(t)
                     plant.do_step(t, h)
                 except PlantTerminated:
                     raise
