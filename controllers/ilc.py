@@ -34,7 +34,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.signal import butter, filtfilt
 
-from cosim.blocks import Block
+from cosim.blocks import BatchedBlock, Block
 
 from .saturation import Saturation
 
@@ -153,6 +153,58 @@ class ILC(Block):
             u = self.feedforward[k].copy()
             self._this_trial[k] = terms
         return {"u": u}
+
+
+    def batched(self, blocks):
+        """Laws of this update (saturated or not, with their own gains) that share the form,
+        shift, sample time and trial length run as one (cosim.lockstep)."""
+        same = all(isinstance(b, ILC) and type(b).update is ILC.update and b.kp.size == self.kp.size
+                   and (b.form, b.shift, b.sample_time, b.samples) == (self.form, self.shift, self.sample_time, self.samples)
+                   for b in blocks)
+        return _Laws(blocks) if same else None
+
+
+class _Laws(BatchedBlock):
+    """ILC.update for several laws at once: row i of every array is law i."""
+
+    def __init__(self, blocks):
+        super().__init__(blocks)
+        self.kp, self.ki, self.kd = (np.stack([getattr(b, g) for b in blocks]) for g in ("kp", "ki", "kd"))
+        saturations = list(dict.fromkeys(b.saturation for b in blocks if b.saturation is not None))
+        self.saturated = [(np.array([i for i, b in enumerate(blocks) if b.saturation == s]), s)
+                          for s in saturations]
+        if len(self.saturated) == 1 and len(self.saturated[0][0]) == len(blocks):
+            self.saturated = [(slice(None), self.saturated[0][1])]  # all alike: no gathering
+
+    def begin(self):
+        self.feedforward = np.stack([b.feedforward for b in self.blocks], axis=1)  # (samples, laws, n)
+        self.this_trial = np.stack([b._this_trial for b in self.blocks], axis=1)
+        self.integral = np.stack([b._integral for b in self.blocks])
+
+    def update(self, t, inputs):
+        first = self.blocks[0]
+        k = min(int(round(t / first.sample_time)), first.samples - 1)
+        x1 = inputs["q_d"] - inputs["q"]
+        x2 = inputs["qd_d"] - inputs["qd"]
+        fx = x1
+        if self.saturated:
+            fx = x1.copy()
+            for rows, saturation in self.saturated:
+                fx[rows] = saturation.f(x1[rows])
+        terms = self.kp * fx + self.ki * x1 + self.ki * self.integral + self.kd * x2
+        self.integral += fx * first.sample_time
+        if first.form == "current":
+            u = self.feedforward[k] + terms
+            self.this_trial[k] = u
+        else:
+            u = self.feedforward[k].copy()
+            self.this_trial[k] = terms
+        return {"u": u}
+
+    def end(self):
+        for i, b in enumerate(self.blocks):
+            b._this_trial[:] = self.this_trial[:, i]
+            b._integral[:] = self.integral[i]
 
 
 class NILC(ILC):

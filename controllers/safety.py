@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.blocks import Block
+from cosim.blocks import BatchedBlock, Block
 
 __all__ = ["SafetySupervisor"]
 
@@ -49,3 +49,40 @@ class SafetySupervisor(Block):
         if _any(u != command):
             self.saturated += 1
         return {"u": np.where(outside, 0.0, u) if any_outside else u}
+
+    def batched(self, blocks):
+        return _Supervisors(blocks) if all(type(b) is type(self) and b.inputs == self.inputs
+                                           for b in blocks) else None
+
+
+class _Supervisors(BatchedBlock):
+    """SafetySupervisor.update for several supervisors at once (row i: supervisor i); each
+    keeps its own events and count."""
+
+    def __init__(self, blocks):
+        super().__init__(blocks)
+        self.q_min, self.q_max, self.u_max, self.u_min = (
+            np.stack([getattr(b, a) for b in blocks]) for a in ("q_min", "q_max", "u_max", "_u_min"))
+
+    def begin(self):
+        self.tripped = np.stack([b._tripped for b in self.blocks])
+
+    def update(self, t, inputs):
+        q, command = inputs["q"], inputs["u"]
+        outside = (q < self.q_min) | (q > self.q_max)
+        any_outside = _any(outside, axis=1)
+        if _any(any_outside):
+            for i, j in zip(*np.nonzero(outside & ~self.tripped)):
+                self.blocks[i].events.append({"time": float(t), "joint": int(j + 1), "angle": float(q[i, j]),
+                                              "limit": "lower" if q[i, j] < self.q_min[i, j] else "upper"})
+        self.tripped = outside
+        u = np.minimum(np.maximum(command, self.u_min), self.u_max)
+        clipped = _any(u != command, axis=1)
+        if _any(clipped):
+            for i in np.flatnonzero(clipped):
+                self.blocks[i].saturated += 1
+        return {"u": np.where(outside, 0.0, u)}
+
+    def end(self):
+        for i, b in enumerate(self.blocks):
+            b._tripped = self.tripped[i].copy()

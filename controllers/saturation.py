@@ -48,7 +48,7 @@ class Saturation:
         if type(x) is not np.ndarray or x.dtype != np.float64:
             x = np.asarray(x, dtype=float)
         ax = np.abs(x)
-        if _max(ax) <= self.delta:  # all on the linear piece (the usual case once learnt)
+        if _max(ax, axis=None) <= self.delta:  # all on the linear piece (the usual case once learnt)
             return self.slope_at_zero * x
         return np.where(ax <= self.delta, self.slope_at_zero * x,
                         np.copysign(np.minimum(ax, self.beta) ** self.alpha, x))

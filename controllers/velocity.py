@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.signal import cont2discrete
 
-from cosim.blocks import Block
+from cosim.blocks import BatchedBlock, Block
 
 __all__ = ["VelocityEstimator"]
 
@@ -63,3 +63,32 @@ class VelocityEstimator(Block):
         self._q_prev[:] = q
         self._v_prev = v
         return {"qd": v}
+
+    def batched(self, blocks):
+        same = all(type(b) is type(self) and b._coefficients == self._coefficients
+                   and b.inputs == self.inputs for b in blocks)
+        return _Estimators(blocks) if same else None
+
+
+class _Estimators(BatchedBlock):
+    """VelocityEstimator.update for several estimators at once (row i: estimator i)."""
+
+    def begin(self):
+        self.q_prev = None
+        self.v_prev = np.stack([b._v_prev for b in self.blocks])
+
+    def update(self, t, inputs):
+        q = inputs["q"]
+        if self.q_prev is None:
+            self.q_prev = np.array(q, dtype=float)
+            return {"qd": self.v_prev.copy()}
+        b0, b1, a1 = self.blocks[0]._coefficients
+        v = b0 * q + b1 * self.q_prev - a1 * self.v_prev
+        self.q_prev[:] = q
+        self.v_prev = v
+        return {"qd": v}
+
+    def end(self):
+        for i, b in enumerate(self.blocks):
+            b._q_prev = None if self.q_prev is None else self.q_prev[i].copy()
+            b._v_prev = self.v_prev[i].copy()

@@ -29,7 +29,7 @@ import numpy as np
 
 from .port_types import KINDS, VALUE_TYPES, canonical_type, dtype_of, empty, kind_of
 
-__all__ = ["Block", "PDController", "Constant", "Signal", "Table", "Sum"]
+__all__ = ["Block", "BatchedBlock", "PDController", "Constant", "Signal", "Table", "Sum"]
 
 
 class Block:
@@ -74,6 +74,39 @@ class Block:
         return {name: empty(size, canonical_type(self.output_types[name]))
                 for name, size in self.outputs.items()}
 
+    def batched(self, blocks: list["Block"]) -> "BatchedBlock | None":
+        """A :class:`BatchedBlock` that updates ``blocks`` (this one first: the same place in
+        wirings run in lockstep, :mod:`cosim.lockstep`) together, or None if it cannot (then
+        they are updated one by one). None unless a subclass offers one."""
+        return None
+
+
+class BatchedBlock:
+    """Several instances of a block updated as one, for :mod:`cosim.lockstep`.
+
+    ``update(t, inputs)`` gets each input port as an array of shape (instances, size), read
+    only, and returns each output port so. It must compute for each row exactly what that
+    instance's own :meth:`Block.update` would (the same numpy operations, element by
+    element). The lockstep resets each instance, then calls :meth:`begin`; after the trial
+    :meth:`end`, which leaves every instance as if it had run alone."""
+
+    def __init__(self, blocks: list[Block]):
+        self.blocks = list(blocks)
+
+    def begin(self) -> None:
+        """Gather the instances' state for a trial (after their :meth:`Block.reset`)."""
+
+    def update(self, t: float, inputs: Mapping[str, np.ndarray]) -> Mapping[str, np.ndarray]:
+        raise NotImplementedError
+
+    def end(self) -> None:
+        """Hand each instance its state back."""
+
+
+def same_type(blocks: list[Block]) -> bool:
+    """All of one class (the usual condition for a batched version)."""
+    return all(type(b) is type(blocks[0]) for b in blocks)
+
 
 class PDController(Block):
     """``u = Kp (r - y) + Kd (r_dot - y_dot)``: joint-space PD with optional feed-forward ``u_ff``."""
@@ -104,6 +137,18 @@ class Constant(Block):
 
     def initial_outputs(self):
         return {"y": self.value.copy()}
+
+    def batched(self, blocks):
+        return _Constants(blocks) if same_type(blocks) else None
+
+
+class _Constants(BatchedBlock):
+    def __init__(self, blocks):
+        super().__init__(blocks)
+        self.values = np.stack([b.value for b in blocks])
+
+    def update(self, t, inputs):
+        return {"y": self.values}
 
 
 class Signal(Block):
@@ -165,6 +210,32 @@ class Table(Block):
         w = (t - t0) / (t1 - t0)  # t1 > t0: equal times would have moved row past them
         return {self.name: (1 - w) * self.values[row] + w * self.values[row + 1]}
 
+    def batched(self, blocks):
+        """Tables of one class, name, interpolation and times (their values may differ)."""
+        same = same_type(blocks) and all(
+            (b.name, b.interpolation) == (self.name, self.interpolation) and b.values.dtype == self.values.dtype
+            and np.array_equal(b.times, self.times) for b in blocks)
+        return _Tables(blocks) if same else None
+
+
+class _Tables(BatchedBlock):
+    def __init__(self, blocks):
+        super().__init__(blocks)
+        self.values = np.stack([b.values for b in blocks], axis=1)  # (rows, instances, size)
+
+    def update(self, t, inputs):
+        first = self.blocks[0]
+        row = first._row_at(t)
+        if first.interpolation == "hold" or row + 1 >= len(first.times) or t <= first.times[row]:
+            return {first.name: self.values[row]}
+        t0, t1 = first.times[row], first.times[row + 1]
+        w = (t - t0) / (t1 - t0)
+        return {first.name: (1 - w) * self.values[row] + w * self.values[row + 1]}
+
+    def end(self):
+        for b in self.blocks:
+            b._row = self.blocks[0]._row
+
 
 class Sum(Block):
     """y = a + b (e.g. gravity compensation plus a controller's torque); ``signs=(1, -1)``
@@ -176,3 +247,11 @@ class Sum(Block):
 
     def update(self, t, inputs):
         return {"y": self.signs[0] * inputs["a"] + self.signs[1] * inputs["b"]}
+
+    def batched(self, blocks):
+        return _Sums(blocks) if same_type(blocks) and all(b.signs == self.signs for b in blocks) else None
+
+
+class _Sums(BatchedBlock):
+    def update(self, t, inputs):
+        return Sum.update(self.blocks[0], t, inputs)

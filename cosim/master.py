@@ -76,6 +76,9 @@ class CosimulationError(RuntimeError):
         self.component, self.variable, self.time = component, variable, time
         self.results = Results()
 
+    def __reduce__(self):  # (to cross from a worker process)
+        return type(self), (str(self), self.component, self.variable, self.time)
+
 
 @dataclass(frozen=True)
 class _End:

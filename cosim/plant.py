@@ -66,6 +66,9 @@ class PlantError(RuntimeError):
         super().__init__(message)
         self.plant, self.variable, self.time, self.status = plant, variable, time, status
 
+    def __reduce__(self):  # (to cross from a worker process)
+        return type(self), (str(self), self.plant, self.variable, self.time, self.status)
+
 
 class PlantTerminated(PlantError):
     """The FMU asked to end the simulation (FMI 3 ``terminateSimulation``, FMI 2 Discard with

@@ -83,6 +83,9 @@ class ExoNilc(Command):
         parser.add_argument("--controllers", default=",".join(d["controllers"]), metavar="LIST",
                             help="comma-separated laws: nilc, ilc (the paper's two, the default) "
                                  "and norm-optimal (designed from the linearised arm; docs/ilc.md)")
+        parser.add_argument("--workers", type=positive_int, default=2,
+                            help="processes for the starts (default 2; each start's laws are "
+                                 "stepped together in one)")
         parser.add_argument("--out", type=Path, default=Path("out/exo-nilc"), help="output directory")
         _export_option(parser, "the first trial's closed loop (NILC; the aligned start unless "
                                "--start paper)")
@@ -101,7 +104,8 @@ class ExoNilc(Command):
         if args.export_ssp:
             start = "paper" if args.start == "paper" else "aligned"
             return {"exported": str(export_ssp(replace(config, start=start), args.export_ssp))}
-        return main(config, ["aligned", "paper"] if args.start == "both" else [args.start], args.out)
+        return main(config, ["aligned", "paper"] if args.start == "both" else [args.start], args.out,
+                    workers=args.workers)
 
     def print_summary(self, summary, args):
         if "exported" in summary:

@@ -29,6 +29,8 @@ from cosim.blocks import Table
 from cosim.export import build
 from cosim.fmu_tools import joint_limits, start_values
 from cosim.interrupt import deferred
+from cosim.lockstep import Lockstep
+from cosim.parallel import run_parallel
 from cosim.master import CosimulationError, Master, Wiring
 from cosim.plant import Plant, PortMap
 
@@ -179,43 +181,74 @@ def velocity_estimator(config: StudyConfig) -> VelocityEstimator:
 
 
 def run_controller(config: StudyConfig, kind: str, progress=None) -> dict:
-    """All iterations of one controller ('nilc' or 'ilc'): metrics and selected traces."""
+    """All iterations of one controller ('nilc', 'ilc' or 'norm-optimal'): metrics and
+    selected traces."""
+    return run_controllers(config, [kind], progress)[kind]
+
+
+def run_controllers(config: StudyConfig, kinds: list[str], progress=None) -> dict[str, dict]:
+    """All iterations of several controllers at one start, their trials stepped together
+    (cosim.lockstep: each computes what it would alone): {kind: metrics and traces}.
+    ``progress(kind, iteration)`` after each finished iteration of each."""
     if config.learn_from not in ("applied", "command"):
         raise ValueError(f"learn_from must be 'applied' or 'command', not {config.learn_from!r}")
-    controller = learning_law(config, kind)
-    out = {"rms_error": [], "max_error": [], "limit_events": [], "saturated_samples": [],
-           "traces": {}, "interrupted": False}
-    master = None
+    controllers = {kind: learning_law(config, kind) for kind in kinds}
+    runs = {kind: {"rms_error": [], "max_error": [], "limit_events": [], "saturated_samples": [],
+                   "traces": {}, "interrupted": False} for kind in kinds}
+    masters = []
     try:
-        arm, patient, paths = _plants(config)
-        q_min, q_max = joint_limits(start_values(paths["Exoskeleton5DOF"]), N)
-        wiring, supervisor, q_d = _wiring(config, controller, arm, patient, q_min, q_max)
-        master = Master(wiring, config.step, record=["arm.q", "safety.u"], progress=False,
-                        keep_trials=False)
+        supervisors = {}
+        for kind, controller in controllers.items():
+            arm, patient, paths = _plants(config)
+            q_min, q_max = joint_limits(start_values(paths["Exoskeleton5DOF"]), N)
+            wiring, supervisors[kind], q_d = _wiring(config, controller, arm, patient, q_min, q_max)
+            masters.append(Master(wiring, config.step, record=["arm.q", "safety.u"], progress=False,
+                                  keep_trials=False))
+        run_trial = Lockstep(masters).run_trial if len(masters) > 1 else lambda d: [masters[0].run_trial(d)]
         for iteration in range(1, config.iterations + 1):
-            result = master.run_trial(config.duration)
-            if "terminated" in result.metadata:  # a swapped-in plant may end a trial early
-                stop = result.metadata["terminated"]
-                raise CosimulationError(f"iteration {iteration} ended early at t = {stop['time']:g} "
-                                        f"({stop['reason']}); learning needs whole trials",
-                                        stop["plant"], "", stop["time"])
-            if config.learn_from == "applied":
-                controller.use_applied_input(result["safety.u"])
-            error = q_d - result["arm.q"]
+            results = run_trial(config.duration)
+            for kind, result in zip(kinds, results):
+                _learn(config, controllers[kind], result, iteration)
             with deferred():  # an iteration is recorded whole or not at all
-                out["rms_error"].append(np.sqrt(np.mean(error ** 2, axis=0)).tolist())
-                out["max_error"].append(np.max(np.abs(error), axis=0).tolist())
-                out["limit_events"] += [{"iteration": iteration, **e} for e in supervisor.events]
-                out["saturated_samples"].append(supervisor.saturated)
-                if iteration in SELECTED_ITERATIONS or iteration == config.iterations:
-                    out["traces"][iteration] = {"error": error, "q": result["arm.q"], "u": result["safety.u"]}
+                for kind, result in zip(kinds, results):
+                    _record(runs[kind], config, supervisors[kind], q_d, result, iteration)
             if progress:
-                progress(kind, iteration)
+                for kind in kinds:
+                    progress(kind, iteration)
     except KeyboardInterrupt:
-        out["interrupted"] = True
+        for run in runs.values():
+            run["interrupted"] = True
     finally:
-        if master is not None:
+        for master in masters:
             master.close()
+    for kind, out in runs.items():
+        _finish(config, kind, controllers[kind], out)
+    return runs
+
+
+def _learn(config: StudyConfig, controller, result, iteration: int) -> None:
+    """Hand the law the torque the arm received (``learn_from="applied"``)."""
+    if "terminated" in result.metadata:  # a swapped-in plant may end a trial early
+        stop = result.metadata["terminated"]
+        raise CosimulationError(f"iteration {iteration} ended early at t = {stop['time']:g} "
+                                f"({stop['reason']}); learning needs whole trials",
+                                stop["plant"], "", stop["time"])
+    if config.learn_from == "applied":
+        controller.use_applied_input(result["safety.u"])
+
+
+def _record(out: dict, config: StudyConfig, supervisor, q_d, result, iteration: int) -> None:
+    error = q_d - result["arm.q"]
+    out["rms_error"].append(np.sqrt(np.mean(error ** 2, axis=0)).tolist())
+    out["max_error"].append(np.max(np.abs(error), axis=0).tolist())
+    out["limit_events"] += [{"iteration": iteration, **e} for e in supervisor.events]
+    out["saturated_samples"].append(supervisor.saturated)
+    if iteration in SELECTED_ITERATIONS or iteration == config.iterations:
+        out["traces"][iteration] = {"error": error, "q": result["arm.q"], "u": result["safety.u"]}
+
+
+def _finish(config: StudyConfig, kind: str, controller, out: dict) -> None:
+    """The norm-optimal design's forecast; time, q_d and monotonicity."""
     if kind == "norm-optimal" and 1 in out["traces"]:  # the design's own forecast, from trial 1
         samples = len(out["traces"][1]["error"])
         out["predicted_error_norm"] = controller.design.predict(
@@ -226,7 +259,6 @@ def run_controller(config: StudyConfig, kind: str, progress=None) -> dict:
     out["q_d"] = desired_trajectory(out["time"], config.omega)[0]
     rms = np.array(out["rms_error"])
     out["monotonic"] = [bool(np.all(np.diff(rms[:, j]) <= 1e-12 * rms[0, j])) for j in range(N)] if len(rms) else []
-    return out
 
 
 def export_ssp(config: StudyConfig, path: str | Path, kind: str = "nilc") -> Path:
@@ -241,12 +273,7 @@ def export_ssp(config: StudyConfig, path: str | Path, kind: str = "nilc") -> Pat
 
 def run_study(config: StudyConfig, progress=None) -> dict:
     """The configured controllers for one start, until done or interrupted: {kind: run}."""
-    runs = {}
-    for kind in config.controllers:
-        runs[kind] = run_controller(config, kind, progress)
-        if runs[kind]["interrupted"]:
-            break
-    return runs
+    return run_controllers(config, config.controllers, progress)
 
 
 def _summary(config: StudyConfig, runs: dict, wall_time: float) -> dict:
@@ -284,8 +311,17 @@ def _save_traces(runs: dict, out_dir: Path, config: StudyConfig) -> str:
     return name
 
 
-def main(config: StudyConfig, starts: list[str], out_dir: str | Path) -> dict:
+def _timed_study(config: StudyConfig, report) -> tuple[dict, float]:
+    """run_study and its wall time; ``report((kind, iteration))`` after each iteration."""
+    started = time.perf_counter()
+    runs = run_study(config, lambda kind, iteration: report((kind, iteration)))
+    return runs, time.perf_counter() - started
+
+
+def main(config: StudyConfig, starts: list[str], out_dir: str | Path, workers: int = 2) -> dict:
     """Run the study for each start with a progress bar; write summary.json, traces, figures.
+    With ``workers`` > 1 the starts run in processes of their own (cosim.parallel), each
+    start's controllers stepped together (cosim.lockstep).
 
     Ctrl-C (or SIGTERM) stops it: the finished iterations are written, with
     ``"interrupted": true``; if none had finished, nothing is written and KeyboardInterrupt
@@ -300,18 +336,24 @@ def main(config: StudyConfig, starts: list[str], out_dir: str | Path) -> dict:
     total = len(starts) * len(config.controllers) * config.iterations
     finished = {}  # start -> (config, runs, summary)
     wall = time.perf_counter()
+    configs = [replace(config, start=start) for start in starts]
     with tqdm(total=total, unit="trial", desc="study A", disable=None) as bar:
         def progress(kind, iteration):
             bar.set_postfix_str(f"{kind} iteration {iteration}", refresh=False)
             bar.update(1)
 
-        for start in starts:
-            cfg, started = replace(config, start=start), time.perf_counter()
-            runs = run_study(cfg, progress)
+        if workers > 1 and len(starts) > 1:  # the starts in processes of their own
+            timed, _ = run_parallel(_timed_study, [(cfg,) for cfg in configs], workers,
+                                    lambda index, event: progress(*event))
+        else:
+            timed = []
+            for cfg in configs:
+                timed.append(_timed_study(cfg, lambda event: progress(*event)))
+                if any(r["interrupted"] for r in timed[-1][0].values()):
+                    break
+        for cfg, (runs, seconds) in ((c, t) for c, t in zip(configs, timed) if t is not None):
             if any(r["rms_error"] for r in runs.values()):
-                finished[start] = (cfg, runs, _summary(cfg, runs, time.perf_counter() - started))
-            if any(r["interrupted"] for r in runs.values()):
-                break
+                finished[cfg.start] = (cfg, runs, _summary(cfg, runs, seconds))
     if not finished:
         raise KeyboardInterrupt("no iteration had finished")
     with deferred(raise_after=False) as stopped:  # traces and summary belong together

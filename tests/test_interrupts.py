@@ -12,6 +12,7 @@ import pytest
 
 import studies.exo_nilc as exo_nilc
 from cosim.cli import main
+from cosim.lockstep import Lockstep
 from cosim.master import Master
 from studies.exo_nilc import StudyConfig
 
@@ -37,9 +38,10 @@ def no_temporaries(directory):
     return not list(directory.rglob("*.tmp"))
 
 
-@pytest.mark.parametrize("call, finished", [(1, {"nilc": 0}), (3, {"nilc": 2}), (5, {"nilc": 3, "ilc": 1})])
+@pytest.mark.parametrize("call, finished", [(1, {"nilc": 0}), (3, {"nilc": 2, "ilc": 2})])
 def test_study_a_interrupted_in_a_trial_keeps_the_finished_iterations(fmus, tmp_path, monkeypatch, call, finished):
-    interrupt_on_call(monkeypatch, Master, "run_trial", call)
+    """The two laws run in lockstep: an interrupt in a trial keeps the iterations before it."""
+    interrupt_on_call(monkeypatch, Lockstep, "run_trial", call)
     config = StudyConfig(iterations=3, duration=1.0, fmu_dir=fmu_dir(fmus))
     if not any(finished.values()):
         with pytest.raises(KeyboardInterrupt):
@@ -72,7 +74,7 @@ def test_study_a_interrupted_while_drawing_keeps_a_complete_summary(fmus, tmp_pa
 
 
 def test_the_cli_says_what_was_kept(tmp_path, monkeypatch, capsys):
-    def interrupted(config, starts, out):
+    def interrupted(config, starts, out, workers=2):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(exo_nilc, "main", interrupted)
