@@ -2,10 +2,13 @@
 
     python benchmarks/study_step_cost.py
 
-A: one trial of study A (arm and patient FMUs, reference tables, velocity estimator, NILC,
-   safety supervisor) at 1 ms.
+A: study A's closed loop (arm and patient FMUs, reference tables, velocity estimator, NILC,
+   safety supervisor) at 1 ms, one trial of one instance on its Master.
+L: the same loop, NILC and PID-type ILC alternating, 2, 4 and 8 instances in lockstep
+   (cosim.lockstep): the cost per instance and step.
 B: the master's bare loop from benchmarks/master_overhead.py: Exoskeleton5DOF.fmu under a
    PD block at 1 ms.
+Each figure is the best of three trials of 5 s (after one to warm up).
 """
 
 from __future__ import annotations
@@ -19,23 +22,53 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from master_overhead import master_run  # noqa: E402
 
 from cosim.export import build  # noqa: E402
-from studies.exo_nilc import StudyConfig, run_controller  # noqa: E402
+from cosim.fmu_tools import joint_limits, start_values  # noqa: E402
+from cosim.lockstep import Lockstep  # noqa: E402
+from cosim.master import Master  # noqa: E402
+from studies import exo_nilc  # noqa: E402
 
-DURATION = 10.0
+DURATION = 5.0
+INSTANCES = (1, 2, 4, 8)
+
+
+def study_masters(config, count: int) -> list[Master]:
+    masters = []
+    for i in range(count):
+        arm, patient, paths = exo_nilc._plants(config)
+        q_min, q_max = joint_limits(start_values(paths["Exoskeleton5DOF"]), exo_nilc.N)
+        law = exo_nilc.learning_law(config, ("nilc", "ilc")[i % 2])
+        wiring = exo_nilc._wiring(config, law, arm, patient, q_min, q_max)[0]
+        masters.append(Master(wiring, config.step, record=["arm.q", "safety.u"], progress=False,
+                              keep_trials=False))
+    return masters
+
+
+def per_instance_step(config, count: int) -> float:
+    """Best of three trials: seconds per instance and step."""
+    masters = study_masters(config, count)
+    run = masters[0].run_trial if count == 1 else Lockstep(masters).run_trial
+    run(DURATION)
+    best = float("inf")
+    for _ in range(3):
+        start = time.perf_counter()
+        run(DURATION)
+        best = min(best, time.perf_counter() - start)
+    for master in masters:
+        master.close()
+    return best / (DURATION / config.step) / count
 
 
 def main() -> None:
-    config = StudyConfig(iterations=1, duration=DURATION)
+    config = exo_nilc.StudyConfig(duration=DURATION)
     steps = round(DURATION / config.step)
-    study = []
-    for _ in range(3):
-        start = time.perf_counter()
-        run_controller(config, "nilc")
-        study.append((time.perf_counter() - start) / steps * 1e6)
+    cost = {n: per_instance_step(config, n) * 1e6 for n in INSTANCES}
     bare = min(master_run(build("Exoskeleton5DOF", 2).path, DURATION) for _ in range(3)) / steps * 1e6
-    print(f"study A, one NILC trial (7 components), 1 ms   {min(study):8.1f} us per step")
-    print(f"master bare: PD block + arm FMU, 1 ms          {bare:8.1f} us per step")
-    print(f"ratio study / bare master                      {min(study) / bare:8.2f}")
+    print(f"master bare: PD block + arm FMU, 1 ms               {bare:7.1f} us per step")
+    print(f"study A, one instance on its Master                 {cost[1]:7.1f} us per step"
+          f"   ratio to bare {cost[1] / bare:5.2f}")
+    for n in INSTANCES[1:]:
+        print(f"study A, {n} instances in lockstep, per instance      {cost[n]:7.1f} us per step"
+              f"   ratio to bare {cost[n] / bare:5.2f}   to one instance {cost[n] / cost[1]:5.2f}")
 
 
 if __name__ == "__main__":

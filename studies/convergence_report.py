@@ -40,13 +40,15 @@ import numpy as np
 from cosim.atomic import write_atomic
 from cosim.analysis import ltv
 from cosim.analysis.ilc import analyze
+from cosim.parallel import run_parallel
 
-from .exo_linear import closed_loop_along, joint_plants, learning_operator, learning_operators
-from .exo_nilc import (StudyConfig, desired_trajectory, learning_law, mean_posture, run_controller,
+from .exo_linear import arm_along, closed_loop_along, joint_plants, learning_operator, learning_operators
+from .exo_nilc import (StudyConfig, desired_trajectory, learning_law, mean_posture, run_controllers,
                        velocity_estimator)
 
 __all__ = ["analyse_study", "write_report"]
 
+LAWS = ("ilc", "nilc")
 JOINTS = ["shoulder abduction", "shoulder flexion", "elbow flexion", "forearm supination", "wrist flexion"]
 
 
@@ -62,23 +64,27 @@ def study_run(study_dir: Path | None) -> tuple[dict, dict] | None:
     return summary, dict(np.load(study_dir / "traces_aligned.npz"))
 
 
-def _cosimulated(config: StudyConfig, run, kind: str, study_dir):
-    """Iteration-1 error trace and per-iteration error norms of study A's aligned start."""
+def _cosimulated(config: StudyConfig, run, study_dir) -> dict:
+    """{kind: (iteration-1 error trace, per-iteration error norms, source)} for both laws, from
+    study A's aligned start in ``run`` or co-simulated here (the laws in lockstep)."""
     if run is not None:
         summary, traces = run
-        rms = np.array(summary["controllers"][kind]["rms_error"])
-        return traces[f"{kind}/error/1"], rms * np.sqrt(len(traces["time"])), f"study run in {study_dir}"
-    result = run_controller(config, kind)
-    rms = np.array(result["rms_error"])
-    return result["traces"][1]["error"], rms * np.sqrt(len(result["time"])), "co-simulated for this report"
+        return {kind: (traces[f"{kind}/error/1"],
+                       np.array(summary["controllers"][kind]["rms_error"]) * np.sqrt(len(traces["time"])),
+                       f"study run in {study_dir}") for kind in LAWS}
+    runs = run_controllers(config, list(LAWS))
+    return {kind: (r["traces"][1]["error"], np.array(r["rms_error"]) * np.sqrt(len(r["time"])),
+                   "co-simulated for this report") for kind, r in runs.items()}
 
 
-def along_trajectory(config: StudyConfig, law, estimator, e1: np.ndarray, iterations: int) -> dict:
+def along_trajectory(config: StudyConfig, law, estimator, e1: np.ndarray, iterations: int,
+                     arm=None) -> dict:
     """The law on the arm linearised along q_d (LTV, MIMO): lifted rho and sigma_max of the
-    error operator, and the predicted error norm per iteration and joint."""
+    error operator, and the predicted error norm per iteration and joint. ``arm``: the arm
+    along q_d (:func:`studies.exo_linear.arm_along`), if the caller has it already."""
     samples = len(e1)
     q, qd = desired_trajectory(config.step * np.arange(samples), config.omega)
-    G = closed_loop_along(config, law, estimator, q, qd)
+    G = closed_loop_along(config, law, estimator, q, qd, arm)
     L = learning_operators(law, estimator)
     tic = time.perf_counter()
     sigma = ltv.error_operator_sigma_max(G, L, samples)
@@ -87,12 +93,14 @@ def along_trajectory(config: StudyConfig, law, estimator, e1: np.ndarray, iterat
             "predicted_norm": ltv.predict(G, L, e1, iterations)}
 
 
-def analyse_study(config: StudyConfig, study_dir: Path | None = None, along: bool = True) -> dict:
+def analyse_study(config: StudyConfig, study_dir: Path | None = None, along: bool = True,
+                  workers: int = 2) -> dict:
     """Per-joint convergence of both learning laws, with predictions against co-simulation.
 
     With a study run in ``study_dir``, its configuration (gains, trial, drive inertia,
     Q-filter) is analysed and compared; otherwise ``config`` is co-simulated here.
-    ``along``: also the LTV analysis along the trajectory (:func:`along_trajectory`)."""
+    ``along``: also the LTV analysis along the trajectory (:func:`along_trajectory`). The
+    two laws are analysed in ``workers`` processes (cosim.parallel)."""
     from dataclasses import fields, replace
 
     start = time.perf_counter()
@@ -100,34 +108,42 @@ def analyse_study(config: StudyConfig, study_dir: Path | None = None, along: boo
     if run is not None:
         known = {f.name for f in fields(StudyConfig)}
         config = replace(config, **{k: v for k, v in run[0]["config"].items() if k in known})
+    cosimulated = _cosimulated(config, run, study_dir)
+    tic = time.perf_counter()
     q_mean = mean_posture(config)
     plants = joint_plants(config, q_mean)
     samples = int(round(config.duration / config.step)) + 1
+    laws = {kind: learning_law(config, kind) for kind in LAWS}
+    arm = None  # the arm along q_d, the same for both laws (computed before the workers start)
+    if along and any(law.form == "current" and law.q_filter is None for law in laws.values()):
+        arm = arm_along(config, *desired_trajectory(config.step * np.arange(samples), config.omega))
+
+    def analyse_law(kind, report):
+        return _law_analysis(config, laws[kind], plants, samples, cosimulated[kind], arm)
+
+    results, interrupted = run_parallel(analyse_law, [(kind,) for kind in LAWS], workers)
+    if interrupted or None in results:
+        raise KeyboardInterrupt("the convergence analysis was interrupted")
+    return {"operating_point": q_mean.tolist(), "horizon": samples, "laws": dict(zip(LAWS, results)),
+            "analysis_time_s": time.perf_counter() - tic, "total_time_s": time.perf_counter() - start}
+
+
+def _law_analysis(config: StudyConfig, law, plants, samples: int, cosimulated, arm) -> dict:
+    """One law: each joint at the mean posture and, with ``arm``, along the trajectory."""
+    e1, cosim_norms, source = cosimulated
     estimator = velocity_estimator(config)
-    out = {"operating_point": q_mean.tolist(), "horizon": samples, "laws": {}}
-    analysis_time = 0.0
-    for kind in ("ilc", "nilc"):
-        law = learning_law(config, kind)
-        e1, cosim_norms, source = _cosimulated(config, run, kind, study_dir)
-        rows = []
-        for j, P in enumerate(plants):
-            C = learning_operator(law, estimator, j)
-            # current form: P / (1 + C P), from the feed-forward to the angle
-            plant = control.feedback(P, C) if law.form == "current" else P
-            tic = time.perf_counter()
-            result = analyze(plant, C, law.q_filter_system, horizon=samples, shift=law.shift,
-                             zero_phase=True)
-            analysis_time += time.perf_counter() - tic
-            predicted = result.predict(e1[:, j], len(cosim_norms))
-            rows.append({"joint": j + 1, "name": JOINTS[j], "result": result,
-                         "predicted_norm": predicted, "cosimulated_norm": cosim_norms[:, j]})
-        out["laws"][kind] = {"rows": rows, "cosimulation": source}
-        if along and law.form == "current" and law.q_filter is None:
-            tic = time.perf_counter()
-            out["laws"][kind]["ltv"] = along_trajectory(config, law, estimator, e1, len(cosim_norms))
-            analysis_time += time.perf_counter() - tic
-    out["analysis_time_s"] = analysis_time
-    out["total_time_s"] = time.perf_counter() - start
+    rows = []
+    for j, P in enumerate(plants):
+        C = learning_operator(law, estimator, j)
+        # current form: P / (1 + C P), from the feed-forward to the angle
+        plant = control.feedback(P, C) if law.form == "current" else P
+        result = analyze(plant, C, law.q_filter_system, horizon=samples, shift=law.shift, zero_phase=True)
+        rows.append({"joint": j + 1, "name": JOINTS[j], "result": result,
+                     "predicted_norm": result.predict(e1[:, j], len(cosim_norms)),
+                     "cosimulated_norm": cosim_norms[:, j]})
+    out = {"rows": rows, "cosimulation": source}
+    if arm is not None and law.form == "current" and law.q_filter is None:
+        out["ltv"] = along_trajectory(config, law, estimator, e1, len(cosim_norms), arm)
     return out
 
 

@@ -12,6 +12,8 @@ at the study's step. A law's feedback C(z) is taken from the study's own blocks
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import control
 import numpy as np
 
@@ -20,15 +22,21 @@ from cosim.causalize import causalize
 from cosim.modelica import library_path, load
 
 __all__ = ["arm_model", "joint_plants", "learning_operator", "learning_operators", "closed_loop",
-           "closed_loop_along"]
+           "arm_along", "closed_loop_along"]
 
 
 N = 5
 
 
 def _linearizer(config):
+    return _arm_linearizer(float(config.drive_inertia))
+
+
+@lru_cache(maxsize=4)
+def _arm_linearizer(drive_inertia: float):
+    """The arm's ODE, parameters and linearizer (loaded once per drive inertia)."""
     ode = causalize(load(library_path(), "Exoskeleton5DOF"))
-    p = ode.parameters(**{f"J_drive[{i + 1}]": config.drive_inertia for i in range(N)})
+    p = ode.parameters(**{f"J_drive[{i + 1}]": drive_inertia for i in range(N)})
     return ode, p, Linearizer(ode, p)
 
 
@@ -68,25 +76,34 @@ def closed_loop(config, law, estimator, posture) -> control.StateSpace:
     return control.feedback(arm, learning_operators(law, estimator))
 
 
-def closed_loop_along(config, law, estimator, q, qd) -> tuple[np.ndarray, ...]:
-    """The closed loop of :func:`closed_loop`, linearised along a trajectory (q, qd: samples
-    x joints at the study's step) instead of at one posture (LTV): (A, B, C, D) with a
-    leading sample axis. The arm at sample t is linearised at (q, qd) with the torque that
-    makes it follow qd' (inverse dynamics), and discretised exactly."""
+def arm_along(config, q, qd) -> tuple[np.ndarray, np.ndarray]:
+    """The arm linearised along a trajectory (q, qd: samples x joints at the study's step)
+    and discretised exactly: (A, B) with a leading sample axis, B from the joint torques. At
+    sample t the arm is linearised at (q, qd) with the torque that makes it follow qd'
+    (inverse dynamics)."""
     ode, p, lin = _linearizer(config)
     samples = len(q)
     times = config.step * np.arange(samples)
     qdd = np.gradient(qd, config.step, axis=0)
+    xs = np.c_[q, qd]
+    rest = np.zeros((samples, 2 * N))
+    f, Bu = lin.matrices_along(times, xs, rest, "fB")
+    free = f[:, N:, 0]
+    torque = np.linalg.solve(Bu[:, N:, :N], (qdd - free)[..., None])[..., 0]  # inverse dynamics
+    Ac_arm, Bc_arm = lin.matrices_along(times, xs, np.c_[torque, np.zeros((samples, N))], "AB")
+    return discretize_along(Ac_arm, Bc_arm[:, :, :N], config.step)
+
+
+def closed_loop_along(config, law, estimator, q, qd, arm=None) -> tuple[np.ndarray, ...]:
+    """The closed loop of :func:`closed_loop`, linearised along a trajectory (LTV): (A, B, C,
+    D) with a leading sample axis; the arm as :func:`arm_along` gives it (``arm``: its result
+    for this trajectory, when the caller has it already)."""
+    Ap, Bp = arm if arm is not None else arm_along(config, q, qd)
+    samples = len(Ap)
     controller = learning_operators(law, estimator)
     Ac, Bc, Cc, Dc = (np.atleast_2d(np.asarray(m, float)) for m in
                       (controller.A, controller.B, controller.C, controller.D))
     n_p, n_c = 2 * N, Ac.shape[0]
-    xs = np.c_[q, qd]
-    _, Bu, _, _ = lin.matrices_along(times, xs, np.zeros((samples, 2 * N)))
-    free = np.array([ode.rhs(t, x, np.zeros(2 * N), p)[N:] for t, x in zip(times, xs)])
-    torque = np.linalg.solve(Bu[:, N:, :N], (qdd - free)[..., None])[..., 0]  # inverse dynamics
-    Ac_arm, Bc_arm, _, _ = lin.matrices_along(times, xs, np.c_[torque, np.zeros((samples, N))])
-    Ap, Bp = discretize_along(Ac_arm, Bc_arm[:, :, :N], config.step)
     Cp = np.eye(N, n_p)
     A = np.empty((samples, n_p + n_c, n_p + n_c))
     A[:, :n_p, :n_p] = Ap - Bp @ (Dc @ Cp)
@@ -96,5 +113,5 @@ def closed_loop_along(config, law, estimator, q, qd) -> tuple[np.ndarray, ...]:
     B = np.zeros((samples, n_p + n_c, N))
     B[:, :n_p] = Bp
     C = np.broadcast_to(np.c_[Cp, np.zeros((N, n_c))], (samples, N, n_p + n_c))
-    D = np.zeros((samples, N, N))
+    D = np.broadcast_to(np.zeros((N, N)), (samples, N, N))
     return A, B, C, D

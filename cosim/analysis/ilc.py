@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 from scipy.optimize import minimize_scalar
+from scipy.fft import irfft, next_fast_len, rfft
 from scipy.signal import butter, fftconvolve, filtfilt
 from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs, eigsh
 
@@ -53,19 +54,40 @@ def _as_ss(sys) -> control.StateSpace:
     return sys if isinstance(sys, control.StateSpace) else control.ss(sys)
 
 
+def _evaluate(sys, z: np.ndarray) -> np.ndarray:
+    """``sys(z)`` as python-control returns it ((len(z),) for SISO, else (outputs, inputs,
+    len(z))), for a state-space system by one batched solve C (zI - A)^-1 B + D over all z
+    (python-control solves frequency by frequency); a pole on the unit circle among z falls
+    back to python-control's own evaluation (inf there)."""
+    scalar = np.ndim(z) == 0
+    if not isinstance(sys, control.StateSpace) or sys.nstates == 0:
+        return np.asarray(sys(z))
+    z = np.atleast_1d(np.asarray(z, complex))
+    A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
+    try:
+        x = np.linalg.solve(z[:, None, None] * np.eye(len(A)) - A, np.broadcast_to(B, (len(z), *B.shape)))
+    except np.linalg.LinAlgError:
+        return np.asarray(sys(z[0] if scalar else z))
+    out = np.moveaxis(C @ x + D, 0, -1)  # (outputs, inputs, len(z))
+    out = out[0, 0] if out.shape[:2] == (1, 1) else out
+    return out[..., 0] if scalar else out
+
+
 def markov(sys, n: int) -> np.ndarray:
     """The first ``n`` Markov parameters h_0 = D, h_k = C A^(k-1) B, shape (n, outputs, inputs)."""
     sys = _as_ss(sys)
     A, B, C, D = (np.atleast_2d(np.asarray(m, float)) for m in (sys.A, sys.B, sys.C, sys.D))
     out = np.empty((n, D.shape[0], D.shape[1]))
     out[0] = D
-    if A.size == 0:
+    if A.size == 0 or n == 1:
         out[1:] = 0.0
         return out
-    X = B.copy()
-    for k in range(1, n):
-        out[k] = C @ X
-        X = A @ X
+    X = np.empty((n - 1, *B.shape))  # A^(k-1) B for k = 1 .. n-1
+    X[0] = B
+    rows, dot = list(X), np.dot  # (lists: cheaper to index in the loop)
+    for k in range(n - 2):
+        dot(A, rows[k], out=rows[k + 1])
+    out[1:] = C @ X
     return out
 
 
@@ -178,22 +200,34 @@ def fft_operators(h: np.ndarray):
     """(T, T') of the lifted operator with Markov parameters h (N, p, m) as functions of a
     signal (N, m) resp. (N, p), by FFT convolution with the transform computed once."""
     n = len(h)
-    size = 2 * n
-    H = np.fft.rfft(h, n=size, axis=0)  # (freq, p, m)
+    size = next_fast_len(2 * n - 1, real=True)  # long enough for no wrap-around, and fast
+    H = rfft(h, n=size, axis=0)  # (freq, p, m)
+    if h.shape[1:] == (1, 1):  # SISO: a product per frequency
+        H1 = H[:, :, 0]
+
+        def forward(x):
+            return irfft(H1 * rfft(x, n=size, axis=0), n=size, axis=0)[:n]
+
+        def adjoint(y):
+            return irfft(H1 * rfft(y[::-1], n=size, axis=0), n=size, axis=0)[:n][::-1]
+
+        return forward, adjoint
 
     def forward(x):  # causal convolution over the horizon
-        X = np.fft.rfft(x, n=size, axis=0)
-        return np.fft.irfft(np.einsum("fij,fj->fi", H, X), n=size, axis=0)[:n]
+        X = rfft(x, n=size, axis=0)
+        return irfft(np.einsum("fij,fj->fi", H, X), n=size, axis=0)[:n]
 
     def adjoint(y):  # the time-reversed convolution with the transposed blocks
-        Y = np.fft.rfft(y[::-1], n=size, axis=0)
-        return np.fft.irfft(np.einsum("fji,fj->fi", H, Y), n=size, axis=0)[:n][::-1]
+        Y = rfft(y[::-1], n=size, axis=0)
+        return irfft(np.einsum("fji,fj->fi", H, Y), n=size, axis=0)[:n][::-1]
 
     return forward, adjoint
 
 
 DENSE_LIMIT = 400
 """Lifted operators up to this many rows or columns are formed and decomposed densely."""
+SIGMA_TOL = 1e-5
+"""ARPACK's tolerance on the residual of the top eigenpair of T'T (relative)."""
 
 
 def _sigma_max(h: np.ndarray) -> float:
@@ -201,9 +235,10 @@ def _sigma_max(h: np.ndarray) -> float:
 
     Small operators are formed and decomposed densely. Larger ones: the largest eigenvalue
     of T'T by ARPACK's Lanczos iteration, with T and T' applied by FFT convolution (never
-    formed). Tolerance 1e-6 on that eigenvalue, a Ritz value converging quadratically:
-    sigma to about 1e-7 relative, also when the top singular values of a long trial cluster
-    (where power iteration stalls)."""
+    formed), started near the top singular vector (:func:`_start`). Tolerance 1e-5 on the
+    residual; the Ritz value converges quadratically: sigma to within 5e-7 relative (measured
+    on study A's laws against runs to 1e-6 from a random start), also when the top singular
+    values of a long trial cluster (where power iteration stalls)."""
     n, p, m = h.shape
     if not np.any(h):
         return 0.0
@@ -212,15 +247,32 @@ def _sigma_max(h: np.ndarray) -> float:
     forward, adjoint = fft_operators(h)
     gram = LinearOperator((n * m, n * m), matvec=lambda x: adjoint(forward(x.reshape(n, m))).ravel(),
                           dtype=float)
-    start = np.random.default_rng(0).normal(size=n * m)
     try:
-        top = eigsh(gram, k=1, which="LA", tol=1e-6, ncv=min(40, n * m - 1), v0=start,
+        top = eigsh(gram, k=1, which="LA", tol=SIGMA_TOL, ncv=min(40, n * m - 1), v0=_start(h),
                     return_eigenvectors=False)
     except ArpackNoConvergence as error:
         if not len(error.eigenvalues):
             raise RuntimeError("the lifted sigma_max did not converge (ARPACK)") from error
         top = error.eigenvalues
     return float(np.sqrt(max(float(top[0]), 0.0)))
+
+
+def _start(h: np.ndarray) -> np.ndarray:
+    """Lanczos' start: near the top singular vector of a long trial, a half-sine window
+    over the trial at the frequency where the system's gain peaks, on the input direction
+    of largest gain there (plus a little noise, so that no direction is missed)."""
+    n, p, m = h.shape
+    size = next_fast_len(2 * n - 1, real=True)
+    H = rfft(h, n=size, axis=0)
+    gains = np.abs(H).reshape(len(H), -1).max(axis=1)
+    peak = int(np.argmax(gains))
+    direction = np.linalg.svd(H[peak])[2][0].conj() if m > 1 else np.ones(1)
+    k = np.arange(n)
+    window = np.sin(np.pi * (k + 1) / (n + 1))
+    wave = np.real(np.exp(2j * np.pi * peak / size * k)[:, None] * direction[None, :])
+    start = window[:, None] * wave
+    noise = np.random.default_rng(0).normal(size=(n, m))
+    return (start / np.linalg.norm(start) + 1e-3 * noise / np.linalg.norm(noise)).ravel()
 
 
 def _dense(h: np.ndarray) -> np.ndarray:
@@ -244,7 +296,7 @@ def _frequency_gain(T, dt, f=None, points: int = 2000):
     z = np.exp(1j * w)
     with warnings.catch_warnings():  # a pole on the unit circle (an integrator) at some w
         warnings.simplefilter("ignore", RuntimeWarning)
-        resp = np.asarray(T(z))  # (outputs, inputs, len(f)) for MIMO, (len(f),) for SISO
+        resp = _evaluate(T, z)  # (outputs, inputs, len(f)) for MIMO, (len(f),) for SISO
     finite = np.all(np.isfinite(resp.reshape(-1, len(f))), axis=0)
     f, resp = f[finite], resp[..., finite]
     if resp.ndim == 1:
@@ -262,7 +314,7 @@ def _peak(T, dt, f, gain, scale=None) -> float:
     low, high = f[max(k - 1, 0)], f[min(k + 1, len(f) - 1)]
 
     def minus_gain(freq):
-        resp = np.asarray(T(np.exp(2j * np.pi * freq * dt)))
+        resp = _evaluate(T, np.exp(2j * np.pi * freq * dt))
         value = float(np.linalg.svd(np.atleast_2d(resp), compute_uv=False)[0])
         return -value * (scale(freq) if scale else 1.0)
 
@@ -348,7 +400,7 @@ def _response(sys, f, dt) -> np.ndarray:
     """A SISO system's complex response at frequencies ``f`` (Hz)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return np.atleast_1d(np.asarray(sys(np.exp(2j * np.pi * np.asarray(f) * dt)))).reshape(-1)
+        return np.atleast_1d(_evaluate(sys, np.exp(2j * np.pi * np.asarray(f) * dt))).reshape(-1)
 
 
 def _coefficients(Q) -> tuple[np.ndarray, np.ndarray]:

@@ -37,6 +37,10 @@ class Linearizer:
         u = ca.SX.sym("u", len(ode.input_names))
         p = ca.SX.sym("p", len(ode.parameter_names))
         f, g = ode.f(t, x, u, p), ode.g(t, x, u, p)
+        self._terms = {"f": f, "A": ca.jacobian(f, x), "B": ca.jacobian(f, u),
+                       "C": ca.jacobian(g, x), "D": ca.jacobian(g, u)}
+        self._symbols = [t, x, u, p]
+        self._mapped = {}
         self._jac = ca.Function("jacobians", [t, x, u, p], [ca.jacobian(f, x), ca.jacobian(f, u),
                                                       ca.jacobian(g, x), ca.jacobian(g, u)])
 
@@ -51,13 +55,17 @@ class Linearizer:
         return control.ss(A, B, C, D, states=ode.state_names, inputs=ode.input_names,
                           outputs=ode.output_names)
 
-    def matrices_along(self, times, xs, us) -> tuple[np.ndarray, ...]:
-        """A, B, C, D at every (t, x, u) of a trajectory, stacked on a leading sample axis
-        (one vectorised CasADi evaluation)."""
+    def matrices_along(self, times, xs, us, which: str = "ABCD") -> tuple[np.ndarray, ...]:
+        """The terms named in ``which`` ("f" the derivatives, "A", "B", "C", "D") at every
+        (t, x, u) of a trajectory, stacked on a leading sample axis (one vectorised CasADi
+        evaluation on two threads; the mapped function is kept for the next call)."""
         k = len(times)
-        mapped = self._jac.map(k)
-        out = mapped(np.asarray(times, float)[None, :], np.asarray(xs, float).T,
-                     np.asarray(us, float).T, np.repeat(self.p[:, None], k, axis=1))
+        if (which, k) not in self._mapped:
+            function = ca.Function(f"terms_{which}", self._symbols, [self._terms[w] for w in which])
+            self._mapped[which, k] = function.map(k, "thread", 2)
+        out = self._mapped[which, k](np.asarray(times, float)[None, :], np.asarray(xs, float).T,
+                                     np.asarray(us, float).T, np.repeat(self.p[:, None], k, axis=1))
+        out = out if isinstance(out, (list, tuple)) else [out]
         return tuple(np.array(m).reshape(m.shape[0], k, -1).transpose(1, 0, 2) for m in out)
 
     def along(self, times, xs, us, dt: float) -> list[control.StateSpace]:

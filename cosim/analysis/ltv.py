@@ -42,14 +42,18 @@ def simulate(sys, u: np.ndarray) -> np.ndarray:
     n = len(u)
     drive = _times(B, u)  # B_t u_t for every t at once: the loop does one product per sample
     x = np.zeros((n, A.shape[1]))
-    if len(A) > 1:
-        for t in range(n - 1):
-            x[t + 1] = A[t] @ x[t] + drive[t]
-    else:
-        A0 = A[0]
-        for t in range(n - 1):
-            x[t + 1] = A0 @ x[t] + drive[t]
+    _recur(list(A) if len(A) > 1 else [A[0]] * (n - 1), list(drive[:n - 1]), list(x))
     return _times(C, x) + _times(D, u)
+
+
+def _recur(matrices: list, drives: list, rows: list) -> None:
+    """rows[t + 1] = matrices[t] rows[t] + drives[t], in place (rows: views of one array;
+    lists, because indexing them costs less than indexing arrays in this loop)."""
+    dot = np.dot
+    for t, (M, d) in enumerate(zip(matrices, drives)):
+        row = rows[t + 1]
+        dot(M, rows[t], out=row)
+        row += d
 
 
 def adjoint(sys, y: np.ndarray) -> np.ndarray:
@@ -60,25 +64,21 @@ def adjoint(sys, y: np.ndarray) -> np.ndarray:
     source = _times(np.transpose(C, (0, 2, 1)), y)  # C_t' y_t
     lam = np.zeros((n + 1, A.shape[1]))  # lam[t + 1] = lambda_{t+1}, lambda_N = 0
     At = np.transpose(A, (0, 2, 1))
-    if len(A) > 1:
-        for t in range(n - 1, 0, -1):
-            lam[t] = At[t] @ lam[t + 1] + source[t]
-    else:
-        A0 = At[0]
-        for t in range(n - 1, 0, -1):
-            lam[t] = A0 @ lam[t + 1] + source[t]
+    # backwards: lam[t] = A_t' lam[t + 1] + source[t] for t = n - 1 .. 1, as a forward recursion
+    matrices = list(At[n - 1:0:-1]) if len(A) > 1 else [np.ascontiguousarray(At[0])] * (n - 1)
+    _recur(matrices, list(source[n - 1:0:-1]), list(lam[n:0:-1]))
     return _times(np.transpose(B, (0, 2, 1)), lam[1:]) + _times(np.transpose(D, (0, 2, 1)), y)
 
 
 def _times(M: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """M_t v_t for every sample (M with one sample: the same matrix for all)."""
-    if len(M) == 1:
+    """M_t v_t for every sample (M with one sample, or broadcast: the same matrix for all)."""
+    if len(M) == 1 or M.strides[0] == 0:
         return v @ M[0].T
     return np.einsum("tij,tj->ti", M[:len(v)], v)
 
 
-def _error_step(G, L, e):
-    return e - simulate(G, simulate(L, e))
+def _error_step(G, apply_L, e):
+    return e - simulate(G, apply_L(e))
 
 
 def spectral_radius(G, L) -> float:
@@ -123,8 +123,9 @@ def predict(G, L, e1: np.ndarray, iterations: int) -> np.ndarray:
     """Error norms of iterations 1..iterations of e_{k+1} = (I - G L) e_k, per output channel:
     shape (iterations, outputs)."""
     e = np.asarray(e1, float).reshape(len(e1), -1)
+    apply_L = _lti_or_ltv(L, len(e))[0]
     norms = [np.linalg.norm(e, axis=0)]
     for _ in range(iterations - 1):
-        e = _error_step(G, L, e)
+        e = _error_step(G, apply_L, e)
         norms.append(np.linalg.norm(e, axis=0))
     return np.array(norms)
