@@ -20,6 +20,8 @@ import queue
 import signal
 from typing import Callable
 
+from threadpoolctl import threadpool_limits
+
 from .interrupt import deferred
 
 __all__ = ["run_parallel"]
@@ -34,6 +36,9 @@ def _interrupt_once(signum, frame):
 def _worker(function, tasks, results) -> None:
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, _interrupt_once)
+    # The processes are the parallelism: BLAS threads on top of them would compete for the
+    # same cores (measured: the convergence report's two laws took 19 s instead of 7 s).
+    threadpool_limits(1)
     try:
         while True:
             item = tasks.get()
