@@ -122,6 +122,18 @@ class PDController(Block):
     def update(self, t, inputs):
         return {"u": self.kp * (inputs["r"] - inputs["y"]) + self.kd * (inputs["r_dot"] - inputs["y_dot"])}
 
+    def batched(self, blocks):
+        return _PDControllers(blocks) if same_type(blocks) else None
+
+
+class _PDControllers(BatchedBlock):
+    def __init__(self, blocks):
+        super().__init__(blocks)
+        self.kp, self.kd = np.stack([b.kp for b in blocks]), np.stack([b.kd for b in blocks])
+
+    def update(self, t, inputs):
+        return PDController.update(self, t, inputs)
+
 
 class Constant(Block):
     """A constant output."""

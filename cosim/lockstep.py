@@ -66,6 +66,10 @@ class Lockstep:
                 if (a.inputs, a.outputs) != (b.inputs, b.outputs) or first._ratio.get(name) != m._ratio.get(name):
                     raise WiringError(f"component {name!r} of master {i} has other ports or "
                                       "another sample time than in master 0")
+        components = [id(c) for m in masters for c in m.wiring.components.values()]
+        if len(set(components)) != len(components):
+            raise WiringError("the masters share a plant or block: each instance needs its own "
+                              "(a plant is one FMU instance; a block keeps its own state)")
         self.batches: dict[str, BatchedBlock] = {}
         for name in first.blocks:
             blocks = [m.blocks[name] for m in masters]

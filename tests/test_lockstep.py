@@ -103,7 +103,7 @@ def pd_loop(fmus, gain, extra=None):
 def test_unbatched_blocks_and_scaled_connections_step_one_by_one(fmus):
     alone = [pd_loop(fmus, g).run_trial(0.2) for g in (20.0, 40.0)]
     lockstep = Lockstep([pd_loop(fmus, g) for g in (20.0, 40.0)])
-    assert "double" not in lockstep.batched and "pd" not in lockstep.batched
+    assert "double" not in lockstep.batched and "pd" in lockstep.batched
     for a, b in zip(alone, lockstep.run_trial(0.2)):
         assert np.array_equal(a["arm.q"], b["arm.q"]) and np.array_equal(a["double.y"], b["double.y"])
 
@@ -131,6 +131,14 @@ def test_masters_of_another_shape_are_refused(fmus):
     other.wiring.components["double"].sample_time = 2 * STEP
     with pytest.raises(WiringError, match="differs|sample time"):
         Lockstep([pd_loop(fmus, 20.0), Master(other.wiring, 2 * STEP)])
+    shared = pd_loop(fmus, 20.0)
+    twin = Wiring()
+    for name, component in shared.wiring.components.items():
+        twin.add(name, component if name == "arm" else pd_loop(fmus, 20.0).wiring.components[name])
+    for end, source in shared.wiring.sources.items():
+        twin.connect(str(source), str(end), *shared.wiring.transforms.get(end, (1.0, 0.0)))
+    with pytest.raises(WiringError, match="share a plant"):
+        Lockstep([shared, Master(twin, STEP, record=["arm.q", "double.y"])])
     with pytest.raises(WiringError, match="records"):
         Lockstep([pd_loop(fmus, 20.0), Master(pd_loop(fmus, 20.0).wiring, STEP, record=["arm.q"])])
 
