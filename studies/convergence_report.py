@@ -41,10 +41,12 @@ from cosim.atomic import write_atomic
 from cosim.analysis import ltv
 from cosim.analysis.ilc import analyze
 from cosim.parallel import run_parallel
+from cosim.study_result import stamped
 
 from .exo_linear import arm_along, closed_loop_along, joint_plants, learning_operator, learning_operators
 from .exo_nilc import (StudyConfig, desired_trajectory, learning_law, mean_posture, run_controllers,
                        velocity_estimator)
+from .exo_nilc_result import StartRun, StudyAResult
 
 __all__ = ["analyse_study", "write_report"]
 
@@ -52,25 +54,19 @@ LAWS = ("ilc", "nilc")
 JOINTS = ["shoulder abduction", "shoulder flexion", "elbow flexion", "forearm supination", "wrist flexion"]
 
 
-def study_run(study_dir: Path | None) -> tuple[dict, dict] | None:
-    """The aligned-start summary and traces of a study A run in ``study_dir``, if there is one."""
-    if study_dir is None or not (study_dir / "summary.json").exists() or \
-            not (study_dir / "traces_aligned.npz").exists():
+def study_run(study_dir: Path | None) -> StartRun | None:
+    """The aligned start of a study A run in ``study_dir``, if there is one (a directory
+    with another kind or version of result is an error, cosim.study_result.SchemaError)."""
+    if study_dir is None or not (study_dir / "summary.json").exists():
         return None
-    summary = json.loads((study_dir / "summary.json").read_text())
-    summary = summary.get("starts", {}).get("aligned", summary)
-    if summary.get("start") != "aligned":
-        return None
-    return summary, dict(np.load(study_dir / "traces_aligned.npz"))
+    return StudyAResult.load(study_dir).starts.get("aligned")
 
 
-def _cosimulated(config: StudyConfig, run, study_dir) -> dict:
+def _cosimulated(config: StudyConfig, run: StartRun | None, study_dir) -> dict:
     """{kind: (iteration-1 error trace, per-iteration error norms, source)} for both laws, from
     study A's aligned start in ``run`` or co-simulated here (the laws in lockstep)."""
     if run is not None:
-        summary, traces = run
-        return {kind: (traces[f"{kind}/error/1"],
-                       np.array(summary["controllers"][kind]["rms_error"]) * np.sqrt(len(traces["time"])),
+        return {kind: (run.laws[kind].errors[1], run.laws[kind].rms_error * np.sqrt(len(run.time)),
                        f"study run in {study_dir}") for kind in LAWS}
     runs = run_controllers(config, list(LAWS))
     return {kind: (r["traces"][1]["error"], np.array(r["rms_error"]) * np.sqrt(len(r["time"])),
@@ -107,7 +103,7 @@ def analyse_study(config: StudyConfig, study_dir: Path | None = None, along: boo
     run = study_run(study_dir)
     if run is not None:
         known = {f.name for f in fields(StudyConfig)}
-        config = replace(config, **{k: v for k, v in run[0]["config"].items() if k in known})
+        config = replace(config, **{k: v for k, v in run.config.items() if k in known})
     cosimulated = _cosimulated(config, run, study_dir)
     tic = time.perf_counter()
     q_mean = mean_posture(config)
@@ -250,5 +246,5 @@ def write_report(analysis: dict, out_dir: Path) -> dict:
                 k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in law["ltv"].items()}
     parts.append("</body></html>")
     write_atomic(out_dir / "report.html", "\n".join(parts))
-    write_atomic(out_dir / "summary.json", json.dumps(summary, indent=1))
+    write_atomic(out_dir / "summary.json", json.dumps(stamped(summary, "rehab-cosim/convergence-report", 1), indent=1))
     return summary

@@ -24,7 +24,7 @@ import numpy as np
 
 from controllers import NILC, PIDILC, SafetySupervisor, Saturation, VelocityEstimator
 from controllers.norm_optimal import NormOptimalILC
-from cosim.atomic import write_atomic, write_npz
+from cosim.atomic import write_atomic
 from cosim.blocks import Table
 from cosim.export import build
 from cosim.fmu_tools import joint_limits, start_values
@@ -33,6 +33,8 @@ from cosim.lockstep import Lockstep
 from cosim.parallel import run_parallel
 from cosim.master import CosimulationError, Master, Wiring
 from cosim.plant import Plant, PortMap
+
+from .exo_nilc_result import summary_with_schema, write_traces
 
 __all__ = ["StudyConfig", "desired_trajectory", "initial_state", "learning_law", "velocity_estimator",
            "run_controller", "run_study"]
@@ -300,15 +302,7 @@ def _summary(config: StudyConfig, runs: dict, wall_time: float) -> dict:
 
 def _save_traces(runs: dict, out_dir: Path, config: StudyConfig) -> str:
     """Error traces of the selected iterations, for the convergence report (npz)."""
-    arrays = {}
-    for kind, run in runs.items():
-        if run["rms_error"]:
-            arrays["time"], arrays["q_d"] = run["time"], run["q_d"]
-        for iteration, trace in run["traces"].items():
-            arrays[f"{kind}/error/{iteration}"] = trace["error"]
-    name = f"traces_{config.start}.npz"
-    write_npz(out_dir / name, arrays)
-    return name
+    return write_traces(out_dir, config.start, runs)
 
 
 def _timed_study(config: StudyConfig, report) -> tuple[dict, float]:
@@ -359,7 +353,7 @@ def main(config: StudyConfig, starts: list[str], out_dir: str | Path, workers: i
     with deferred(raise_after=False) as stopped:  # traces and summary belong together
         for cfg, runs, s in finished.values():
             s["traces"] = _save_traces(runs, out_dir, cfg)
-        summary = _combined(finished, starts, time.perf_counter() - wall)
+        summary = summary_with_schema(_combined(finished, starts, time.perf_counter() - wall))
     try:
         if stopped:
             raise KeyboardInterrupt

@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
+from cosim.study_result import SchemaError
 from serial_chain_reference import Chain
 from studies.exo_nilc import StudyConfig, desired_trajectory, run_controller
+from studies.exo_nilc_result import StudyAResult
 
 N = 5
 
@@ -130,6 +132,22 @@ def test_convergence_report_against_a_study_run(fmus, tmp_path, capsys):
             assert not j["monotonic"] and j["q_cutoff_hz"]  # |T| > 1 in a band (docs/study_a.md)
         assert "study run in" in html and html.count("<img") >= 10
     assert "joint 1:" in printed and "analysis" in printed
+    # The typed result both sides share: what the study wrote, read back by name.
+    result = StudyAResult.load(study)
+    aligned = result.starts["aligned"]
+    assert set(aligned.laws) == {"nilc", "ilc"} and aligned.laws["nilc"].errors[1].shape == (11001, N)
+    assert np.allclose(aligned.laws["nilc"].rms_error, result.summary["controllers"]["nilc"]["rms_error"])
+    assert summary["schema"] == {"name": "rehab-cosim/convergence-report", "version": 1}
+    # A result of an older version is refused with what to do, not a KeyError in the report.
+    old = json.loads((study / "summary.json").read_text())
+    old["schema"]["version"] = 0
+    (study / "summary.json").write_text(json.dumps(old))
+    assert main(["report", "convergence", "--study-dir", str(study), "--out", str(tmp_path / "r2")]) == 1
+    assert "version 0; this rehab-cosim reads version 1: run the study again" in capsys.readouterr().err
+    del old["schema"]
+    (study / "summary.json").write_text(json.dumps(old))
+    with pytest.raises(SchemaError, match="without a schema version"):
+        StudyAResult.load(study)
 
 
 def test_a_trial_on_the_trajectory_starts_without_a_derivative_kick(fmus):
