@@ -21,7 +21,6 @@ which is continuous, with F' = f everywhere (tests check both).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 
@@ -42,6 +41,7 @@ class Saturation:
         if not (0 < self.alpha <= 1 and 0 < self.delta <= 1 and self.beta > self.delta):
             raise ValueError(f"need alpha, delta in (0, 1] and beta > delta; got alpha={self.alpha}, "
                              f"delta={self.delta}, beta={self.beta}")
+        object.__setattr__(self, "_slope", self.delta ** (self.alpha - 1))  # (f runs every sample)
 
     def f(self, x):
         """Eq. 9, element-wise. (min(|x|, beta)^alpha covers both outer pieces at once.)"""
@@ -78,6 +78,6 @@ class Saturation:
         """|f(x)| <= beta^alpha."""
         return self.beta ** self.alpha
 
-    @cached_property
+    @property
     def slope_at_zero(self) -> float:
-        return self.delta ** (self.alpha - 1)
+        return self._slope
