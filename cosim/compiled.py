@@ -10,7 +10,8 @@ and tests compare the two to the last bit.
 
 The shared library is kept in the per-user cache (:func:`cosim.paths.cache_dir`), named
 by a hash of the generated code and the compiler, written atomically (several processes
-may build it at once).
+may build it at once). A compiled function pickles as its CasADi function and is compiled
+(or found in the cache) again where it is unpickled, e.g. inside a block exported as an FMU.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ class CompiledFunction:
     the next call overwrites (copy what you keep)."""
 
     def __init__(self, function: ca.Function, directory: str | Path | None = None):
+        self._function, self._directory = function, directory
         for kind, count, sparsity in (("input", function.n_in(), function.sparsity_in),
                                       ("output", function.n_out(), function.sparsity_out)):
             for i in range(count):
@@ -61,6 +63,12 @@ class CompiledFunction:
         self._call = (*(ctypes.c_void_p(a) for a in (ctypes.addressof(self._arg), ctypes.addressof(self._res),
                                                       self._iw.ctypes.data, self._w.ctypes.data)),
                       ctypes.c_int(0))
+
+    def __getstate__(self):  # the CasADi function travels (e.g. into a block FMU) and is compiled there
+        return {"function": self._function, "directory": self._directory}
+
+    def __setstate__(self, state):
+        self.__init__(state["function"], state["directory"])
 
     def __call__(self, *inputs) -> list[np.ndarray]:
         for buffer, value in zip(self._inputs, inputs):

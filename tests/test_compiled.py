@@ -1,6 +1,8 @@
 """CasADi functions compiled to C (cosim.compiled): the same numbers as CasADi's own
 evaluation, to the last bit, from a cached library."""
 
+import pickle
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -32,6 +34,8 @@ def test_matrices_come_back_column_major_and_the_library_is_cached(tmp_path):
     assert len(list(tmp_path.glob("mixed_*.so"))) == 1
     CompiledFunction(f, tmp_path)  # the same code: the same library, not another
     assert len(list(tmp_path.glob("*.so"))) == 1 and not list(tmp_path.glob("tmp*"))
+    again = pickle.loads(pickle.dumps(compiled))  # (blocks holding one are exported as FMUs)
+    assert np.array_equal(again(X, Y)[1], out[1])
 
 
 def test_a_sparse_function_is_refused_with_the_fix(tmp_path):
