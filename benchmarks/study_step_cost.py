@@ -37,7 +37,7 @@ def study_masters(config, count: int) -> list[Master]:
         arm, patient, paths = exo_nilc._plants(config)
         q_min, q_max = joint_limits(start_values(paths["Exoskeleton5DOF"]), exo_nilc.N)
         law = exo_nilc.learning_law(config, ("nilc", "ilc")[i % 2])
-        wiring = exo_nilc._wiring(config, law, arm, patient, q_min, q_max)[0]
+        wiring = exo_nilc._wiring(config, law, arm, patient, q_min, q_max).wiring
         masters.append(Master(wiring, config.step, record=["arm.q", "safety.u"], progress=False,
                               keep_trials=False))
     return masters

@@ -121,7 +121,17 @@ def _plants(config: StudyConfig):
     return arm, Plant(paths["PatientLimb5"], patient_ports, name="patient"), paths
 
 
-def _wiring(config: StudyConfig, controller, arm: Plant, patient: Plant, q_min, q_max):
+@dataclass(frozen=True)
+class StudyRig:
+    """One law's closed loop, built: the wiring, the safety supervisor (its events and
+    clipping count are read after each trial) and the desired trajectory per sample."""
+
+    wiring: Wiring
+    safety: SafetySupervisor
+    q_d: np.ndarray
+
+
+def _wiring(config: StudyConfig, controller, arm: Plant, patient: Plant, q_min, q_max) -> StudyRig:
     h = config.step
     times = np.arange(0.0, config.duration + h / 2, h)
     q_d, qd_d = desired_trajectory(times, config.omega)
@@ -138,7 +148,7 @@ def _wiring(config: StudyConfig, controller, arm: Plant, patient: Plant, q_min, 
                      ("arm.q", "safety.q"), ("safety.u", "arm.u"), ("arm.q", "patient.q"),
                      ("arm.qd", "patient.qd"), ("patient.tau", "arm.tau_ext")):
         w.connect(src, dst)
-    return w, supervisor, q_d
+    return StudyRig(w, supervisor, q_d)
 
 
 CONTROLLERS = ("nilc", "ilc", "norm-optimal")
@@ -203,8 +213,9 @@ def run_controllers(config: StudyConfig, kinds: list[str], progress=None) -> dic
         for kind, controller in controllers.items():
             arm, patient, paths = _plants(config)
             q_min, q_max = joint_limits(start_values(paths["Exoskeleton5DOF"]), N)
-            wiring, supervisors[kind], q_d = _wiring(config, controller, arm, patient, q_min, q_max)
-            masters.append(Master(wiring, config.step, record=["arm.q", "safety.u"], progress=False,
+            rig = _wiring(config, controller, arm, patient, q_min, q_max)
+            supervisors[kind], q_d = rig.safety, rig.q_d
+            masters.append(Master(rig.wiring, config.step, record=["arm.q", "safety.u"], progress=False,
                                   keep_trials=False))
         run_trial = Lockstep(masters).run_trial if len(masters) > 1 else lambda d: [masters[0].run_trial(d)]
         for iteration in range(1, config.iterations + 1):
@@ -269,7 +280,7 @@ def export_ssp(config: StudyConfig, path: str | Path, kind: str = "nilc") -> Pat
 
     arm, patient, paths = _plants(config)
     q_min, q_max = joint_limits(start_values(paths["Exoskeleton5DOF"]), N)
-    wiring = _wiring(config, learning_law(config, kind), arm, patient, q_min, q_max)[0]
+    wiring = _wiring(config, learning_law(config, kind), arm, patient, q_min, q_max).wiring
     return save(wiring, path, config.step, config.duration, name=f"exo_nilc_{kind}_{config.start}")
 
 

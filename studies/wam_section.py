@@ -116,8 +116,35 @@ def _targets(arm: ArmModel, distance: float):
     return x_a, x_b, arm.inverse_kinematics(x_a, POSTURE, fixed=2)
 
 
-def _wiring(config: SectionConfig, arm: ArmModel, therapist=None):
-    """The section's wiring; ``therapist``: a block with input ``f_in`` (the controller's
+@dataclass(frozen=True)
+class SectionSetup:
+    """Where a section's reaches go and how long they take: targets A and B (m), the arm's
+    posture at A, the cued reach duration and cycle (s), the patient model's impedance
+    parameters (K_rest, K_active, B_rest, B_active)."""
+
+    x_A: np.ndarray
+    x_B: np.ndarray
+    q_A: np.ndarray
+    T_move: float
+    cycle: float
+    impedance: dict
+
+
+@dataclass(frozen=True)
+class SectionRig:
+    """A section's closed loop, built: the wiring, the blocks the study reads back after a
+    run (the safety supervisor, the resistance controller, the impedance trigger if the
+    controller is triggered) and the setup."""
+
+    wiring: Wiring
+    safety: SafetySupervisor
+    resistance: ResistanceController
+    trigger: ImpedanceTrigger | None
+    setup: SectionSetup
+
+
+def _wiring(config: SectionConfig, arm: ArmModel, therapist=None) -> SectionRig:
+    """The section's closed loop; ``therapist``: a block with input ``f_in`` (the controller's
     resistance command) and output ``f`` (what the WAM renders), put between the two (the
     console's override)."""
     h, patient = config.step, config.patient_now
@@ -179,8 +206,8 @@ def _wiring(config: SectionConfig, arm: ArmModel, therapist=None):
     patient_start = start_values(paths["VirtualPatient"])
     impedance = {name: patient_ports.parameters.get(name, patient_start[name])
                  for name in ("K_rest", "K_active", "B_rest", "B_active")}
-    return w, (safety, resistance), {"x_A": x_a, "x_B": x_b, "q_A": q_a, "T_move": T_move,
-                                     "cycle": cycle, "impedance": impedance}
+    trigger = w.components["f_cmd"] if config.controller == "triggered" else None
+    return SectionRig(w, safety, resistance, trigger, SectionSetup(x_a, x_b, q_a, T_move, cycle, impedance))
 
 
 def _torque_share(arm: ArmModel, config: SectionConfig, q_a) -> np.ndarray:
@@ -197,18 +224,18 @@ def export_ssp(config: SectionConfig, path: str | Path) -> Path:
     """The section's closed loop (WAM, patient, every block; the section's length) as an SSP."""
     from cosim.ssp import save
 
-    wiring, _, setup = _wiring(config, _arm())
-    duration = round(config.cycles * setup["cycle"] / config.step) * config.step
-    return save(wiring, path, config.step, duration, name=f"wam_section_{config.patient}")
+    rig = _wiring(config, _arm())
+    duration = round(config.cycles * rig.setup.cycle / config.step) * config.step
+    return save(rig.wiring, path, config.step, duration, name=f"wam_section_{config.patient}")
 
 
 def simulate_section(config: SectionConfig, arm: ArmModel | None = None, progress=None,
                      reaches: int | None = None) -> dict:
     """Co-simulate the section (or its first ``reaches`` reaches); the recorded traces and
     the setup. ``progress(t, duration)`` is called as the simulation advances."""
-    wiring, (safety, resistance), setup = _wiring(config, arm or _arm())
-    cycle = setup["cycle"]
-    master = Master(wiring, config.step, record=RECORD, progress=False)
+    rig = _wiring(config, arm or _arm())
+    cycle = rig.setup.cycle
+    master = Master(rig.wiring, config.step, record=RECORD, progress=False)
     try:
         duration = round((reaches or 2 * config.cycles) * cycle / 2 / config.step) * config.step
         tick = (lambda t: progress(t, duration)) if progress else None
@@ -217,11 +244,10 @@ def simulate_section(config: SectionConfig, arm: ArmModel | None = None, progres
         master.close()
     traces = {name: result[name] for name in RECORD}
     traces["time"] = result.time
-    out = {"traces": traces, "setup": setup, "cycle": cycle, "limit_events": safety.events,
-           "saturated_samples": safety.saturated, "resistance_limited_samples": resistance.limited}
-    trigger = wiring.components["f_cmd"]
-    if isinstance(trigger, ImpedanceTrigger):
-        out["trigger"] = {"events": trigger.events, "u_v": trigger.u_v, "f_trig": trigger.f_trig}
+    out = {"traces": traces, "setup": rig.setup, "cycle": cycle, "limit_events": rig.safety.events,
+           "saturated_samples": rig.safety.saturated, "resistance_limited_samples": rig.resistance.limited}
+    if rig.trigger is not None:
+        out["trigger"] = {"events": rig.trigger.events, "u_v": rig.trigger.u_v, "f_trig": rig.trigger.f_trig}
     return out
 
 
@@ -261,11 +287,11 @@ def mean_resistance_overcome(reaches: list[dict]) -> float:
     return float(np.mean(moving)) if moving else 0.0
 
 
-def reach_number(index: int, t, p, v, f_res, setup: dict) -> dict:
+def reach_number(index: int, t, p, v, f_res, setup: SectionSetup) -> dict:
     """:func:`reach_measures` of reach ``index`` (0-based) of a section: alternately A to B
     and B to A, each half a cycle long."""
-    half = setup["cycle"] / 2
-    target, origin = (setup["x_B"], setup["x_A"]) if index % 2 == 0 else (setup["x_A"], setup["x_B"])
+    half = setup.cycle / 2
+    target, origin = (setup.x_B, setup.x_A) if index % 2 == 0 else (setup.x_A, setup.x_B)
     return reach_measures(t, p, v, f_res, index * half, half, target, origin)
 
 
@@ -300,8 +326,8 @@ def run_section(config: SectionConfig, out_dir: str | Path | None = None, progre
     summary = {
         "config": asdict(config),
         "patient": config.patient_now.describe(),
-        "cued_reach_duration_s": run["setup"]["T_move"],
-        "targets_m": {"A": run["setup"]["x_A"].tolist(), "B": run["setup"]["x_B"].tolist()},
+        "cued_reach_duration_s": run["setup"].T_move,
+        "targets_m": {"A": run["setup"].x_A.tolist(), "B": run["setup"].x_B.tolist()},
         "cycles": cycles,
         "completed_cycles": len(done),
         "completed": len(done) == config.cycles,
@@ -310,7 +336,7 @@ def run_section(config: SectionConfig, out_dir: str | Path | None = None, progre
         "mean_impedance_while_moving": {
             "b_e_N_s_m": float(np.mean(tr["rls.b_e"][moving])) if moving.any() else None,
             "k_e_N_m": float(np.mean(tr["rls.k_e"][moving])) if moving.any() else None},
-        "model_impedance_while_moving": _model_impedance(run["setup"]["impedance"], tr["patient.activation"][moving]),
+        "model_impedance_while_moving": _model_impedance(run["setup"].impedance, tr["patient.activation"][moving]),
         "limit_events": run["limit_events"],
         "saturated_samples": run["saturated_samples"],
         "resistance_limited_samples": run["resistance_limited_samples"],

@@ -23,7 +23,7 @@ def write_figures(run: dict, cycles: list[dict], out_dir: Path, config) -> list[
         inside = (tr["time"] >= (c["cycle"] - 1) * run["cycle"]) & (tr["time"] < c["cycle"] * run["cycle"])
         ax.plot(tr["wam.p"][inside, 1], tr["wam.p"][inside, 2], color=colour, lw=0.8,
                 label=f"cycle {c['cycle']}" + ("" if c["completed"] else " (incomplete)"))
-    for label, x in (("A", setup["x_A"]), ("B", setup["x_B"])):
+    for label, x in (("A", setup.x_A), ("B", setup.x_B)):
         ax.plot(x[1], x[2], "ko")
         ax.annotate(label, (x[1], x[2]), textcoords="offset points", xytext=(6, 6))
     ax.set_xlabel("y (sideways) / m")

@@ -34,7 +34,7 @@ def _study_a(duration):
     config = ex.StudyConfig(duration=duration)
     arm, patient, paths = ex._plants(config)
     q_min, q_max = joint_limits(start_values(paths["Exoskeleton5DOF"]), 5)
-    return ex._wiring(config, ex.learning_law(config, "nilc"), arm, patient, q_min, q_max)[0], config
+    return ex._wiring(config, ex.learning_law(config, "nilc"), arm, patient, q_min, q_max).wiring, config
 
 
 def _other_master(master, path, step, stop, component, names):

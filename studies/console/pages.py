@@ -109,7 +109,7 @@ def live_page(session: Session):
                     source.data = {k: [] for k in source.data}
                 cursor.update(sample=0, reaches=0, section=session.section_id)
             if session.setup is not None and not targets.data["y"]:
-                a, b = session.setup["x_A"], session.setup["x_B"]
+                a, b = session.setup.x_A, session.setup.x_B
                 targets.data = {"y": [a[1], b[1]], "z": [a[2], b[2]], "label": ["A", "B"]}
             new = session.traces(cursor["sample"], EVERY)
             if new["t"]:

@@ -193,14 +193,13 @@ class Session:
         config = self.config
         try:
             self.robot_limit = self._limit(config.patient)
-            wiring, (self.safety, _), self.setup = _wiring(config, self._arm, self.therapist)
-            self.cycle = self.setup["cycle"]
+            rig = _wiring(config, self._arm, self.therapist)
+            wiring, self.safety, self.setup, self.cycle = rig.wiring, rig.safety, rig.setup, rig.setup.cycle
             wiring.add("monitor", Monitor(self, config.step))
             for port, source in (("p", "wam.p"), ("v", "wam.v"), ("cue", "cue.x"), ("f_cmd", "therapist.f"),
                                  ("F", "resistance.F"), ("b_e", "rls.b_e"), ("k_e", "rls.k_e")):
                 wiring.connect(source, f"monitor.{port}")
-            trigger = wiring.components["f_cmd"]
-            self.trigger = trigger if hasattr(trigger, "events") else None
+            self.trigger = rig.trigger
             duration = round(config.cycles * self.cycle / config.step) * config.step
             samples = int(round(duration / config.step)) + 1
             self.time = np.zeros(samples)
