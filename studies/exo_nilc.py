@@ -364,7 +364,7 @@ def main(config: StudyConfig, starts: list[str], out_dir: str | Path, workers: i
     with deferred(raise_after=False) as stopped:  # traces and summary belong together
         for cfg, runs, s in finished.values():
             s["traces"] = _save_traces(runs, out_dir, cfg)
-        summary = summary_with_schema(_combined(finished, starts, time.perf_counter() - wall))
+        summary = _combined(finished, starts, time.perf_counter() - wall)
     try:
         if stopped:
             raise KeyboardInterrupt
@@ -373,6 +373,7 @@ def main(config: StudyConfig, starts: list[str], out_dir: str | Path, workers: i
     except KeyboardInterrupt:  # the figures are left unfinished, the summary says so
         summary["interrupted"] = True
         summary["figures_incomplete"] = True
+    summary = summary_with_schema(summary)  # (after the figures: a start's summary names them)
     with deferred(raise_after=False):  # everything is finished: written whatever arrives
         write_atomic(out_dir / "summary.json", json.dumps(summary, indent=1))
     return summary
