@@ -13,6 +13,14 @@ clipped to [lambda_min, 1]. A large prediction error (the limb changed) forgets 
 small one keeps the memory long. While the limb is at rest the data excite nothing and P
 would grow as lambda^-k; its trace is bounded by 2 p0 (covariance limiting).
 
+``instrument=True`` (instrumental variables, Soderstrom and Stoica 1989): the estimator
+gets a third input ``z``, a signal that moves the limb but is independent of the limb's own
+force disturbances, e.g. the robot's force perturbation (Perreault et al. 2001), and uses
+(z(k), z(k-1)) in place of the regressors where least squares correlates them with the
+error: K = P Z' (lambda I + Phi P Z')^-1, P = (P - K Phi P) / lambda. In closed loop, where
+the limb's motor noise moves the hand it is measured through, least squares is biased and
+the instrumental estimate is not (tests/test_rls.py; docs/study_b.md measures both).
+
 With ``axes`` > 1 the force and displacement are vectors (e.g. the three Cartesian axes of
 the end effector) and every axis gives one equation for the same (a1, a2): an isotropic
 impedance. The batch update uses S = lambda I + Phi P Phi' and the information
@@ -33,9 +41,10 @@ class ImpedanceRLS(Block):
     outputs ``b_e``, ``k_e`` and the forgetting factor ``lambda``."""
 
     def __init__(self, sample_time: float, sigma0: float = 1.0, lambda_min: float = 0.95,
-                 p0: float = 1e8, theta0=(0.0, 0.0), axes: int = 1):
-        super().__init__(inputs={"f": axes, "dx": axes}, outputs={"b_e": 1, "k_e": 1, "lambda": 1},
-                         sample_time=sample_time)
+                 p0: float = 1e8, theta0=(0.0, 0.0), axes: int = 1, instrument: bool = False):
+        inputs = {"f": axes, "dx": axes, **({"z": axes} if instrument else {})}
+        super().__init__(inputs=inputs, outputs={"b_e": 1, "k_e": 1, "lambda": 1}, sample_time=sample_time)
+        self.instrument = instrument
         if not 0 < lambda_min <= 1:
             raise ValueError(f"lambda_min must lie in (0, 1], not {lambda_min}")
         self.sigma0, self.lambda_min, self.p0 = sigma0, lambda_min, p0
@@ -56,8 +65,11 @@ class ImpedanceRLS(Block):
 
     def update(self, t, inputs):
         f, dx = np.array(inputs["f"], float), np.array(inputs["dx"], float)
-        if self._previous is not None:
-            f_prev, dx_prev = self._previous
+        z = np.array(inputs["z"], float) if self.instrument else dx
+        if self._previous is not None and self.instrument:
+            self._instrumental_step(f, dx, z)
+        elif self._previous is not None:
+            f_prev, dx_prev, _ = self._previous
             phi = np.column_stack([dx, dx_prev])
             PphiT = self.P @ phi.T
             S = self.lam * np.eye(len(f)) + phi @ PphiT
@@ -74,6 +86,23 @@ class ImpedanceRLS(Block):
                 self.P *= 2 * self.p0 / trace
             info = self.lam * error @ np.linalg.solve(S, error)
             self.lam = float(np.clip(1 - info / self.sigma0, self.lambda_min, 1.0))
-        self._previous = (f, dx)
+        self._previous = (f, dx, z)
         b_e, k_e = self.impedance
         return {"b_e": np.array([b_e]), "k_e": np.array([k_e]), "lambda": np.array([self.lam])}
+
+    def _instrumental_step(self, f, dx, z) -> None:
+        """One instrumental-variable update (the instruments in place of the regressors where
+        least squares would correlate them with the error); the same forgetting and limit."""
+        f_prev, dx_prev, z_prev = self._previous
+        phi, zeta = np.column_stack([dx, dx_prev]), np.column_stack([z, z_prev])
+        PzT = self.P @ zeta.T
+        S = self.lam * np.eye(len(f)) + phi @ PzT
+        gain = np.linalg.solve(S.T, PzT.T).T  # P Z' S^-1
+        error = f + f_prev - phi @ self.theta
+        self.theta = self.theta + gain @ error
+        self.P = (self.P - gain @ phi @ self.P) / self.lam
+        trace = np.trace(self.P)
+        if abs(trace) > 2 * self.p0:
+            self.P *= 2 * self.p0 / abs(trace)
+        info = self.lam * error @ np.linalg.solve(S, error)
+        self.lam = float(np.clip(1 - abs(info) / self.sigma0, self.lambda_min, 1.0))

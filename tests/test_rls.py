@@ -113,3 +113,30 @@ def test_at_rest_the_covariance_is_bounded_at_twice_p0():
     assert out["lambda"][0] == 0.9
     assert np.trace(rls.P) == pytest.approx(200.0, rel=1e-12)
     assert np.all(np.linalg.eigvalsh(rls.P) > 0)
+
+
+def test_instrumental_variables_remove_the_closed_loop_bias_of_least_squares():
+    """A hand pushed by a known perturbation p and by the limb's own motor noise d: the
+    measured limb force f = k x + b x' + d, and x moves with d (closed loop), so least squares
+    is biased; with p as the instrument the estimate is the limb's."""
+    T, fine, b_e, k_e, m = 0.01, 1e-4, 15.0, 400.0, 2.0
+    t = np.arange(0, 60, fine)
+    rng = np.random.default_rng(1)
+    p = sum(2.0 * np.sin(2 * np.pi * f * t + rng.uniform(0, 6.3)) for f in (2.1, 3.3, 4.7, 6.1, 7.9))
+    d = sum(3.0 * np.sin(2 * np.pi * f * t + rng.uniform(0, 6.3)) for f in (1.3, 2.7, 5.3, 9.1))
+    x, v, force = np.zeros(len(t)), np.zeros(len(t)), np.zeros(len(t))
+    for k in range(len(t) - 1):  # m x'' = p - f (semi-implicit Euler, fine step)
+        force[k] = k_e * x[k] + b_e * v[k] + d[k]
+        v[k + 1] = v[k] + fine * (p[k] - force[k]) / m
+        x[k + 1] = x[k] + fine * v[k + 1]
+    force[-1] = k_e * x[-1] + b_e * v[-1] + d[-1]
+    every = int(round(T / fine))
+    samples = [{"f": np.array([force[k]]), "dx": np.array([x[k]]), "z": np.array([p[k]])}
+               for k in range(0, len(t), every)]
+    plain, iv = ImpedanceRLS(T, sigma0=1e9, lambda_min=1.0), ImpedanceRLS(T, sigma0=1e9, lambda_min=1.0, instrument=True)
+    for k, inputs in enumerate(samples):
+        ls_out = plain.update(k * T, {"f": inputs["f"], "dx": inputs["dx"]})
+        iv_out = iv.update(k * T, inputs)
+    assert ls_out["b_e"][0] < 0.5 * b_e and ls_out["k_e"][0] < 0.97 * k_e  # biased by the noise
+    assert iv_out["k_e"][0] == pytest.approx(k_e, rel=0.01)  # (Tustin at 100 Hz: 0.4 % low)
+    assert iv_out["b_e"][0] == pytest.approx(b_e, rel=0.02)
