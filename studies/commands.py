@@ -155,6 +155,10 @@ class WamSection(Command):
                             help="RMS of a 2-8 Hz multisine force that excites the limb for the impedance "
                                  f"estimator (default {d['perturbation']:g}, as the paper; 4 N makes the "
                                  "damping identifiable)")
+        parser.add_argument("--instrumental", action="store_true",
+                            help="estimate the impedance by instrumental variables with the perturbation "
+                                 "as the instrument (needs --perturbation; removes the closed-loop bias "
+                                 "of least squares, docs/study_b.md)")
         parser.add_argument("--out", type=Path, default=Path("out/wam-section"), help="output directory")
         _export_option(parser, "the section's closed loop (full gravity compensation unless "
                                "--gravity zero)")
@@ -162,8 +166,10 @@ class WamSection(Command):
     def config_from_args(self, args):
         from studies.wam_section import SectionConfig
 
+        if args.instrumental and not args.perturbation > 0:
+            raise UsageError("--instrumental needs --perturbation N > 0 (the perturbation is its instrument)")
         return SectionConfig(patient=args.patient, resistance=args.resistance, cycles=args.cycles,
-                             perturbation=args.perturbation)
+                             perturbation=args.perturbation, rls_instrument=args.instrumental)
 
     def run(self, config, args):
         from studies.wam_section import export_ssp, main

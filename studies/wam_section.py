@@ -84,6 +84,10 @@ class SectionConfig:
     fatigue_start: float = 0.0
     perturbation: float = 0.0
     """RMS of a multisine force the WAM adds to excite the limb for the estimator, N (0: off)."""
+    rls_instrument: bool = False
+    """Estimate by instrumental variables with the perturbation as the instrument (needs
+    ``perturbation`` > 0): free of the bias the limb's own motor noise gives least squares
+    in closed loop (docs/study_b.md)."""
     patient_overrides: dict = field(default_factory=dict)
     fmi_version: int = 2
     fmu_dir: str | None = None
@@ -97,6 +101,8 @@ class SectionConfig:
             raise ValueError(f"gravity must be full or zero, not {self.gravity!r}")
         if self.resistance is None:
             self.resistance = round(0.6 * self.patient_now.F_max, 2)
+        if self.rls_instrument and not self.perturbation > 0:
+            raise ValueError("rls_instrument needs a perturbation (its instrument): set perturbation > 0")
         if self.resistance < 0 or self.cycles < 1:
             raise ValueError("resistance must be >= 0 N and cycles >= 1")
 
@@ -180,7 +186,7 @@ def _wiring(config: SectionConfig, arm: ArmModel, therapist=None) -> SectionRig:
     w.add("deflection", Sum(3, h, signs=(1, -1)))
     w.add("impedance_force", Sum(3, h, signs=(1, -1)))
     w.add("rls", ImpedanceRLS(config.rls_step, sigma0=config.rls_sigma0, lambda_min=config.rls_lambda_min,
-                              p0=config.rls_p0, axes=3))
+                              p0=config.rls_p0, axes=3, instrument=config.rls_instrument))
     safety = w.add("safety", SafetySupervisor(*joint_limits(start_values(paths["WAM4DOF"]), 4), TAU_MAX, h))
     for src, dst in (("wam.p", "patient.x"), ("wam.v", "patient.v"), ("patient.F", "wam.F_ext"),
                      ("wam.q", "gravity.q"), ("wam.q", "resistance.q"), ("wam.v", "resistance.v"),
@@ -200,6 +206,8 @@ def _wiring(config: SectionConfig, arm: ArmModel, therapist=None) -> SectionRig:
     w.add("perturbation", ForcePerturbation(arm, config.perturbation, h))
     for src, dst in (("wam.q", "perturbation.q"), ("perturbation.u", "wam.tau_ext")):
         w.connect(src, dst)
+    if config.rls_instrument:
+        w.connect("perturbation.F", "rls.z")
     if config.controller == "triggered":
         for src, dst in (("rls.b_e", "f_cmd.b_e"), ("rls.k_e", "f_cmd.k_e"), ("wam.v", "f_cmd.v")):
             w.connect(src, dst)
