@@ -10,6 +10,7 @@ from controllers import ImpedanceRLS
 from controllers.arm import NullSpaceHold, ResistanceController
 from controllers.cue import ReachingCue
 from cosim.causalize import causalize
+from cosim.cli import main as cli
 from cosim.modelica import library_path, load
 from fmu_driver import Driver
 from studies.wam_patients import PATIENTS
@@ -223,3 +224,10 @@ def test_one_definition_of_the_resistance_overcome():
     assert mean_resistance_overcome(reaches) == 13.0  # not 26 / 3: the stall overcame nothing
     assert _section_means(reaches) == (pytest.approx(10.0), 13.0)
     assert mean_resistance_overcome([reaches[1]]) == 0.0
+
+
+def test_instrumental_estimation_needs_its_instrument(capsys):
+    with pytest.raises(ValueError, match="needs a perturbation"):
+        SectionConfig(rls_instrument=True)
+    assert cli(["study", "wam-section", "--instrumental"]) == 2
+    assert "--instrumental needs --perturbation" in capsys.readouterr().err
