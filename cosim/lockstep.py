@@ -93,7 +93,7 @@ class Lockstep:
             for plant in m.plants.values():
                 plant.start_time = m.start_time
                 plant.open()
-        layout = []  # (name, port, instances, size)
+        layout = []  # (name, port, size) of every float block output, in evaluation order
         for name in first.order:
             if name in first.blocks:
                 block = first.blocks[name]

@@ -9,7 +9,8 @@ SIGINT, where it is a KeyboardInterrupt as in a run of one process: the function
 run early and returns what it finished (a worker takes no further task, and ignores any
 further signal while it hands its result over). The parent collects those results and
 returns them; tasks that never started give None. An exception in a worker is raised in
-the parent after every worker has stopped.
+the parent after every worker has stopped; a worker that dies without a result (killed,
+crashed) is a RuntimeError.
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from threadpoolctl import threadpool_limits
 from .interrupt import deferred
 
 __all__ = ["run_parallel"]
+
+_MISSING = object()  # (a task that never ran, or whose worker died)
 
 
 def _interrupt_once(signum, frame):
@@ -75,7 +78,7 @@ def run_parallel(function: Callable, tasks: list[tuple], workers: int,
         pending.put(None)
     for process in processes:
         process.start()
-    values, error, running = [None] * len(tasks), None, len(processes)
+    values, error, running = [_MISSING] * len(tasks), None, len(processes)
     with deferred(raise_after=False) as received:  # signals are noted here, not raised
         forwarded = False
         while running:
@@ -103,4 +106,7 @@ def run_parallel(function: Callable, tasks: list[tuple], workers: int,
         process.join()
     if error is not None:
         raise error
-    return values, interrupted
+    if not interrupted and any(v is _MISSING for v in values):
+        codes = ", ".join(str(p.exitcode) for p in processes)
+        raise RuntimeError(f"a worker process ended without handing its result over (exit codes {codes})")
+    return [None if v is _MISSING else v for v in values], interrupted
