@@ -42,8 +42,8 @@ from dataclasses import dataclass, field
 
 import control
 import numpy as np
-from scipy.optimize import minimize_scalar
 from scipy.fft import irfft, next_fast_len, rfft
+from scipy.optimize import minimize_scalar
 from scipy.signal import butter, fftconvolve, filtfilt
 from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs, eigsh
 
