@@ -192,6 +192,7 @@ class Lockstep:
     def _compile(self):
         """The actions of one step's evaluation (in order) and the plants' step."""
         first = self.masters[0]
+        self._plant_stacks = self._stacks_of_plant_outputs()
         actions = []
         for name in first.order:
             if name in first.plants:
@@ -229,10 +230,24 @@ class Lockstep:
         return [(dst, self._buffers[i][w.sources[_End(name, port)]], w.transforms.get(_End(name, port)))
                 for port, dst in destinations.items()]
 
+    def _stacks_of_plant_outputs(self) -> dict:
+        """A plant output that batched places read unscaled is stacked (instances, size) once
+        a step, when the plants' outputs are read, for all of them."""
+        first, stacks = self.masters[0], {}
+        for name in self.batches:
+            for port in first.blocks[name].inputs:
+                end = _End(name, port)
+                source = first.wiring.sources[end]
+                if source.component in first.plants and not any(m.wiring.transforms.get(end) for m in self.masters):
+                    stacks.setdefault(source, np.empty((len(self.masters), len(self._buffers[0][source]))))
+        return stacks
+
     def _plants_outputs(self, name: str):
         plants = [(i, m.plants[name], self._links(i, name, m.plants[name].input_ports))
                   for i, m in enumerate(self.masters)]
         write = plants[0][1].feedthrough
+        stacks = [list(zip(stacked, (self._buffers[i][end] for i in range(len(self.masters)))))
+                  for end, stacked in self._plant_stacks.items() if end.component == name]
 
         def action(t, k):
             if write:
@@ -246,6 +261,9 @@ class Lockstep:
                     plant.read_outputs(t)
                 except PlantError as exc:
                     raise self._error(i, name, str(exc), exc.variable, t) from None
+            for rows in stacks:
+                for row, values in rows:
+                    row[:] = values
 
         return action
 
@@ -260,6 +278,8 @@ class Lockstep:
             scaled = any(m.wiring.transforms.get(_End(name, port)) for m in self.masters)
             if source in self._batch_outputs and not scaled:
                 stacked = self._batch_outputs[source]
+            elif source in self._plant_stacks and not scaled:
+                stacked = self._plant_stacks[source]
             else:
                 stacked = np.empty((len(self.masters), size))
                 for i in range(len(self.masters)):
