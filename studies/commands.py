@@ -83,7 +83,7 @@ class ExoNilc(Command):
         parser.add_argument("--controllers", default=",".join(d["controllers"]), metavar="LIST",
                             help="comma-separated laws: nilc, ilc (the paper's two, the default) "
                                  "and norm-optimal (designed from the linearised arm; docs/ilc.md)")
-        parser.add_argument("--workers", type=positive_int, default=2,
+        parser.add_argument("--workers", type=positive_int, default=2, metavar="N",
                             help="processes for the starts (default 2; each start's laws are "
                                  "stepped together in one)")
         parser.add_argument("--out", type=Path, default=Path("out/exo-nilc"), help="output directory")
@@ -229,7 +229,7 @@ class WamProgramme(Command):
         parser.add_argument("--weeks", type=positive_int, default=16, help="programme length (default 16)")
         parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                             help="Dask scheduler (tcp://host:8786); default: a local cluster")
-        parser.add_argument("--workers", type=positive_int, default=2, help="local cluster workers (default 2)")
+        parser.add_argument("--workers", type=positive_int, default=2, metavar="N", help="local cluster workers (default 2)")
         parser.add_argument("--calibration", type=Path, default=None, metavar="FILE",
                             help="patients' calibration (default: the shipped one; see calibrate)")
         parser.add_argument("--out", type=Path, default=Path("out/wam-programme"), help="output directory")
