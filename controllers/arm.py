@@ -9,6 +9,8 @@ as CasADi functions of q.
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
@@ -16,6 +18,8 @@ from cosim.blocks import Block
 from cosim.compiled import CompiledFunction
 
 __all__ = ["ArmModel", "ForcePerturbation", "GravityCompensation", "NullSpaceHold", "ResistanceController"]
+
+_max = np.maximum.reduce  # (np.max goes through a Python wrapper; the blocks run every sample)
 
 
 class ArmModel:
@@ -131,13 +135,13 @@ class ResistanceController(Block):
 
     def force(self, f_res: float, v) -> np.ndarray:
         """The rendered resistance for magnitude ``f_res`` at hand velocity ``v``."""
-        return -f_res * np.asarray(v) / np.sqrt(np.dot(v, v) + self.v_smooth ** 2)
+        return -f_res * np.asarray(v) / math.sqrt(np.dot(v, v) + self.v_smooth ** 2)
 
     def update(self, t, inputs):
         f_res = max(float(inputs["f_cmd"][0]), 0.0)
         force = self.force(f_res, inputs["v"])
         if self.tau_limit is not None:
-            worst = np.max(np.abs(self.arm.jacobian_transpose(inputs["q"]) @ force) / self.tau_limit)
+            worst = _max(np.abs(self.arm.jacobian_transpose(inputs["q"]) @ force) / self.tau_limit)
             if worst > 1:
                 f_res, force = f_res / worst, force / worst
                 self.limited += 1

@@ -14,6 +14,8 @@ impedance response to its deflection.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from cosim.blocks import Block
@@ -32,6 +34,7 @@ class ReachingCue(Block):
         if not (T_move > 0 and T_pause >= 0):
             raise ValueError(f"T_move must be positive and T_pause non-negative, not {T_move}, {T_pause}")
         self.x_a, self.x_b = np.asarray(x_a, float), np.asarray(x_b, float)
+        self._path = self.x_b - self.x_a
         self.T_move, self.T_pause = float(T_move), float(T_pause)
 
     @property
@@ -52,9 +55,9 @@ class ReachingCue(Block):
 
     def update(self, t, inputs):
         s, rate = self.progress(t)
-        v = (self.x_b - self.x_a) * rate
-        return {"x": self.x_a + (self.x_b - self.x_a) * s, "v": v,
-                "F_load": self.load * v / np.sqrt(v @ v + self.v_fade ** 2)}
+        v = self._path * rate
+        return {"x": self.x_a + self._path * s, "v": v,
+                "F_load": self.load * v / math.sqrt(v @ v + self.v_fade ** 2)}
 
     def initial_outputs(self):
         return {"x": self.x_a.copy(), "v": np.zeros(3), "F_load": np.zeros(3)}

@@ -45,6 +45,7 @@ class ImpedanceRLS(Block):
         inputs = {"f": axes, "dx": axes, **({"z": axes} if instrument else {})}
         super().__init__(inputs=inputs, outputs={"b_e": 1, "k_e": 1, "lambda": 1}, sample_time=sample_time)
         self.instrument = instrument
+        self._eye_axes, self._eye_2 = np.eye(axes), np.eye(2)
         if not 0 < lambda_min <= 1:
             raise ValueError(f"lambda_min must lie in (0, 1], not {lambda_min}")
         self.sigma0, self.lambda_min, self.p0 = sigma0, lambda_min, p0
@@ -72,13 +73,13 @@ class ImpedanceRLS(Block):
             f_prev, dx_prev, _ = self._previous
             phi = np.column_stack([dx, dx_prev])
             PphiT = self.P @ phi.T
-            S = self.lam * np.eye(len(f)) + phi @ PphiT
+            S = self.lam * self._eye_axes + phi @ PphiT
             gain = np.linalg.solve(S, PphiT.T).T
             error = f + f_prev - phi @ self.theta
             self.theta = self.theta + gain @ error
             # Joseph form: algebraically (P - K Phi P) / lambda, but it keeps P symmetric
             # positive definite in floating point (the short form loses it under noise).
-            i_kphi = np.eye(2) - gain @ phi
+            i_kphi = self._eye_2 - gain @ phi
             self.P = (i_kphi @ self.P @ i_kphi.T + self.lam * gain @ gain.T) / self.lam
             self.P = (self.P + self.P.T) / 2
             trace = np.trace(self.P)
