@@ -180,9 +180,13 @@ def _run_section(config, state, upper, f_first, when, u_v, fatigue, arm) -> dict
 
 
 def _timed(function, *args) -> dict:
-    """``function(*args)`` on a Dask worker (which loads the FMUs itself), with its wall time."""
+    """``function(*args)`` on a Dask worker (which loads the FMUs itself), with its wall time.
+    BLAS runs on one thread: the workers are the parallelism (cosim.parallel says why)."""
     import time
 
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
     wall = time.perf_counter()
     result = function(*args)
     result["wall_time_s"] = time.perf_counter() - wall
