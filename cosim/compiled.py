@@ -54,7 +54,6 @@ class CompiledFunction:
         self._entry.restype = ctypes.c_int
         self._inputs = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
         self._outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
-        self._shapes = [function.size_out(i) for i in range(function.n_out())]
         self._iw = np.zeros(max(function.sz_iw(), 1), dtype=np.int64)
         self._w = np.zeros(max(function.sz_w(), 1))
         pointers = ctypes.c_void_p * max(function.sz_arg(), 1)
@@ -71,8 +70,13 @@ class CompiledFunction:
         self.__init__(state["function"], state["directory"])
 
     def __call__(self, *inputs) -> list[np.ndarray]:
-        for buffer, value in zip(self._inputs, inputs):
-            buffer[:] = np.ravel(value, order="F")  # (CasADi stores column-major)
+        if len(inputs) != len(self._inputs):
+            raise TypeError(f"{self.name} takes {len(self._inputs)} input(s), not {len(inputs)}")
+        for i, (buffer, value) in enumerate(zip(self._inputs, inputs)):
+            flat = np.ravel(value, order="F")  # (CasADi stores column-major)
+            if flat.size != buffer.size:
+                raise ValueError(f"{self.name}: input {i} has {flat.size} values, not {buffer.size}")
+            buffer[:] = flat
         if self._entry(*self._call):
             raise RuntimeError(f"the compiled {self.name} returned an error")
         return self._outputs

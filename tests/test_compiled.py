@@ -36,6 +36,10 @@ def test_matrices_come_back_column_major_and_the_library_is_cached(tmp_path):
     assert len(list(tmp_path.glob("*.so"))) == 1 and not list(tmp_path.glob("tmp*"))
     again = pickle.loads(pickle.dumps(compiled))  # (blocks holding one are exported as FMUs)
     assert np.array_equal(again(X, Y)[1], out[1])
+    with pytest.raises(ValueError, match="input 1 has 1 values, not 3"):
+        compiled(X, 0.5)  # a scalar is not broadcast into a vector input
+    with pytest.raises(TypeError, match="takes 2 input"):
+        compiled(X)
 
 
 def test_a_sparse_function_is_refused_with_the_fix(tmp_path):
