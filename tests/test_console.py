@@ -3,12 +3,14 @@ a live R1 section started, watched, steered, paused and stopped from the page, s
 second page, the programme replay with Table 3, and bad input from the page and the HTTP API.
 Screenshots go to the test's directory (docs/console.md shows two)."""
 
+import collections
 import json
 import os
 import re
 import shutil
 import subprocess
 import sys
+import threading
 import time
 import urllib.error
 import urllib.request
@@ -28,16 +30,25 @@ SHOTS = Path(os.environ.get("CONSOLE_SCREENSHOTS", ""))
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="needs Debian's chromium (.ci/run installs it)")
 
 
-@pytest.fixture(scope="module")
-def console(tmp_path_factory):
-    """``rehab-cosim console --port 0`` as a user runs it; yields (url, out_dir)."""
-    out = tmp_path_factory.mktemp("console")
-    process = subprocess.Popen([sys.executable, "-m", "cosim", "console", "--port", "0", "--out", str(out)],
+def start_console(*options) -> tuple[subprocess.Popen, str]:
+    """``rehab-cosim console --port 0 OPTIONS`` as a user runs it: (process, url). Its output
+    is read on a thread from then on: a pipe nobody reads fills with the server's request
+    log (64 KB) and then blocks the server, which then cannot even stop."""
+    process = subprocess.Popen([sys.executable, "-m", "cosim", "console", "--port", "0", *options],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
     line = process.stdout.readline()
     match = re.search(r"(http://127\.0\.0\.1:\d+/)", line)
     assert match, line
-    yield match.group(1), out
+    threading.Thread(target=collections.deque, args=(process.stdout, 200), daemon=True).start()
+    return process, match.group(1)
+
+
+@pytest.fixture(scope="module")
+def console(tmp_path_factory):
+    """The console as a user runs it; yields (url, out_dir)."""
+    out = tmp_path_factory.mktemp("console")
+    process, url = start_console("--out", str(out))
+    yield url, out
     process.terminate()
     assert process.wait(30) == 0
 
@@ -145,11 +156,8 @@ def test_a_live_section_from_the_page(console, browser, tmp_path):
 
 
 def test_the_programme_replay_renders_table_3(browser, tmp_path):
-    process = subprocess.Popen([sys.executable, "-m", "cosim", "console", "--port", "0", "--out", str(tmp_path),
-                                "--replay", str(ROOT / "docs" / "results" / "wam-programme")],
-                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+    process, url = start_console("--out", str(tmp_path), "--replay", str(ROOT / "docs" / "results" / "wam-programme"))
     try:
-        url = re.search(r"(http://127\.0\.0\.1:\d+/)", process.stdout.readline()).group(1)
         page = browser.new_page(viewport={"width": 1400, "height": 900})
         page.goto(url + "replay")
         table = page.locator("#table3")
@@ -211,11 +219,8 @@ def test_replay_paths_stay_under_their_directory(tmp_path):
 def test_a_finished_section_is_saved_and_stopping_the_server_keeps_it(tmp_path):
     """Through the API at ten times real time: one finished section written whole; the
     server stopped during the next: it exits cleanly, the first stays, the second is not saved."""
-    process = subprocess.Popen([sys.executable, "-m", "cosim", "console", "--port", "0", "--out", str(tmp_path),
-                                "--realtime", "10"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                               text=True, cwd=ROOT)
+    process, url = start_console("--out", str(tmp_path), "--realtime", "10")
     try:
-        url = re.search(r"(http://127\.0\.0\.1:\d+/)", process.stdout.readline()).group(1)
         status, reply = api(url, "start", {"patient": "R2", "controller": "fixed", "resistance": 4.0, "cycles": 1})
         assert status == 200, reply
         wait_for(lambda: api(url, "status")[1]["state"] == "finished", 180, "the section to finish")
@@ -258,11 +263,8 @@ def test_the_replay_shows_a_programme_section_by_section(browser, tmp_path):
             "index": index, "day": 1, "resistance_N": resistance, "vbar_cm_s": speed, "S_m_mean": 800.0,
             "patient_state": PATIENTS["R3"].describe(),
             "trigger_events": [{"time": 20.0, "window": 2, "db": 1.0, "dk": 2.0, "decision": decision}]}))
-    process = subprocess.Popen([sys.executable, "-m", "cosim", "console", "--port", "0", "--out", str(tmp_path / "out"),
-                                "--replay", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                               text=True, cwd=ROOT)
+    process, url = start_console("--out", str(tmp_path / "out"), "--replay", str(tmp_path))
     try:
-        url = re.search(r"(http://127\.0\.0\.1:\d+/)", process.stdout.readline()).group(1)
         page = browser.new_page()
         page.goto(url + "replay")
         page.get_by_text("R3 hierarchical").first.wait_for(timeout=60000)
