@@ -165,10 +165,14 @@ class ILC(Block):
 
 
 class _Laws(BatchedBlock):
-    """ILC.update for several laws at once: row i of every array is law i."""
+    """Several laws at once, by ILC.update itself: row i of every array is law i (the
+    feed-forward and trial memory are (samples, laws, n)); f saturates each law's rows with
+    its own saturation."""
 
     def __init__(self, blocks):
         super().__init__(blocks)
+        first = blocks[0]
+        self.sample_time, self.samples, self.form = first.sample_time, first.samples, first.form
         self.kp, self.ki, self.kd = (np.stack([getattr(b, g) for b in blocks]) for g in ("kp", "ki", "kd"))
         saturations = list(dict.fromkeys(b.saturation for b in blocks if b.saturation is not None))
         self.saturated = [(np.array([i for i, b in enumerate(blocks) if b.saturation == s]), s)
@@ -176,35 +180,25 @@ class _Laws(BatchedBlock):
         if len(self.saturated) == 1 and len(self.saturated[0][0]) == len(blocks):
             self.saturated = [(slice(None), self.saturated[0][1])]  # all alike: no gathering
 
-    def begin(self):
-        self.feedforward = np.stack([b.feedforward for b in self.blocks], axis=1)  # (samples, laws, n)
-        self.this_trial = np.stack([b._this_trial for b in self.blocks], axis=1)
-        self.integral = np.stack([b._integral for b in self.blocks])
+    def f(self, x):
+        if not self.saturated:
+            return x
+        fx = x.copy()
+        for rows, saturation in self.saturated:
+            fx[rows] = saturation.f(x[rows])
+        return fx
 
-    def update(self, t, inputs):
-        first = self.blocks[0]
-        k = min(int(round(t / first.sample_time)), first.samples - 1)
-        x1 = inputs["q_d"] - inputs["q"]
-        x2 = inputs["qd_d"] - inputs["qd"]
-        fx = x1
-        if self.saturated:
-            fx = x1.copy()
-            for rows, saturation in self.saturated:
-                fx[rows] = saturation.f(x1[rows])
-        terms = self.kp * fx + self.ki * x1 + self.ki * self.integral + self.kd * x2
-        self.integral += fx * first.sample_time
-        if first.form == "current":
-            u = self.feedforward[k] + terms
-            self.this_trial[k] = u
-        else:
-            u = self.feedforward[k].copy()
-            self.this_trial[k] = terms
-        return {"u": u}
+    update = ILC.update
+
+    def begin(self):
+        self.feedforward = np.stack([b.feedforward for b in self.blocks], axis=1)
+        self._this_trial = np.stack([b._this_trial for b in self.blocks], axis=1)
+        self._integral = np.stack([b._integral for b in self.blocks])
 
     def end(self):
         for i, b in enumerate(self.blocks):
-            b._this_trial[:] = self.this_trial[:, i]
-            b._integral[:] = self.integral[i]
+            b._this_trial[:] = self._this_trial[:, i]
+            b._integral[:] = self._integral[i]
 
 
 class NILC(ILC):
