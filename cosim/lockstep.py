@@ -32,14 +32,12 @@ import numpy as np
 
 from .blocks import BatchedBlock
 from .master import (CosimulationError, Master, WiringError, _carry, _check_finite, _check_returned, _End,
-                     _is_float64, _read_only, _store)
+                     _is_float64, _read_only, _step_plant, _store, _sum)
 from .plant import PlantError, PlantTerminated
 from .port_types import canonical_type, empty
 from .results import TrialResult
 
 __all__ = ["Lockstep"]
-
-_sum = np.add.reduce
 
 
 class Lockstep:
@@ -208,14 +206,7 @@ class Lockstep:
         def step_plants(t):
             for i, name, plant, write, links in feeds:
                 try:
-                    if write:
-                        for dst, src, scale in links:
-                            if scale is None:  # (inline: the hot loop)
-                                dst[:] = src
-                            else:
-                                _carry(dst, src, scale)
-                        plant.write_inputs(t)
-                    plant.do_step(t, h)
+                    _step_plant(plant, write, links, t, h)
                 except PlantTerminated as stop:
                     raise self._error(i, name, f"{stop}; a lockstep trial is whole for every instance "
                                                "(run this one alone with its Master)", stop.variable, t) from None

@@ -405,14 +405,7 @@ class Master:
         def step_plants(t):
             for name, plant, write, links in feeds:
                 try:
-                    if write:
-                        for dst, src, scale in links:
-                            if scale is None:  # (inline: the hot loop)
-                                dst[:] = src
-                            else:
-                                _carry(dst, src, scale)
-                        plant.write_inputs(t)
-                    plant.do_step(t, h)
+                    _step_plant(plant, write, links, t, h)
                 except PlantTerminated:
                     raise
                 except PlantError as exc:
@@ -501,6 +494,18 @@ def _check_returned(values, outputs, name: str, t: float) -> None:
 
 def _is_float64(port_type: str) -> bool:
     return kind_of(port_type) == "float" and dtype_of(canonical_type(port_type)) == np.float64
+
+
+def _step_plant(plant: Plant, write: bool, links, t: float, h: float) -> None:
+    """Hand a plant its inputs (``write``: unless it has them already) and step it to t + h."""
+    if write:
+        for dst, src, scale in links:
+            if scale is None:  # (inline: the hot loop)
+                dst[:] = src
+            else:
+                _carry(dst, src, scale)
+        plant.write_inputs(t)
+    plant.do_step(t, h)
 
 
 def _carry(destination: np.ndarray, source: np.ndarray, scale: tuple[float, float] | None) -> None:
