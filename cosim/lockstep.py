@@ -32,7 +32,7 @@ import numpy as np
 
 from .blocks import BatchedBlock
 from .master import (CosimulationError, Master, WiringError, _carry, _check_finite, _check_returned, _End,
-                     _is_float64, _read_only, _step_plant, _store, _sum)
+                     _float_ports, _read_only, _step_plant, _store, _sum)
 from .plant import PlantError, PlantTerminated
 from .port_types import canonical_type, empty
 from .results import TrialResult
@@ -91,13 +91,7 @@ class Lockstep:
             for plant in m.plants.values():
                 plant.start_time = m.start_time
                 plant.open()
-        layout = []  # (name, port, size) of every float block output, in evaluation order
-        for name in first.order:
-            if name in first.blocks:
-                block = first.blocks[name]
-                for port, size in block.outputs.items():
-                    if _is_float64(block.output_types[port]):
-                        layout.append((name, port, size))
+        layout = _float_ports(first.order, first.blocks)
         self._floats = np.zeros(n * sum(size for *_, size in layout))
         self._float_views, self._batch_outputs, at = [], {}, 0
         buffers = [{} for _ in self.masters]

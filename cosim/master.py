@@ -234,9 +234,7 @@ class Master:
             plant.open()
         self._buffers = {}
         # The blocks' float outputs are views into one array, checked finite once a step.
-        floats = [(name, port, size) for name in self.order if name in self.blocks
-                  for port, size in self.blocks[name].outputs.items()
-                  if _is_float64(self.blocks[name].output_types[port])]
+        floats = _float_ports(self.order, self.blocks)
         self._block_floats = np.zeros(sum(size for *_, size in floats))
         self._float_outputs, at = [], 0  # (block, port, view), in evaluation order
         for name, port, size in floats:
@@ -490,6 +488,12 @@ def _check_returned(values, outputs, name: str, t: float) -> None:
         if port not in values:
             raise CosimulationError(f"block {name!r} returned no value for output {port!r} "
                                     f"at t = {t:.9g}", name, port, t)
+
+
+def _float_ports(order: list[str], blocks: dict) -> list[tuple[str, str, int]]:
+    """(block, port, size) of every float64 block output, in evaluation order."""
+    return [(name, port, size) for name in order if name in blocks
+            for port, size in blocks[name].outputs.items() if _is_float64(blocks[name].output_types[port])]
 
 
 def _is_float64(port_type: str) -> bool:
