@@ -15,6 +15,12 @@ The training resistance is f_ini + f_trig (never below 0). The coefficients u_f 
 start at 0 (the paper does not give them), so the fuzzy rules alone set the first
 direction; u_v carries over between sections, f_trig restarts at 0 with every section
 (the upper level has folded the section's outcome into f_ini).
+
+Where the paper's text allows more than one reading, the default is the one above and the
+others are options (studies.wam_readings measures how the verdict moves with them):
+eq. 1's fuzzy output as the increment of u_f (``accumulate=True``) or as u_f itself; the
+trigger on a change of b *or* k (``rule="or"``) or of both; the change against the
+previous window (``reference="previous"``) or against the window of the last firing.
 """
 
 from __future__ import annotations
@@ -48,12 +54,17 @@ def first_section_resistance(max_tests, fraction: float = 0.6) -> float:
     return float(fraction * tests.max())
 
 
-def trigger_decision(db: float, dk: float, b_band=B_BAND, k_band=K_BAND) -> str:
-    """'rejected' if either change is beyond its band's upper bound, 'fired' if either lies
-    in its band, else 'quiet'."""
+TRIGGER_RULES = ("or", "and")
+TRIGGER_REFERENCES = ("previous", "firing")
+
+
+def trigger_decision(db: float, dk: float, b_band=B_BAND, k_band=K_BAND, rule: str = "or") -> str:
+    """'rejected' if either change is beyond its band's upper bound, 'fired' if either
+    (``rule="and"``: both) lies in its band, else 'quiet'."""
     if abs(db) > b_band[1] or abs(dk) > k_band[1]:
         return "rejected"
-    if abs(db) >= b_band[0] or abs(dk) >= k_band[0]:
+    in_b, in_k = abs(db) >= b_band[0], abs(dk) >= k_band[0]
+    if (in_b and in_k) if rule == "and" else (in_b or in_k):
         return "fired"
     return "quiet"
 
@@ -66,6 +77,8 @@ class ProgressiveResistance:
     f_ini: float
     u_f: float = 0.0
     history: list = field(default_factory=list)
+    accumulate: bool = True
+    """The fuzzy output is the increment du_f of u_f (True) or u_f itself (False)."""
 
     def end_of_section(self, mean_speed_cm_s: float, mean_resistance_N: float) -> float:
         """Record section i's mean speed and overcome resistance; return f_ini(i+1)."""
@@ -77,7 +90,7 @@ class ProgressiveResistance:
             dv = mean_speed_cm_s - self.history[-1]["vbar_cm_s"]
             df = mean_resistance_N - self.history[-1]["fbar_res_N"]
             du = self.supervisor(dv, df)
-            self.u_f += du
+            self.u_f = self.u_f + du if self.accumulate else du
             self.f_ini = max(self.f_ini + self.u_f * abs(df), 0.0)
             entry.update(dvbar=dv, dfbar_res=df, du_f=du)
         self.history.append(entry)
@@ -92,17 +105,23 @@ class ImpedanceTrigger(Block):
     from the section's start, closed at the sample nearest its end (so a section of whole
     windows, 15 cycles = 3 windows, compares 2 + 1 = all three: the first against nothing,
     then two comparisons); a trailing partial window is not compared. :attr:`events` lists
-    every window comparison of the section."""
+    every window comparison of the section. ``rule`` and ``reference``: see the module's
+    readings (the change is measured against the previous window or, with
+    ``reference="firing"``, against the window of the section's last firing, or its first)."""
 
     def __init__(self, controller: FuzzyMap, f_ini: float, cycle: float, sample_time: float,
-                 window_cycles: int = 5, u_v: float = 0.0, b_band=B_BAND, k_band=K_BAND):
+                 window_cycles: int = 5, u_v: float = 0.0, b_band=B_BAND, k_band=K_BAND,
+                 rule: str = "or", reference: str = "previous"):
         super().__init__(inputs={"b_e": 1, "k_e": 1, "v": 3}, outputs={"f_cmd": 1},
                          sample_time=sample_time, feedthrough=False)
         if not cycle > 0 or window_cycles < 1:
             raise ValueError("cycle must be positive and window_cycles >= 1")
         self.controller, self.f_ini, self.u_v = controller, float(f_ini), float(u_v)
+        if rule not in TRIGGER_RULES or reference not in TRIGGER_REFERENCES:
+            raise ValueError(f"rule must be one of {TRIGGER_RULES} and reference one of {TRIGGER_REFERENCES}, "
+                             f"not {rule!r}, {reference!r}")
         self.window = window_cycles * cycle
-        self.b_band, self.k_band = b_band, k_band
+        self.b_band, self.k_band, self.rule, self.reference = b_band, k_band, rule, reference
         self.reset()
 
     def reset(self) -> None:
@@ -112,14 +131,16 @@ class ImpedanceTrigger(Block):
         self._sums = np.zeros(3)  # b_e, k_e, samples
         self._speed = np.zeros(2)  # speed sum, moving samples
         self._previous = None
+        self._base = None  # the impedance the change is measured against
 
     def _close_window(self, t: float) -> None:
         n = max(self._sums[2], 1)
         means = {"b": self._sums[0] / n, "k": self._sums[1] / n,
                  "vbar_cm_s": 100 * self._speed[0] / max(self._speed[1], 1)}
+        decision = None
         if self._previous is not None:
-            db, dk = means["b"] - self._previous["b"], means["k"] - self._previous["k"]
-            decision = trigger_decision(db, dk, self.b_band, self.k_band)
+            db, dk = means["b"] - self._base["b"], means["k"] - self._base["k"]
+            decision = trigger_decision(db, dk, self.b_band, self.k_band, self.rule)
             event = {"time": t, "window": self._index + 1, "db": db, "dk": dk, "decision": decision}
             if decision == "fired":
                 du = self.controller(db, dk)
@@ -127,6 +148,8 @@ class ImpedanceTrigger(Block):
                 self.f_trig += self.u_v * abs(means["vbar_cm_s"] - self._previous["vbar_cm_s"])
                 event.update(du_v=du)
             self.events.append({**event, "u_v": self.u_v, "f_trig": self.f_trig})
+        if self._base is None or self.reference == "previous" or decision == "fired":
+            self._base = means
         self._previous = means
         self._sums[:], self._speed[:] = 0, 0
         self._index += 1

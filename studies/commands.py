@@ -14,7 +14,7 @@ from cosim.atomic import write_atomic
 from cosim.errors import UsageError
 from cosim.study import Command
 
-__all__ = ["EXO_NILC", "WAM_SECTION", "WAM_PROGRAMME", "CALIBRATE", "CHECK_GAINS", "REPORT"]
+__all__ = ["EXO_NILC", "WAM_SECTION", "WAM_PROGRAMME", "WAM_SENSITIVITY", "CALIBRATE", "CHECK_GAINS", "REPORT"]
 
 
 def _defaults(config_class) -> dict:
@@ -40,6 +40,26 @@ def _gains(text: str) -> list[float]:
     if len(values) != 5:
         raise UsageError(f"need 5 gains, got {len(values)} in {text!r}")
     return values
+
+
+def _reading_options(parser) -> None:
+    """Study B's open readings (studies.wam_readings), each an option with its default first."""
+    from studies.wam_readings import CHOICES
+
+    helps = {"fbar_res": "reaches eq. 1's mean overcome resistance averages",
+             "eq1": "eq. 1's fuzzy output as the increment of u_f or u_f itself",
+             "trigger_rule": "fire on a change of b or k, or of both",
+             "trigger_reference": "the change against the previous window or the last firing's",
+             "training": "strength adaptation: fitness-fatigue or Busso's variable dose-response"}
+    for name, choices in CHOICES.items():
+        parser.add_argument("--" + name.replace("_", "-"), choices=choices, default=choices[0],
+                            help=f"{helps[name]} (default {choices[0]})")
+
+
+def _readings(args):
+    from studies.wam_readings import CHOICES, Readings
+
+    return Readings(**{name: getattr(args, name) for name in CHOICES})
 
 
 def _export_option(parser, what: str) -> None:
@@ -233,21 +253,22 @@ class WamProgramme(Command):
         parser.add_argument("--calibration", type=Path, default=None, metavar="FILE",
                             help="patients' calibration (default: the shipped one; see calibrate)")
         parser.add_argument("--out", type=Path, default=Path("out/wam-programme"), help="output directory")
+        _reading_options(parser)
 
     def config_from_args(self, args):
         from studies.wam_patients import PATIENTS
         from studies.wam_programme import CONTROLLERS
 
         return (_names(args.patients, PATIENTS, "patient"),
-                _names(args.controllers, CONTROLLERS, "controller"))
+                _names(args.controllers, CONTROLLERS, "controller"), _readings(args))
 
     def run(self, config, args):
         from studies.wam_programme import main
 
-        patients, controllers = config
+        patients, controllers, readings = config
         try:
             return main(patients, args.weeks, args.out, args.scheduler, args.workers, controllers,
-                        calibration_file=args.calibration)
+                        calibration_file=args.calibration, readings=readings)
         except KeyboardInterrupt:
             kept = len(list(Path(args.out).glob("*/*/section_*.json")))
             if not kept:
@@ -275,6 +296,41 @@ class WamProgramme(Command):
                   f"any others were resumed from {args.out})")
         print(f"wall time, all {len(wall['per_programme'])} programmes: {wall['total']:.0f} s")
         print(f"wrote {args.out / 'summary.json'}, table3.md and figures in {args.out}")
+        return 0
+
+
+class WamSensitivity(Command):
+    name = "wam-sensitivity"
+    help = "study B: the verdict under every open reading of the paper"
+    description = ("Study B's programme under every combination of the paper's open readings "
+                   "(studies/wam_readings.py: eq. 1's mean resistance and output, the trigger's rule "
+                   "and reference, the training model), hierarchical against constant resistance; "
+                   "writes sensitivity.md and sensitivity.json. Resumes like wam-programme.")
+
+    def add_arguments(self, parser):
+        parser.add_argument("--patients", default="R1", help="comma-separated (default R1)")
+        parser.add_argument("--weeks", type=positive_int, default=4, help="programme length (default 4)")
+        parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                            help="Dask scheduler (tcp://host:8786); default: a local cluster")
+        parser.add_argument("--workers", type=positive_int, default=2, metavar="N", help="local cluster workers (default 2)")
+        parser.add_argument("--calibration", type=Path, default=None, metavar="FILE",
+                            help="patients' calibration (default: the shipped one)")
+        parser.add_argument("--out", type=Path, default=Path("out/wam-sensitivity"), help="output directory")
+
+    def config_from_args(self, args):
+        from studies.wam_patients import PATIENTS
+
+        return _names(args.patients, PATIENTS, "patient")
+
+    def run(self, patients, args):
+        from studies.wam_sensitivity import main
+
+        return main(patients, args.weeks, args.out, args.scheduler, args.workers,
+                    calibration_file=args.calibration)
+
+    def print_summary(self, summary, args):
+        print((args.out / "sensitivity.md").read_text())
+        print(f"wall time: {summary['wall_time_s']['total']:.0f} s; wrote {args.out / 'sensitivity.json'}")
         return 0
 
 
@@ -455,5 +511,5 @@ class Console(Command):
         return summary["exit"]
 
 
-EXO_NILC, WAM_SECTION, WAM_PROGRAMME = ExoNilc(), WamSection(), WamProgramme()
+EXO_NILC, WAM_SECTION, WAM_PROGRAMME, WAM_SENSITIVITY = ExoNilc(), WamSection(), WamProgramme(), WamSensitivity()
 CALIBRATE, CHECK_GAINS, REPORT, CONSOLE = Calibrate(), CheckGains(), Report(), Console()

@@ -31,9 +31,9 @@ from cosim.paths import package_path
 from .wam_assessment import assess_movement
 from .wam_protocol import CYCLES, SECTIONS_PER_DAY, TABLE3, training_days
 from .wam_patients import PATIENTS, PatientPreset
-from .wam_training import N0, R_MIN, impulse_response
+from .wam_training import K2_OVER_K1, N0, R_MIN, TAU_SENSITIVITY, Adaptation, impulse_response, strength_change
 
-__all__ = ["CALIBRATION", "REFERENCE_LOAD", "calibrate", "load_calibration"]
+__all__ = ["CALIBRATION", "REFERENCE_LOAD", "busso_adaptation", "calibrate", "load_calibration"]
 
 #: The shipped calibration (package data; never written: ``calibrate`` writes elsewhere).
 CALIBRATION = package_path("studies", "data", "wam_patients.json")
@@ -57,6 +57,30 @@ def _fit_state(preset: PatientPreset, target: dict, arm, fmu_dir: str | None, lo
         log(f"{preset.name}: free speed {preset.free_speed:.3f} m/s, quality {quality:.3f}")
     speed, s_m = measured(preset)
     return preset, {"speed_cm_s": speed, "S_m": s_m}
+
+
+def _reference_impulses(weeks: int = 16) -> dict:
+    """Training day -> impulse of the reference programme (every reach completed at
+    REFERENCE_LOAD of the current strength)."""
+    reaches = 2 * CYCLES * SECTIONS_PER_DAY
+    return {float(d): reaches * (REFERENCE_LOAD - R_MIN) / (1 - R_MIN) for d in training_days(weeks)}
+
+
+def busso_adaptation(adaptation: Adaptation, weeks: int = 16) -> Adaptation:
+    """The patient's adaptation under Busso's variable dose-response model
+    (studies.wam_training): k3 such that under the reference dose the fatigue gain settles at
+    K2_OVER_K1 k1 (steady state of k2 = k3 w / (1 - exp(-spacing/tau3)) for an impulse w every
+    ``spacing`` days), and k1 such that the reference programme ends at the same post
+    strength as the fitness-fatigue calibration."""
+    impulses = _reference_impulses(weeks)
+    days = sorted(impulses)
+    spacing, w = days[1] - days[0], impulses[days[0]]
+    k3_per_k1 = K2_OVER_K1 * (1 - np.exp(-spacing / TAU_SENSITIVITY)) / w
+    post_day = 7 * weeks
+    unit = replace(adaptation, k1=1.0, k3=k3_per_k1)
+    factor = strength_change(impulses, post_day, unit, "busso")
+    k1 = adaptation.k1 * reference_impulse_factor(weeks)[0] / factor
+    return replace(adaptation, k1=float(k1), k3=float(k1 * k3_per_k1))
 
 
 def reference_impulse_factor(weeks: int = 16) -> tuple[float, int]:

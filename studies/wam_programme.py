@@ -19,7 +19,7 @@ everything needed to resume, so an interrupted run continues after the last fini
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -29,16 +29,19 @@ from controllers.progressive import ProgressiveResistance, first_section_resista
 from cosim.atomic import read_json, write_atomic
 
 from .wam_assessment import assess
-from .wam_calibration import load_calibration
+from .wam_calibration import busso_adaptation, load_calibration
 from .wam_programme_report import write_report
 from .wam_protocol import CYCLES, FIRST_FRACTION, MAX_TESTS, REST_S, SECTIONS_PER_DAY, training_days
 from .wam_section import SectionConfig, _arm, maximal_resistance, mean_resistance_overcome, run_section
+from .wam_readings import Readings
 from .wam_training import TrainingState
 
 __all__ = ["CONTROLLERS", "CYCLES", "SECTIONS_PER_DAY", "ProgrammeConfig", "training_days", "patient_baseline",
            "run_programme"]
 
 CONTROLLERS = ("hierarchical", "constant")
+MAX_BARS = 8
+"""More programmes than this share one progress bar."""
 @dataclass
 class ProgrammeConfig:
     patient: str
@@ -50,16 +53,21 @@ class ProgrammeConfig:
     """Maximal tests before the first section (the paper's 10)."""
     max_sections: int | None = None
     """Stop after this many sections (for tests and benchmarks); None runs the protocol."""
+    readings: Readings = field(default_factory=Readings)
+    """The open readings (studies.wam_readings); only those that matter to the controller are kept."""
 
     def __post_init__(self):
         if self.controller not in CONTROLLERS:
             raise ValueError(f"controller must be one of {CONTROLLERS}, not {self.controller!r}")
         if self.weeks < 1:
             raise ValueError("weeks must be >= 1")
+        self.readings = self.readings.for_controller(self.controller)
 
     @property
     def directory(self) -> Path:
-        return Path(self.out_dir) / self.patient / self.controller
+        """``<out>/<patient>/<controller>``, with ``+<readings>`` if any is not the default."""
+        tag = self.readings.tag()
+        return Path(self.out_dir) / self.patient / (f"{self.controller}+{tag}" if tag else self.controller)
 
     def sections(self) -> list[tuple[int, int]]:
         """(day, section of the day) of every training section."""
@@ -95,11 +103,17 @@ def _recovery_rate(fmu_dir: str | None) -> float:
     return start_values(build("VirtualPatient", 2, fmu_dir).path)["recovery_rate"]
 
 
-def _section_means(reaches: list[dict]) -> tuple[float, float]:
+def _section_means(reaches: list[dict], fbar_res: str = "moving") -> tuple[float, float]:
     """Mean speed (cm/s) over all reaches of the section, and the resistance it overcame (N,
-    :func:`studies.wam_section.mean_resistance_overcome`)."""
+    :func:`studies.wam_section.mean_resistance_overcome` by the ``fbar_res`` reading)."""
     return (100 * float(np.mean([r["mean_speed_m_s"] for r in reaches])),
-            mean_resistance_overcome(reaches))
+            mean_resistance_overcome(reaches, fbar_res))
+
+
+def training_state(calibration, model: str) -> TrainingState:
+    """The patient before training under the ``model`` reading of adaptation."""
+    pre, adaptation = calibration
+    return TrainingState(pre, busso_adaptation(adaptation) if model == "busso" else adaptation, model=model)
 
 
 def patient_baseline(config: ProgrammeConfig, calibration) -> dict:
@@ -121,10 +135,10 @@ def run_programme(config: ProgrammeConfig, calibration, baseline: dict | None = 
     directory = config.directory
     directory.mkdir(parents=True, exist_ok=True)
     arm = _arm()
-    state = TrainingState(*calibration)
+    state = training_state(calibration, config.readings.training)
     baseline = baseline or patient_baseline(config, calibration)
     pre, first = baseline["pre"], baseline["first_section"]
-    upper = ProgressiveResistance(upper_supervisor(), first["f_first_N"])
+    upper = ProgressiveResistance(upper_supervisor(), first["f_first_N"], accumulate=config.readings.eq1 == "accumulated")
     u_v, fatigue, records, run_here = 0.0, 0.0, [], 0
     recovery = np.exp(-_recovery_rate(config.fmu_dir) * REST_S)
     for index, (day, k) in enumerate(config.sections()):
@@ -146,7 +160,7 @@ def run_programme(config: ProgrammeConfig, calibration, baseline: dict | None = 
     post = _cached(directory / f"post_after_{len(records):03d}_sections.json",
                    lambda: assess(state.preset(post_day), arm, config.fmu_dir, keep_traces=True))
     return {"patient": config.patient, "controller": config.controller, "weeks": config.weeks,
-            "pre": pre, "first_section": first, "post": post, "sections": records,
+            "readings": asdict(config.readings), "pre": pre, "first_section": first, "post": post, "sections": records,
             "sections_run": run_here, "strength_post_model_N": state.strength(post_day),
             "strength_gain_post_N": {"weeks 1-2": state.contribution(post_day, until=13),
                                      "after week 2": state.contribution(post_day, since=14)}}
@@ -157,13 +171,15 @@ def _run_section(config, state, upper, f_first, when, u_v, fatigue, arm) -> dict
     preset = state.preset(day)
     resistance = upper.f_ini if config.controller == "hierarchical" else f_first
     controller = "triggered" if config.controller == "hierarchical" else "constant"
+    readings = config.readings
     section = SectionConfig(patient=config.patient, preset=preset, resistance=round(resistance, 3),
                             cycles=CYCLES, controller=controller, u_v=u_v, fatigue_start=fatigue,
+                            trigger_rule=readings.trigger_rule, trigger_reference=readings.trigger_reference,
                             fmu_dir=config.fmu_dir)
     summary = run_section(section, arm=arm)
     reaches = [r for c in summary["cycles"] for r in c["reaches"]]
     state.record(day, [(r["mean_resistance_N"] / preset.F_max, r["completed"]) for r in reaches])
-    vbar, fbar = _section_means(reaches)
+    vbar, fbar = _section_means(reaches, readings.fbar_res)
     if config.controller == "hierarchical":
         upper.end_of_section(vbar, fbar)
     else:
@@ -217,19 +233,22 @@ def _run_on_dask(client, configs: list[ProgrammeConfig], calibration: dict) -> t
 
     from tqdm import tqdm
 
-    any_config = {c.patient: c for c in configs}  # they differ only in the controller
+    any_config = {c.patient: c for c in configs}  # a baseline depends on the patient only
     baselines = {p: client.submit(_timed, patient_baseline, c, calibration[p], pure=False)
                  for p, c in any_config.items()}
     futures = [client.submit(_timed, run_programme, c, calibration[c.patient], baselines[c.patient], pure=False)
                for c in configs]
-    bars = [tqdm(total=len(c.sections()), desc=f"{c.patient} {c.controller:12s}", unit="section",
-                 position=i, disable=None) for i, c in enumerate(configs)]
+    # a bar per programme, or one for all of them when there are many (a sweep of readings)
+    groups = [[c] for c in configs] if len(configs) <= MAX_BARS else [configs]
+    names = [f"{g[0].patient} {g[0].directory.name}" if len(g) == 1 else f"{len(g)} programmes" for g in groups]
+    bars = [tqdm(total=sum(len(c.sections()) for c in g), desc=n, unit="section", position=i, disable=None)
+            for i, (g, n) in enumerate(zip(groups, names))]
 
     def show_progress():  # from the section files on disk
-        for bar, c in zip(bars, configs):
-            finished = min(len(list(c.directory.glob("section_*.json"))), bar.total)
+        for bar, group, name in zip(bars, groups, names):
+            finished = sum(min(len(list(c.directory.glob("section_*.json"))), len(c.sections())) for c in group)
             if bar.disable and finished != bar.n:  # not a terminal: one line per section
-                print(f"{c.patient} {c.controller}: {finished}/{bar.total} sections", flush=True)
+                print(f"{name}: {finished}/{bar.total} sections", flush=True)
             bar.n = finished
             bar.refresh()
 
@@ -247,21 +266,18 @@ def _run_on_dask(client, configs: list[ProgrammeConfig], calibration: dict) -> t
     return [f.result() for f in futures], {p: f.result()["wall_time_s"] for p, f in baselines.items()}
 
 
-def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | None = None,
-         workers: int = 2, controllers=CONTROLLERS, fmu_dir: str | None = None,
-         calibration_file: str | Path | None = None, **options) -> dict:
-    """Fan the programmes out over Dask (a local cluster unless ``scheduler`` is given), with
-    a progress bar per patient and controller; write the report and summary.json. The
-    patients come from ``calibration_file`` (default: the shipped calibration)."""
+def run_programmes(configs: list[ProgrammeConfig], calibration_file: str | Path | None = None,
+                   scheduler: str | None = None, workers: int = 2) -> tuple[list[dict], dict]:
+    """Run (or resume) ``configs`` on Dask: their results in order, and the wall times (total,
+    per programme, sections run now, the baselines')."""
     import time
 
     from cosim.export import build
 
-
+    patients = sorted({c.patient for c in configs})
     calibration = {name: load_calibration(name, calibration_file) for name in patients}  # fails before any cluster starts
     for model in ("WAM4DOF", "VirtualPatient"):
-        build(model, 2, fmu_dir)  # once here; the workers find them up to date
-    configs = [ProgrammeConfig(p, c, weeks, str(out_dir), fmu_dir, **options) for p in patients for c in controllers]
+        build(model, 2, configs[0].fmu_dir)  # once here; the workers find them up to date
     wall = time.perf_counter()
     client, cluster = _connect(scheduler, workers)
     try:
@@ -270,11 +286,24 @@ def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | 
         client.close()
         if cluster is not None:
             cluster.close()
+    names = [f"{r['patient']} {c.directory.name}" for r, c in zip(results, configs)]
+    return results, {"total": time.perf_counter() - wall, "workers": workers if not scheduler else None,
+                     "per_programme": {n: r["wall_time_s"] for n, r in zip(names, results)},
+                     "sections_run": {n: r["sections_run"] for n, r in zip(names, results)},
+                     "baseline_per_patient": baseline_wall}
+
+
+def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | None = None,
+         workers: int = 2, controllers=CONTROLLERS, fmu_dir: str | None = None,
+         calibration_file: str | Path | None = None, **options) -> dict:
+    """Fan the programmes out over Dask (a local cluster unless ``scheduler`` is given), with
+    a progress bar per patient and controller; write the report and summary.json. The
+    patients come from ``calibration_file`` (default: the shipped calibration); ``options``
+    go to every ProgrammeConfig (e.g. ``readings``)."""
+    configs = [ProgrammeConfig(p, c, weeks, str(out_dir), fmu_dir, **options) for p in patients for c in controllers]
+    results, wall = run_programmes(configs, calibration_file, scheduler, workers)
     summary = write_report(results, Path(out_dir))
-    names = [f"{r['patient']} {r['controller']}" for r in results]
-    summary["wall_time_s"] = {"total": time.perf_counter() - wall, "workers": workers if not scheduler else None,
-                              "per_programme": {n: r["wall_time_s"] for n, r in zip(names, results)},
-                              "sections_run": {n: r["sections_run"] for n, r in zip(names, results)},
-                              "baseline_per_patient": baseline_wall}
+    summary["readings"] = asdict(configs[0].readings.for_controller("hierarchical")) if configs else {}
+    summary["wall_time_s"] = wall
     write_atomic(Path(out_dir) / "summary.json", json.dumps(summary, indent=1))
     return summary

@@ -84,6 +84,9 @@ class SectionConfig:
     fatigue_start: float = 0.0
     perturbation: float = 0.0
     """RMS of a multisine force the WAM adds to excite the limb for the estimator, N (0: off)."""
+    trigger_rule: str = "or"
+    trigger_reference: str = "previous"
+    """The triggered controller's readings (controllers.progressive; studies.wam_readings)."""
     rls_instrument: bool = False
     """Estimate by instrumental variables with the perturbation as the instrument (needs
     ``perturbation`` > 0): free of the bias the limb's own motor noise gives least squares
@@ -178,7 +181,8 @@ def _wiring(config: SectionConfig, arm: ArmModel, therapist=None) -> SectionRig:
     command = "f_cmd" if config.controller == "triggered" else "y"  # the resistance block's output
     if config.controller == "triggered":
         w.add("f_cmd", ImpedanceTrigger(trigger_controller(), config.resistance, cycle, config.rls_step,
-                                        u_v=config.u_v))
+                                        u_v=config.u_v, rule=config.trigger_rule,
+                                        reference=config.trigger_reference))
     else:
         w.add("f_cmd", Constant([config.resistance], h))
     w.add("posture", NullSpaceHold(arm, q_a, kp=20.0, kd=2.0, sample_time=h))
@@ -285,14 +289,25 @@ def reach_measures(t, p, v, f_res, start, window, target, origin) -> dict:
             "ldlj": ldlj(t[seg], speed[seg])}
 
 
-def mean_resistance_overcome(reaches: list[dict]) -> float:
+FBAR_DEFINITIONS = ("moving", "all", "completed")
+
+
+def mean_resistance_overcome(reaches: list[dict], definition: str = "moving") -> float:
     """f_res of a section (eq. 1's "mean of the actual resistance the limb could overcome"):
     the mean, over the reaches in which the hand moved, of |F_res| while it moved. A reach in
     which it stalled overcame no resistance and is left out (counting it as 0 N would make a
     stall look like a lighter load); a section with no movement at all overcame 0 N. The one
-    definition the section summary, the programme and eq. 1 use."""
-    moving = [r["mean_resistance_N"] for r in reaches if r["movement_time_s"] > 0]
-    return float(np.mean(moving)) if moving else 0.0
+    definition the section summary, the programme and eq. 1 use.
+
+    The other readings, for the sensitivity study (studies.wam_readings): ``"all"`` averages
+    every reach, a stall counted as 0 N; ``"completed"`` only the reaches that reached
+    their target."""
+    if definition not in FBAR_DEFINITIONS:
+        raise ValueError(f"definition must be one of {FBAR_DEFINITIONS}, not {definition!r}")
+    counted = {"moving": lambda r: r["movement_time_s"] > 0, "all": lambda r: True,
+               "completed": lambda r: r["completed"]}[definition]
+    forces = [r["mean_resistance_N"] for r in reaches if counted(r)]
+    return float(np.mean(forces)) if forces else 0.0
 
 
 def reach_number(index: int, t, p, v, f_res, setup: SectionSetup) -> dict:

@@ -19,6 +19,18 @@ v_pre + (v_post - v_pre) P(n)/P(n_ref), P(n) = 1 - (1 + n/N0)^(-SPEED_EXPONENT).
 
 k1, alpha and v_post are per-patient calibration constants (studies.wam_calibration); the
 speed's exponent is fixed at a typical 0.4.
+
+``model="busso"``: Busso's (2003) variable dose-response. The fatigue gain is no longer a
+constant k2 but grows with the recent training load,
+
+    k2(d_i) = k3 sum_{d_j <= d_i} w_j exp(-(d_i - d_j)/tau3),   tau3 = TAU_SENSITIVITY,
+
+and each impulse's fatigue term is k2(d_i) w_i exp(-(d - d_i)/tau2): a heavy block of
+training makes every further session more fatiguing (overreaching), a light one less. The
+time constants tau1, tau2 stay those above, so that the two models differ only in this;
+k3 is set so that under the calibration's reference dose k2 settles at K2_OVER_K1 k1 (the
+two models agree there), and k1 is recalibrated to the same post strength
+(studies.wam_calibration.busso_adaptation).
 """
 
 from __future__ import annotations
@@ -29,12 +41,16 @@ import numpy as np
 
 from .wam_patients import PatientPreset
 
-__all__ = ["TAU_FITNESS", "TAU_FATIGUE", "K2_OVER_K1", "R_MIN", "N0", "Adaptation",
-           "TrainingState", "impulse_response", "reach_impulse"]
+__all__ = ["TAU_FITNESS", "TAU_FATIGUE", "K2_OVER_K1", "TAU_SENSITIVITY", "TRAINING_MODELS", "R_MIN", "N0",
+           "Adaptation", "TrainingState", "impulse_response", "reach_impulse", "strength_change"]
 
 TAU_FITNESS = 42.0
 TAU_FATIGUE = 7.0
 K2_OVER_K1 = 2.0
+TAU_SENSITIVITY = 2.3
+"""tau3 of Busso's model, days: how long a session keeps the next ones more fatiguing
+(a few days in Busso 2003's fits)."""
+TRAINING_MODELS = ("fitness-fatigue", "busso")
 R_MIN = 0.3
 N0 = 100.0
 """Reaches over which practice starts to pay (the power law's offset)."""
@@ -53,6 +69,8 @@ class Adaptation:
     """Unresisted speed after n_ref practised reaches, m/s."""
     n_ref: float
     """Reaches of the calibration's reference programme."""
+    k3: float = 0.0
+    """Busso's fatigue-sensitivity gain per unit impulse, N (model "busso" only)."""
 
 
 def impulse_response(days_since) -> float:
@@ -67,6 +85,20 @@ def reach_impulse(relative_load: float, completed: bool) -> float:
     return max(relative_load - R_MIN, 0.0) / (1 - R_MIN)
 
 
+def strength_change(impulses: dict, day: float, adaptation: Adaptation, model: str = "fitness-fatigue",
+                    since: float = 0.0, until: float = np.inf) -> float:
+    """What the ``impulses`` (training day -> impulse) of the days in [since, until] before
+    ``day`` add to F_max on ``day``, under ``model``."""
+    counted = [(d, w) for d, w in impulses.items() if since <= d <= until and d < day]
+    if model == "busso":
+        def fatigue_gain(d_i):  # k2(d_i): k3 times the load up to and including d_i, decayed with tau3
+            return adaptation.k3 * sum(w * np.exp(-(d_i - d) / TAU_SENSITIVITY) for d, w in impulses.items() if d <= d_i)
+
+        return sum(w * (adaptation.k1 * np.exp(-(day - d) / TAU_FITNESS)
+                        - fatigue_gain(d) * np.exp(-(day - d) / TAU_FATIGUE)) for d, w in counted)
+    return adaptation.k1 * sum(w * impulse_response(day - d) for d, w in counted)
+
+
 @dataclass
 class TrainingState:
     """A virtual patient during the programme: the pre-training preset, the calibrated
@@ -78,6 +110,12 @@ class TrainingState:
     """Training day -> impulse."""
     practised: int = 0
     """Completed reaches so far."""
+    model: str = "fitness-fatigue"
+    """TRAINING_MODELS: the fitness-fatigue model or Busso's variable dose-response."""
+
+    def __post_init__(self):
+        if self.model not in TRAINING_MODELS:
+            raise ValueError(f"training model must be one of {TRAINING_MODELS}, not {self.model!r}")
 
     def strength(self, day: float) -> float:
         """F_max on ``day`` (impulses of earlier days only)."""
@@ -85,9 +123,9 @@ class TrainingState:
 
     def contribution(self, day: float, since: float = 0.0, until: float = np.inf) -> float:
         """What the impulses of the training days in [since, until] add to F_max on ``day``
-        (the model is linear, so the contributions of disjoint periods add up)."""
-        return self.adaptation.k1 * sum(w * impulse_response(day - d) for d, w in self.impulses.items()
-                                        if since <= d <= until and d < day)
+        (the contributions of disjoint periods add up; in Busso's model each impulse's
+        fatigue gain comes from the whole history before it)."""
+        return strength_change(self.impulses, day, self.adaptation, self.model, since, until)
 
     @staticmethod
     def _practice(n: float) -> float:

@@ -58,6 +58,40 @@ def test_trigger_bands_and_upper_bound_rejection():
     assert trigger_decision(10.0, 70.0) == "rejected"  # an outlier in either vetoes
 
 
+def test_trigger_and_rule_needs_both_changes_in_their_bands():
+    assert trigger_decision(8.0, 0.0, rule="and") == "quiet" and trigger_decision(0.0, 40.0, rule="and") == "quiet"
+    assert trigger_decision(-8.0, 40.0, rule="and") == "fired"
+    assert trigger_decision(10.0, 70.0, rule="and") == "rejected"
+
+
+def feed_windows(trigger, means, window, h, speeds=None):
+    """Step ``trigger`` through windows of constant (b_e, k_e) means; its f_cmd per sample."""
+    speeds = speeds or [0.1] * len(means)
+    resistance = []
+    for k in range(int(round(len(means) * window / h))):
+        t = k * h
+        b, kk = means[int(t // window)]
+        v = np.array([0.0, speeds[int(t // window)], 0.0])
+        resistance.append(trigger.update(t, {"b_e": np.array([b]), "k_e": np.array([kk]), "v": v})["f_cmd"][0])
+    return resistance
+
+
+def test_trigger_against_the_last_firing_accumulates_slow_drift():
+    """k drifts +25 N/m a window: never a firing against the previous window, but against the
+    window of the last firing (at first, the first window) it fires every second window."""
+    cycle, h = 2.0, 0.01
+    means = [(10, 300 + 25 * i) for i in range(6)]
+    previous = ImpedanceTrigger(trigger_controller(), f_ini=10.0, cycle=cycle, sample_time=h)
+    feed_windows(previous, means, 5 * cycle, h)
+    assert [e["decision"] for e in previous.events] == ["quiet"] * 4
+    firing = ImpedanceTrigger(trigger_controller(), f_ini=10.0, cycle=cycle, sample_time=h, reference="firing")
+    feed_windows(firing, means, 5 * cycle, h)
+    assert [e["decision"] for e in firing.events] == ["quiet", "fired", "quiet", "fired"]
+    assert [e["dk"] for e in firing.events] == pytest.approx([25, 50, 25, 50])
+    with pytest.raises(ValueError, match="reference"):
+        ImpedanceTrigger(trigger_controller(), f_ini=10.0, cycle=cycle, sample_time=h, reference="last")
+
+
 def test_trigger_fires_exactly_when_the_window_means_enter_the_bands():
     cycle, h = 2.0, 0.01
     window = 5 * cycle
@@ -66,12 +100,7 @@ def test_trigger_fires_exactly_when_the_window_means_enter_the_bands():
     means = [(10, 300), (10, 350), (10, 355), (10, 445), (-2, 445), (23, 445), (23, 445)]
     trigger = ImpedanceTrigger(trigger_controller(), f_ini=10.0, cycle=cycle, sample_time=h)
     speeds = [0.10, 0.12, 0.13, 0.11, 0.10, 0.12, 0.12]
-    resistance = []
-    for k in range(int(round(len(means) * window / h))):
-        t = k * h
-        b, kk = means[int(t // window)]
-        v = np.array([0.0, speeds[int(t // window)], 0.0])
-        resistance.append(trigger.update(t, {"b_e": np.array([b]), "k_e": np.array([kk]), "v": v})["f_cmd"][0])
+    resistance = feed_windows(trigger, means, window, h, speeds)
     decisions = [e["decision"] for e in trigger.events]
     assert decisions == ["fired", "quiet", "rejected", "fired", "rejected"]
     assert [e["time"] for e in trigger.events] == pytest.approx([window * i for i in range(2, 7)])
@@ -96,6 +125,15 @@ def test_progressive_resistance_follows_eq_1():
     assert upper.u_f < du and f3 == pytest.approx(f2 + upper.u_f * 2.0)
     with pytest.raises(ValueError, match="finite"):
         upper.end_of_section(np.nan, 1.0)
+
+
+def test_eq_1_read_with_the_fuzzy_output_as_u_f_itself():
+    upper = ProgressiveResistance(upper_supervisor(), f_ini=9.0, accumulate=False)
+    upper.end_of_section(20.0, 9.0)
+    f2 = upper.end_of_section(21.5, 13.0)
+    f3 = upper.end_of_section(21.5, 11.0)  # as fast, weaker: du_f of (0, -2) replaces u_f
+    du = upper_supervisor()(0.0, -2.0)
+    assert upper.u_f == pytest.approx(du) and f3 == pytest.approx(f2 + du * 2.0)
 
 
 def test_first_section_is_60_to_65_percent_of_the_best_maximal_test():

@@ -93,6 +93,108 @@ def test_the_reference_dose_reaches_the_calibrated_strength():
     assert state.strength(7 * 16) == pytest.approx(target, rel=1e-12)
 
 
+def busso(F_pre, k1, k3, daily_impulse: dict, days: int) -> np.ndarray:
+    """F_max on days 0..days-1 by Busso's (2003) variable dose-response, written apart from
+    studies.wam_training as three first-order filters: fitness g (tau1 = 42 d), the fatigue
+    sensitivity s (tau3 = 2.3 d, today's impulse included) that sets today's fatigue gain
+    k2 = k3 s, and the fatigue H (tau2 = 7 d) fed with k2 w; F = F_pre + k1 g - H."""
+    g = s = H = 0.0
+    out = []
+    for d in range(days):
+        out.append(F_pre + k1 * g - H)
+        w = daily_impulse.get(d, 0.0)
+        s = np.exp(-1 / 2.3) * s + w
+        g, H = np.exp(-1 / 42) * (g + w), np.exp(-1 / 7) * (H + k3 * s * w)
+    return np.array(out)
+
+
+def test_busso_model_is_the_variable_dose_response_filter():
+    adaptation = Adaptation(k1=0.05, alpha=0.3, v_post=0.6, n_ref=3360, k3=0.002)
+    state = TrainingState(R1, adaptation, model="busso")
+    impulses = {0: 10.0, 2: 25.0, 3: 4.0, 9: 30.0, 30: 8.0}
+    for day, w in impulses.items():
+        state.impulses[day] = w
+    np.testing.assert_allclose([state.strength(d) for d in range(80)],
+                               np.maximum(busso(R1.F_max, 0.05, 0.002, impulses, 80), 0.2 * R1.F_max), rtol=1e-12)
+    with pytest.raises(ValueError, match="training model"):
+        TrainingState(R1, adaptation, model="banister")
+
+
+def test_busso_calibration_agrees_at_the_reference_dose_and_penalises_more():
+    """Under the reference dose both models end at the same strength and k2 settles at 2 k1;
+    a doubled dose gains exactly twice as much in the linear model, less in Busso's."""
+    ff = Adaptation(k1=0.05, alpha=0.3, v_post=0.6, n_ref=3360)
+    bu = wam_calibration.busso_adaptation(ff)
+    per_day = 2 * CYCLES * SECTIONS_PER_DAY * (wam_calibration.REFERENCE_LOAD - 0.3) / 0.7
+    gains = {}
+    for model, adaptation in (("fitness-fatigue", ff), ("busso", bu)):
+        for dose in (1, 2):
+            state = TrainingState(R1, adaptation, model=model)
+            state.impulses = {float(d): dose * per_day for d in training_days(16)}
+            gains[model, dose] = state.contribution(112)
+    assert gains["busso", 1] == pytest.approx(gains["fitness-fatigue", 1], rel=1e-9)
+    assert gains["fitness-fatigue", 2] == pytest.approx(2 * gains["fitness-fatigue", 1], rel=1e-12)
+    assert gains["busso", 2] < 1.5 * gains["busso", 1]
+    s = sum(per_day * np.exp(-(110 - d) / 2.3) for d in training_days(16) if d <= 110)
+    assert bu.k3 * s == pytest.approx(2 * bu.k1, rel=1e-6)
+
+
+def test_the_readings_of_fbar_res():
+    from studies.wam_section import mean_resistance_overcome
+
+    reaches = [{"mean_resistance_N": 10.0, "movement_time_s": 1.0, "completed": True},
+               {"mean_resistance_N": 6.0, "movement_time_s": 1.2, "completed": False},
+               {"mean_resistance_N": 0.0, "movement_time_s": 0.0, "completed": False}]
+    assert mean_resistance_overcome(reaches) == 8.0  # the reaches in which the hand moved
+    assert mean_resistance_overcome(reaches, "all") == pytest.approx(16 / 3)
+    assert mean_resistance_overcome(reaches, "completed") == 10.0
+    assert mean_resistance_overcome(reaches[2:], "completed") == 0.0
+    with pytest.raises(ValueError, match="definition"):
+        mean_resistance_overcome(reaches, "best")
+
+
+def test_readings_name_their_programme_and_the_sweep_runs_each_once(tmp_path):
+    from studies.wam_programme import ProgrammeConfig
+    from studies.wam_readings import Readings, every_reading
+    from studies.wam_sensitivity import sensitivity_configs
+
+    assert ProgrammeConfig("R1").directory.name == "hierarchical"
+    busso = Readings(training="busso", trigger_rule="and")
+    assert ProgrammeConfig("R1", readings=busso).directory.name == "hierarchical+trigger_rule-and+training-busso"
+    assert ProgrammeConfig("R1", "constant", readings=busso).directory.name == "constant+training-busso"
+    assert len(every_reading()) == 48
+    configs = sensitivity_configs(["R1", "R2"], 4, tmp_path)
+    assert len(configs) == 2 * (48 + 2)  # the constant baseline once per training model
+    assert len({c.directory for c in configs}) == len(configs)
+    with pytest.raises(ValueError, match="eq1 must be one of accumulated, direct"):
+        Readings(eq1="sum")
+
+
+def _assessment(s_m, speed, force):
+    return {"S_m": {"mean": s_m}, "speed_cm_s": {"mean": speed},
+            "max_force_N": {"max_resistance_N": force, "applied_N": force, "robot_limited": False}}
+
+
+def test_verdicts_compare_each_hierarchical_reading_with_the_constant_baseline():
+    from dataclasses import asdict
+
+    from studies.wam_readings import Readings
+    from studies.wam_sensitivity import verdicts
+
+    def result(controller, readings, post, f_ini=5.0):
+        return {"patient": "R1", "controller": controller, "readings": asdict(readings),
+                "pre": _assessment(258, 18, 22), "post": _assessment(*post), "strength_post_model_N": post[2],
+                "sections": [{"upper": {"f_ini": f_ini}, "trigger_events": [{"decision": "fired"}]}]}
+
+    busso = Readings(training="busso")
+    rows = verdicts([result("hierarchical", Readings(), (100, 25, 20)), result("constant", Readings(), (90, 26, 24)),
+                     result("hierarchical", busso, (80, 27, 25)), result("constant", busso, (90, 26, 24))])
+    by = {r["readings"]["training"]: r for r in rows}
+    assert by["fitness-fatigue"]["hierarchical_better"] == 0 and by["busso"]["hierarchical_better"] == 3
+    assert by["busso"]["measures"]["S_m"] == {"hierarchical": 80, "constant": 90, "hierarchical_better": True}
+    assert by["busso"]["trigger_fired"] == 1 and by["busso"]["f_ini_end_N"] == 5.0
+
+
 @pytest.mark.slow  # 90 s; .ci/run runs it after the default suite
 def test_programme_runs_on_dask_and_resumes(fmus, tmp_path, capsys):
     from studies.wam_programme import ProgrammeConfig, main

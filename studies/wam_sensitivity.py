@@ -1,0 +1,104 @@
+"""How study B's verdict (hierarchical against constant resistance) moves with the paper's
+open readings (studies.wam_readings): the programme under every combination, the post
+assessment of each hierarchical programme against the constant-resistance programme under
+the same training model, per patient and measure.
+
+    rehab-cosim study wam-sensitivity [--patients R1] [--weeks 4] [--out DIR]
+
+Programmes that cannot differ run once (the constant baseline uses no reading of the
+hierarchical controller), and every programme resumes from its section files like
+``wam-programme``; ``DIR/sensitivity.json`` and ``DIR/sensitivity.md`` hold the table.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+from cosim.atomic import write_atomic
+
+from .wam_programme import CONTROLLERS, ProgrammeConfig, run_programmes
+from .wam_programme_report import MEASURES, outcome_table
+from .wam_readings import CHOICES, Readings, every_reading
+
+__all__ = ["sensitivity_configs", "verdicts", "main"]
+
+
+def sensitivity_configs(patients, weeks: int, out_dir, readings=None, fmu_dir=None, **options) -> list[ProgrammeConfig]:
+    """One programme per patient, controller and reading that matters to it."""
+    configs = {}
+    for reading in readings or every_reading():
+        for patient in patients:
+            for controller in CONTROLLERS:
+                c = ProgrammeConfig(patient, controller, weeks, str(out_dir), fmu_dir, readings=reading, **options)
+                configs.setdefault(c.directory, c)
+    return list(configs.values())
+
+
+def verdicts(results: list[dict]) -> list[dict]:
+    """Per hierarchical reading and patient: the post measures of both controllers, and in
+    how many of them the hierarchical controller ends better."""
+    rows = {(r["patient"], r["controller"], json.dumps(r["readings"], sort_keys=True)): r for r in results}
+    out = []
+    for (patient, controller, key), result in rows.items():
+        if controller != "hierarchical":
+            continue
+        readings = Readings(**json.loads(key))
+        base = rows[(patient, "constant", json.dumps(asdict(readings.for_controller("constant")), sort_keys=True))]
+        table = {(t["controller"], t["measure"]): t for t in outcome_table([result, base])}
+        measures = {}
+        for label, better in MEASURES.values():
+            h, c = table[("hierarchical", label)]["post"], table[("constant", label)]["post"]
+            measures[label] = {"hierarchical": h, "constant": c,
+                               "hierarchical_better": None if h is None or c is None
+                               else bool(h < c if better == "lower" else h > c)}
+        sections = result["sections"]
+        out.append({"readings": asdict(readings), "patient": patient, "measures": measures,
+                    "hierarchical_better": sum(bool(m["hierarchical_better"]) for m in measures.values()),
+                    "f_ini_end_N": sections[-1]["upper"]["f_ini"] if sections else None,
+                    "strength_post_N": {"hierarchical": result["strength_post_model_N"],
+                                        "constant": base["strength_post_model_N"]},
+                    "trigger_fired": sum(e["decision"] == "fired" for s in sections for e in s["trigger_events"])})
+    return out
+
+
+def _markdown(rows: list[dict], weeks: int) -> str:
+    patients = sorted({r["patient"] for r in rows})
+    head = " | ".join(CHOICES)
+    lines = [f"Hierarchical against constant resistance after {weeks} weeks: in how many of the three post "
+             "measures (S_m, speed, max force) the hierarchical controller ends better; its base resistance "
+             "at the end; the model strength after (hierarchical / constant); trigger firings.", "",
+             f"| {head} | " + " | ".join(f"{p}: better / f_ini N / strength N / fired" for p in patients) + " |",
+             "|" + "---|" * (len(CHOICES) + len(patients))]
+    by_reading = {}
+    for r in rows:
+        by_reading.setdefault(tuple(r["readings"].values()), {})[r["patient"]] = r
+    for reading, per_patient in by_reading.items():
+        cells = []
+        for p in patients:
+            r = per_patient.get(p)
+            cells.append("n/a" if r is None else
+                         f"{r['hierarchical_better']}/3 / {r['f_ini_end_N']:.1f} / "
+                         f"{r['strength_post_N']['hierarchical']:.1f} vs {r['strength_post_N']['constant']:.1f} / "
+                         f"{r['trigger_fired']}")
+        lines.append("| " + " | ".join(reading) + " | " + " | ".join(cells) + " |")
+    total = sum(r["hierarchical_better"] for r in rows)
+    lines += ["", f"Hierarchical better in {total} of {3 * len(rows)} comparisons "
+              f"({len(by_reading)} readings x {len(patients)} patients x 3 measures)."]
+    return "\n".join(lines) + "\n"
+
+
+def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | None = None, workers: int = 2,
+         readings=None, calibration_file=None, **options) -> dict:
+    """Run (or resume) every programme of the sweep; write sensitivity.json and sensitivity.md."""
+    out_dir = Path(out_dir)
+    configs = sensitivity_configs(patients, weeks, out_dir, readings, **options)
+    results, wall = run_programmes(configs, calibration_file, scheduler, workers)
+    rows = verdicts(results)
+    summary = {"weeks": weeks, "patients": list(patients), "rows": rows,
+               "hierarchical_better": sum(r["hierarchical_better"] for r in rows), "comparisons": 3 * len(rows),
+               "wall_time_s": wall}
+    write_atomic(out_dir / "sensitivity.md", _markdown(rows, weeks))
+    write_atomic(out_dir / "sensitivity.json", json.dumps(summary, indent=1))
+    return summary
