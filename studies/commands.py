@@ -42,6 +42,15 @@ def _gains(text: str) -> list[float]:
     return values
 
 
+def _programme_options(parser) -> None:
+    """Where study B's programmes run and which patients' calibration they use."""
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="Dask scheduler (tcp://host:8786); default: a local cluster")
+    parser.add_argument("--workers", type=positive_int, default=2, metavar="N", help="local cluster workers (default 2)")
+    parser.add_argument("--calibration", type=Path, default=None, metavar="FILE",
+                        help="patients' calibration (default: the shipped one; see calibrate)")
+
+
 def _reading_options(parser) -> None:
     """Study B's open readings (studies.wam_readings), each an option with its default first."""
     from studies.wam_readings import CHOICES
@@ -247,11 +256,7 @@ class WamProgramme(Command):
         parser.add_argument("--controllers", default="hierarchical,constant",
                             help="comma-separated: hierarchical, constant (default both)")
         parser.add_argument("--weeks", type=positive_int, default=16, help="programme length (default 16)")
-        parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                            help="Dask scheduler (tcp://host:8786); default: a local cluster")
-        parser.add_argument("--workers", type=positive_int, default=2, metavar="N", help="local cluster workers (default 2)")
-        parser.add_argument("--calibration", type=Path, default=None, metavar="FILE",
-                            help="patients' calibration (default: the shipped one; see calibrate)")
+        _programme_options(parser)
         parser.add_argument("--out", type=Path, default=Path("out/wam-programme"), help="output directory")
         _reading_options(parser)
 
@@ -310,11 +315,7 @@ class WamSensitivity(Command):
     def add_arguments(self, parser):
         parser.add_argument("--patients", default="R1", help="comma-separated (default R1)")
         parser.add_argument("--weeks", type=positive_int, default=4, help="programme length (default 4)")
-        parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                            help="Dask scheduler (tcp://host:8786); default: a local cluster")
-        parser.add_argument("--workers", type=positive_int, default=2, metavar="N", help="local cluster workers (default 2)")
-        parser.add_argument("--calibration", type=Path, default=None, metavar="FILE",
-                            help="patients' calibration (default: the shipped one)")
+        _programme_options(parser)
         parser.add_argument("--out", type=Path, default=Path("out/wam-sensitivity"), help="output directory")
 
     def config_from_args(self, args):

@@ -122,19 +122,20 @@ def test_busso_model_is_the_variable_dose_response_filter():
 
 def test_busso_calibration_agrees_at_the_reference_dose_and_penalises_more():
     """Under the reference dose both models end at the same strength and k2 settles at 2 k1;
-    a doubled dose gains exactly twice as much in the linear model, less in Busso's."""
+    a doubled dose gains exactly twice as much in the linear model, less in Busso's, and a
+    tripled one less than the reference dose (the inverted U)."""
     ff = Adaptation(k1=0.05, alpha=0.3, v_post=0.6, n_ref=3360)
     bu = wam_calibration.busso_adaptation(ff)
     per_day = 2 * CYCLES * SECTIONS_PER_DAY * (wam_calibration.REFERENCE_LOAD - 0.3) / 0.7
     gains = {}
     for model, adaptation in (("fitness-fatigue", ff), ("busso", bu)):
-        for dose in (1, 2):
+        for dose in (1, 2, 3):
             state = TrainingState(R1, adaptation, model=model)
             state.impulses = {float(d): dose * per_day for d in training_days(16)}
             gains[model, dose] = state.contribution(112)
     assert gains["busso", 1] == pytest.approx(gains["fitness-fatigue", 1], rel=1e-9)
     assert gains["fitness-fatigue", 2] == pytest.approx(2 * gains["fitness-fatigue", 1], rel=1e-12)
-    assert gains["busso", 2] < 1.5 * gains["busso", 1]
+    assert gains["busso", 2] < 1.5 * gains["busso", 1] and gains["busso", 3] < gains["busso", 1]
     s = sum(per_day * np.exp(-(110 - d) / 2.3) for d in training_days(16) if d <= 110)
     assert bu.k3 * s == pytest.approx(2 * bu.k1, rel=1e-6)
 
@@ -247,6 +248,11 @@ def test_programme_command_rejects_bad_input_with_a_clear_message(tmp_path, caps
     assert "--weeks: must be a whole number >= 1" in capsys.readouterr().err
     assert main(["study", "wam-programme", "--patients", "R9", "--out", str(tmp_path)]) == 2
     assert "unknown patient R9" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["study", "wam-programme", "--training", "banister", "--out", str(tmp_path)])
+    assert "invalid choice: 'banister' (choose from 'fitness-fatigue', 'busso')" in capsys.readouterr().err
+    assert main(["study", "wam-sensitivity", "--patients", "R1,R0", "--out", str(tmp_path)]) == 2
+    assert "unknown patient R0" in capsys.readouterr().err
     with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
         code = main(["study", "wam-programme", "--patients", "R1", "--weeks", "1", "--out", str(tmp_path),
                      "--scheduler", "tcp://127.0.0.1:9"])
