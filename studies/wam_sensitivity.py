@@ -89,6 +89,35 @@ def _markdown(rows: list[dict], weeks: int) -> str:
     return "\n".join(lines) + "\n"
 
 
+def write_figure(rows: list[dict], out_dir: Path) -> str:
+    """sensitivity.png: per reading and measure, how much better (+) or worse (-) the
+    hierarchical controller ends than the constant baseline, % of the baseline."""
+    from .figures import FigureWriter
+
+    writer = FigureWriter(out_dir)
+    readings = list(dict.fromkeys(tuple(r["readings"].values()) for r in rows))
+    patients = sorted({r["patient"] for r in rows})
+    fig, axes = writer.plt.subplots(1, len(MEASURES), figsize=(11, 1.5 + 0.2 * len(readings)), sharey=True)
+    for ax, (label, better) in zip(axes, MEASURES.values()):
+        for marker, patient in zip("os^D", patients):
+            y, x = [], []
+            for r in rows:
+                m = r["measures"][label]
+                if r["patient"] == patient and m["hierarchical"] is not None and m["constant"]:
+                    gain = (m["hierarchical"] - m["constant"]) / abs(m["constant"])
+                    y.append(readings.index(tuple(r["readings"].values())))
+                    x.append(100 * (-gain if better == "lower" else gain))
+            ax.scatter(x, y, marker=marker, label=patient)
+        ax.axvline(0, color="k", lw=0.8)
+        ax.set_xlabel(f"{label}: hierarchical better by, %")
+    axes[0].set_yticks(range(len(readings)), [" ".join(v[:3] for v in reading) for reading in readings], fontsize=7)
+    axes[0].invert_yaxis()
+    axes[-1].legend(fontsize=8)
+    fig.suptitle("Hierarchical against constant resistance, by reading (" + ", ".join(CHOICES) + ")", fontsize=9)
+    writer.save(fig, "sensitivity.png")
+    return "sensitivity.png"
+
+
 def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | None = None, workers: int = 2,
          readings=None, calibration_file=None, **options) -> dict:
     """Run (or resume) every programme of the sweep; write sensitivity.json and sensitivity.md."""
@@ -99,6 +128,7 @@ def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | 
     summary = {"weeks": weeks, "patients": list(patients), "rows": rows,
                "hierarchical_better": sum(r["hierarchical_better"] for r in rows), "comparisons": 3 * len(rows),
                "wall_time_s": wall}
+    summary["figure"] = write_figure(rows, out_dir)
     write_atomic(out_dir / "sensitivity.md", _markdown(rows, weeks))
     write_atomic(out_dir / "sensitivity.json", json.dumps(summary, indent=1))
     return summary

@@ -176,11 +176,11 @@ def _assessment(s_m, speed, force):
             "max_force_N": {"max_resistance_N": force, "applied_N": force, "robot_limited": False}}
 
 
-def test_verdicts_compare_each_hierarchical_reading_with_the_constant_baseline():
+def test_verdicts_compare_each_hierarchical_reading_with_the_constant_baseline(tmp_path):
     from dataclasses import asdict
 
     from studies.wam_readings import Readings
-    from studies.wam_sensitivity import verdicts
+    from studies.wam_sensitivity import verdicts, write_figure
 
     def result(controller, readings, post, f_ini=5.0):
         return {"patient": "R1", "controller": controller, "readings": asdict(readings),
@@ -194,6 +194,7 @@ def test_verdicts_compare_each_hierarchical_reading_with_the_constant_baseline()
     assert by["fitness-fatigue"]["hierarchical_better"] == 0 and by["busso"]["hierarchical_better"] == 3
     assert by["busso"]["measures"]["S_m"] == {"hierarchical": 80, "constant": 90, "hierarchical_better": True}
     assert by["busso"]["trigger_fired"] == 1 and by["busso"]["f_ini_end_N"] == 5.0
+    assert (tmp_path / write_figure(rows, tmp_path)).stat().st_size > 0
 
 
 @pytest.mark.slow  # 90 s; .ci/run runs it after the default suite
