@@ -42,6 +42,8 @@ __all__ = ["CONTROLLERS", "CYCLES", "SECTIONS_PER_DAY", "ProgrammeConfig", "trai
 CONTROLLERS = ("hierarchical", "constant")
 MAX_BARS = 8
 """More programmes than this share one progress bar."""
+
+
 @dataclass
 class ProgrammeConfig:
     patient: str
