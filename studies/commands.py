@@ -300,7 +300,10 @@ class WamProgramme(Command):
             print(f"wall time {name}: {seconds:.0f} s ({wall['sections_run'][name]} sections run now; "
                   f"any others were resumed from {args.out})")
         print(f"wall time, all {len(wall['per_programme'])} programmes: {wall['total']:.0f} s")
-        print(f"wrote {args.out / 'summary.json'}, table3.md and figures in {args.out}")
+        from studies.wam_programme import report_directory
+
+        report = report_directory(args.out, _readings(args))
+        print(f"wrote {report / 'summary.json'}, table3.md and figures in {report}")
         return 0
 
 

@@ -299,13 +299,22 @@ def main(patients: list[str], weeks: int, out_dir: str | Path, scheduler: str | 
          workers: int = 2, controllers=CONTROLLERS, fmu_dir: str | None = None,
          calibration_file: str | Path | None = None, **options) -> dict:
     """Fan the programmes out over Dask (a local cluster unless ``scheduler`` is given), with
-    a progress bar per patient and controller; write the report and summary.json. The
-    patients come from ``calibration_file`` (default: the shipped calibration); ``options``
-    go to every ProgrammeConfig (e.g. ``readings``)."""
+    a progress bar per patient and controller; write the report and summary.json (to
+    :func:`report_directory`). The patients come from ``calibration_file`` (default: the
+    shipped calibration); ``options`` go to every ProgrammeConfig (e.g. ``readings``)."""
+    readings = options.get("readings", Readings())
     configs = [ProgrammeConfig(p, c, weeks, str(out_dir), fmu_dir, **options) for p in patients for c in controllers]
     results, wall = run_programmes(configs, calibration_file, scheduler, workers)
-    summary = write_report(results, Path(out_dir))
-    summary["readings"] = asdict(configs[0].readings.for_controller("hierarchical")) if configs else {}
+    report_dir = report_directory(out_dir, readings)
+    summary = write_report(results, report_dir)
+    summary["readings"] = asdict(readings)
     summary["wall_time_s"] = wall
-    write_atomic(Path(out_dir) / "summary.json", json.dumps(summary, indent=1))
+    write_atomic(report_dir / "summary.json", json.dumps(summary, indent=1))
     return summary
+
+
+def report_directory(out_dir: str | Path, readings: Readings) -> Path:
+    """Where the report of a run under ``readings`` goes: ``out_dir`` for the defaults, else
+    ``out_dir/report+<readings>`` (so runs under other readings do not overwrite it)."""
+    tag = readings.tag()
+    return Path(out_dir) / f"report+{tag}" if tag else Path(out_dir)

@@ -155,7 +155,7 @@ def test_the_readings_of_fbar_res():
 
 
 def test_readings_name_their_programme_and_the_sweep_runs_each_once(tmp_path):
-    from studies.wam_programme import ProgrammeConfig
+    from studies.wam_programme import ProgrammeConfig, report_directory
     from studies.wam_readings import Readings, every_reading
     from studies.wam_sensitivity import sensitivity_configs
 
@@ -163,6 +163,8 @@ def test_readings_name_their_programme_and_the_sweep_runs_each_once(tmp_path):
     busso = Readings(training="busso", trigger_rule="and")
     assert ProgrammeConfig("R1", readings=busso).directory.name == "hierarchical+trigger_rule-and+training-busso"
     assert ProgrammeConfig("R1", "constant", readings=busso).directory.name == "constant+training-busso"
+    assert report_directory(tmp_path, Readings()) == tmp_path  # a run under other readings keeps its own report
+    assert report_directory(tmp_path, busso) == tmp_path / "report+trigger_rule-and+training-busso"
     assert len(every_reading()) == 48
     configs = sensitivity_configs(["R1", "R2"], 4, tmp_path)
     assert len(configs) == 2 * (48 + 2)  # the constant baseline once per training model
