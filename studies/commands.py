@@ -329,10 +329,20 @@ class WamSensitivity(Command):
     def run(self, patients, args):
         from studies.wam_sensitivity import main
 
-        return main(patients, args.weeks, args.out, args.scheduler, args.workers,
-                    calibration_file=args.calibration)
+        try:
+            return main(patients, args.weeks, args.out, args.scheduler, args.workers,
+                        calibration_file=args.calibration)
+        except KeyboardInterrupt:
+            kept = len(list(Path(args.out).glob("*/*/section_*.json")))
+            if not kept:
+                raise
+            return {"interrupted": True, "sections_kept": kept}
 
     def print_summary(self, summary, args):
+        if summary.get("interrupted"):
+            print(f"\ninterrupted: {summary['sections_kept']} finished sections are kept in {args.out}; "
+                  "the same command resumes after them", file=sys.stderr)
+            return 130
         print((args.out / "sensitivity.md").read_text())
         print(f"wall time: {summary['wall_time_s']['total']:.0f} s; wrote {args.out / 'sensitivity.json'}")
         return 0
