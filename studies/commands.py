@@ -51,6 +51,24 @@ def _programme_options(parser) -> None:
                         help="patients' calibration (default: the shipped one; see calibrate)")
 
 
+def _keeping_sections(out: Path, run):
+    """``run()``; on Ctrl-C, if programme sections were finished in ``out``, a summary that
+    says how many (they are kept, and the same command resumes after them)."""
+    try:
+        return run()
+    except KeyboardInterrupt:
+        kept = len(list(Path(out).glob("*/*/section_*.json")))
+        if not kept:
+            raise
+        return {"interrupted": True, "sections_kept": kept}
+
+
+def _print_interrupted(summary: dict, out: Path) -> int:
+    print(f"\ninterrupted: {summary['sections_kept']} finished sections are kept in {out}; "
+          "the same command resumes after them", file=sys.stderr)
+    return 130
+
+
 def _reading_options(parser) -> None:
     """Study B's open readings (studies.wam_readings), each an option with its default first."""
     from studies.wam_readings import CHOICES
@@ -271,20 +289,13 @@ class WamProgramme(Command):
         from studies.wam_programme import main
 
         patients, controllers, readings = config
-        try:
-            return main(patients, args.weeks, args.out, args.scheduler, args.workers, controllers,
-                        calibration_file=args.calibration, readings=readings)
-        except KeyboardInterrupt:
-            kept = len(list(Path(args.out).glob("*/*/section_*.json")))
-            if not kept:
-                raise
-            return {"interrupted": True, "sections_kept": kept}
+        return _keeping_sections(args.out, lambda: main(patients, args.weeks, args.out, args.scheduler, args.workers,
+                                                        controllers, calibration_file=args.calibration,
+                                                        readings=readings))
 
     def print_summary(self, summary, args):
         if summary.get("interrupted"):
-            print(f"\ninterrupted: {summary['sections_kept']} finished sections are kept in {args.out}; "
-                  "the same command resumes after them", file=sys.stderr)
-            return 130
+            return _print_interrupted(summary, args.out)
         print(f"\n{'patient':8s}{'controller':14s}{'measure':14s}{'pre':>8s}{'post':>8s}{'paper post':>12s}  improved")
         for r in summary["table3"]:
             fmt = lambda v: "n/a" if v is None else f"{v:.1f}"
@@ -329,20 +340,12 @@ class WamSensitivity(Command):
     def run(self, patients, args):
         from studies.wam_sensitivity import main
 
-        try:
-            return main(patients, args.weeks, args.out, args.scheduler, args.workers,
-                        calibration_file=args.calibration)
-        except KeyboardInterrupt:
-            kept = len(list(Path(args.out).glob("*/*/section_*.json")))
-            if not kept:
-                raise
-            return {"interrupted": True, "sections_kept": kept}
+        return _keeping_sections(args.out, lambda: main(patients, args.weeks, args.out, args.scheduler, args.workers,
+                                                        calibration_file=args.calibration))
 
     def print_summary(self, summary, args):
         if summary.get("interrupted"):
-            print(f"\ninterrupted: {summary['sections_kept']} finished sections are kept in {args.out}; "
-                  "the same command resumes after them", file=sys.stderr)
-            return 130
+            return _print_interrupted(summary, args.out)
         print((args.out / "sensitivity.md").read_text())
         print(f"wall time: {summary['wall_time_s']['total']:.0f} s; wrote {args.out / 'sensitivity.json'}")
         return 0

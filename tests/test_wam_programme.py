@@ -261,3 +261,21 @@ def test_programme_command_rejects_bad_input_with_a_clear_message(tmp_path, caps
                      "--scheduler", "tcp://127.0.0.1:9"])
     assert code == 1 and "no Dask scheduler answered at tcp://127.0.0.1:9" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())  # nothing written
+
+
+@pytest.mark.parametrize("command, module", [("wam-programme", "studies.wam_programme"),
+                                             ("wam-sensitivity", "studies.wam_sensitivity")])
+def test_programme_commands_interrupted_keep_their_sections(tmp_path, capsys, monkeypatch, command, module):
+    import importlib
+
+    from cosim.cli import main
+
+    def interrupted(*args, **kwargs):
+        finished = tmp_path / "R1" / "hierarchical" / "section_001.json"
+        finished.parent.mkdir(parents=True)
+        finished.write_text("{}")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(importlib.import_module(module), "main", interrupted)
+    assert main(["study", command, "--patients", "R1", "--out", str(tmp_path)]) == 130
+    assert "interrupted: 1 finished sections are kept" in capsys.readouterr().err
