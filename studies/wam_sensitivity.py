@@ -85,7 +85,14 @@ def _markdown(rows: list[dict], weeks: int) -> str:
         lines.append("| " + " | ".join(reading) + " | " + " | ".join(cells) + " |")
     total = sum(r["hierarchical_better"] for r in rows)
     lines += ["", f"Hierarchical better in {total} of {3 * len(rows)} comparisons "
-              f"({len(by_reading)} readings x {len(patients)} patients x 3 measures)."]
+              f"({len(by_reading)} readings x {len(patients)} patients x 3 measures). By reading:", ""]
+    for name, values in CHOICES.items():
+        counts = []
+        for value in values:
+            chosen = [r for r in rows if r["readings"][name] == value]
+            if chosen:
+                counts.append(f"{value} {sum(r['hierarchical_better'] for r in chosen)}/{3 * len(chosen)}")
+        lines.append(f"- {name}: " + ", ".join(counts))
     return "\n".join(lines) + "\n"
 
 
