@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import mimetypes
+import signal
 import socket
 import sys
 from pathlib import Path
@@ -31,6 +32,8 @@ from tornado.web import RequestHandler
 
 from .pages import live_page, replay_page
 from .session import ConsoleError, Session
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 __all__ = ["serve", "make_server", "resolve_under"]
 
@@ -152,11 +155,18 @@ def serve(host: str, port: int, out_dir: Path, replay_dir: Path | None, realtime
     server, url = make_server(session, host, port, replay_dir)
     server.start()
     print(f"rehab-cosim console at {url} (replay: {url}replay); Ctrl-C stops", flush=True)
+    # Ctrl-C and SIGTERM stop the loop between its callbacks: raised as KeyboardInterrupt
+    # inside one (a page's periodic update), the interrupt could be caught there and lost.
+    loop = server.io_loop.asyncio_loop
+    for stop_signal in STOP_SIGNALS:
+        loop.add_signal_handler(stop_signal, server.io_loop.stop)
     try:
         server.io_loop.start()
     except KeyboardInterrupt:
         pass
     finally:
+        for stop_signal in STOP_SIGNALS:
+            loop.remove_signal_handler(stop_signal)
         if session.state in ("preparing", "running", "paused"):
             session.stop()
         session.wait()
