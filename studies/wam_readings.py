@@ -27,8 +27,6 @@ __all__ = ["CHOICES", "Readings", "every_reading"]
 
 CHOICES = {"fbar_res": FBAR_DEFINITIONS, "eq1": ("accumulated", "direct"), "trigger_rule": TRIGGER_RULES,
            "trigger_reference": TRIGGER_REFERENCES, "training": TRAINING_MODELS}
-HIERARCHICAL_ONLY = ("fbar_res", "eq1", "trigger_rule", "trigger_reference")
-"""Readings of the hierarchical controller; the constant-resistance baseline uses none."""
 
 
 @dataclass(frozen=True)
@@ -46,7 +44,8 @@ class Readings:
 
     def for_controller(self, controller: str) -> Readings:
         """The readings that matter to ``controller`` (the others at their defaults), so that
-        programmes that cannot differ share one run."""
+        programmes that cannot differ share one run: the constant-resistance baseline uses
+        only the training model."""
         if controller == "hierarchical":
             return self
         return Readings(training=self.training)

@@ -7,7 +7,8 @@ the same training model, per patient and measure.
 
 Programmes that cannot differ run once (the constant baseline uses no reading of the
 hierarchical controller), and every programme resumes from its section files like
-``wam-programme``; ``DIR/sensitivity.json`` and ``DIR/sensitivity.md`` hold the table.
+``wam-programme``; ``DIR/sensitivity.json`` and ``DIR/sensitivity.md`` hold the table,
+``DIR/sensitivity.png`` draws it.
 """
 
 from __future__ import annotations
