@@ -86,13 +86,9 @@ def busso_adaptation(adaptation: Adaptation, weeks: int = 16) -> Adaptation:
 def reference_impulse_factor(weeks: int = 16) -> tuple[float, int]:
     """sum_i w_i (exp(-D_i/tau1) - k2/k1 exp(-D_i/tau2)) per unit k1 for the reference dose,
     seen on the post-assessment day, and the reference programme's reaches."""
-
-    days = training_days(weeks)
-    reaches = 2 * CYCLES * SECTIONS_PER_DAY
-    w = reaches * (REFERENCE_LOAD - R_MIN) / (1 - R_MIN)
-    post_day = 7 * weeks
-    factor = sum(w * impulse_response(post_day - d) for d in days)
-    return float(factor), reaches * len(days)
+    impulses = _reference_impulses(weeks)
+    factor = sum(w * impulse_response(7 * weeks - d) for d, w in impulses.items())
+    return float(factor), 2 * CYCLES * SECTIONS_PER_DAY * len(impulses)
 
 
 def calibrate(arm, fmu_dir: str | None, path: str | Path, patients=tuple(PATIENTS), log=print) -> dict:
