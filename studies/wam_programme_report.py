@@ -17,7 +17,7 @@ from .figures import FigureWriter
 
 from .wam_protocol import TABLE3
 
-__all__ = ["outcome_table", "write_report"]
+__all__ = ["compare_controllers", "outcome_table", "write_report"]
 
 MEASURES = {"S_m": ("S_m", "lower"), "speed_cm_s": ("speed cm/s", "higher"), "max_force_N": ("max force N", "higher")}
 
@@ -61,7 +61,7 @@ def _markdown(rows: list[dict]) -> str:
 def write_report(results: list[dict], out_dir: Path) -> dict:
     rows = outcome_table(results)
     write_atomic(out_dir / "table3.md", _markdown(rows))
-    comparison = _compare_controllers(rows)
+    comparison = compare_controllers(rows)
     return {"table3": rows, "controller_comparison": comparison,
             "direction_matches_paper": {f"{r['patient']} {r['controller']} {r['measure']}": r["improved"] for r in rows},
             "figures": write_figures(results, out_dir),
@@ -79,7 +79,7 @@ def _decisions(result: dict) -> dict:
     return counts
 
 
-def _compare_controllers(rows: list[dict]) -> list[dict]:
+def compare_controllers(rows: list[dict]) -> list[dict]:
     """Post-training outcome of the hierarchical controller against the constant baseline."""
     out = []
     by = {(r["patient"], r["controller"], r["measure"]): r for r in rows}

@@ -20,7 +20,7 @@ from pathlib import Path
 from cosim.atomic import write_atomic
 
 from .wam_programme import CONTROLLERS, ProgrammeConfig, run_programmes
-from .wam_programme_report import MEASURES, outcome_table
+from .wam_programme_report import MEASURES, compare_controllers, outcome_table
 from .wam_readings import CHOICES, Readings, every_reading
 
 __all__ = ["sensitivity_configs", "verdicts", "main"]
@@ -40,20 +40,16 @@ def sensitivity_configs(patients, weeks: int, out_dir, readings=None, fmu_dir=No
 def verdicts(results: list[dict]) -> list[dict]:
     """Per hierarchical reading and patient: the post measures of both controllers, and in
     how many of them the hierarchical controller ends better."""
-    rows = {(r["patient"], r["controller"], json.dumps(r["readings"], sort_keys=True)): r for r in results}
+    rows = {(r["patient"], r["controller"], Readings(**r["readings"])): r for r in results}
     out = []
-    for (patient, controller, key), result in rows.items():
+    for (patient, controller, readings), result in rows.items():
         if controller != "hierarchical":
             continue
-        readings = Readings(**json.loads(key))
-        base = rows[(patient, "constant", json.dumps(asdict(readings.for_controller("constant")), sort_keys=True))]
-        table = {(t["controller"], t["measure"]): t for t in outcome_table([result, base])}
-        measures = {}
-        for label, better in MEASURES.values():
-            h, c = table[("hierarchical", label)]["post"], table[("constant", label)]["post"]
-            measures[label] = {"hierarchical": h, "constant": c,
-                               "hierarchical_better": None if h is None or c is None
-                               else bool(h < c if better == "lower" else h > c)}
+        base = rows[(patient, "constant", readings.for_controller("constant"))]
+        missing = {"hierarchical": None, "constant": None, "hierarchical_better": None}  # no post value
+        measures = {label: dict(missing) for label, _ in MEASURES.values()}
+        for c in compare_controllers(outcome_table([result, base])):
+            measures[c["measure"]] = {k: c[k] for k in missing}
         sections = result["sections"]
         out.append({"readings": asdict(readings), "patient": patient, "measures": measures,
                     "hierarchical_better": sum(bool(m["hierarchical_better"]) for m in measures.values()),
