@@ -42,13 +42,17 @@ def _gains(text: str) -> list[float]:
     return values
 
 
-def _programme_options(parser) -> None:
-    """Where study B's programmes run and which patients' calibration they use."""
+def _programme_options(parser, patients: str, weeks: int, out: str) -> None:
+    """Which of study B's patients, for how long, where the programmes run, which
+    calibration they use and where they are written, with these defaults."""
+    parser.add_argument("--patients", default=patients, help=f"comma-separated (default {patients})")
+    parser.add_argument("--weeks", type=positive_int, default=weeks, help=f"programme length (default {weeks})")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="Dask scheduler (tcp://host:8786); default: a local cluster")
     parser.add_argument("--workers", type=positive_int, default=2, metavar="N", help="local cluster workers (default 2)")
     parser.add_argument("--calibration", type=Path, default=None, metavar="FILE",
                         help="patients' calibration (default: the shipped one; see calibrate)")
+    parser.add_argument("--out", type=Path, default=Path(out), help="output directory")
 
 
 def _keeping_sections(out: Path, run):
@@ -270,12 +274,9 @@ class WamProgramme(Command):
                    "(rehab-cosim calibrate; shipped).")
 
     def add_arguments(self, parser):
-        parser.add_argument("--patients", default="R1,R2,R3,R4", help="comma-separated (default R1,R2,R3,R4)")
+        _programme_options(parser, "R1,R2,R3,R4", 16, "out/wam-programme")
         parser.add_argument("--controllers", default="hierarchical,constant",
                             help="comma-separated: hierarchical, constant (default both)")
-        parser.add_argument("--weeks", type=positive_int, default=16, help="programme length (default 16)")
-        _programme_options(parser)
-        parser.add_argument("--out", type=Path, default=Path("out/wam-programme"), help="output directory")
         _reading_options(parser)
 
     def config_from_args(self, args):
@@ -327,10 +328,7 @@ class WamSensitivity(Command):
                    "writes sensitivity.md and sensitivity.json. Resumes like wam-programme.")
 
     def add_arguments(self, parser):
-        parser.add_argument("--patients", default="R1", help="comma-separated (default R1)")
-        parser.add_argument("--weeks", type=positive_int, default=4, help="programme length (default 4)")
-        _programme_options(parser)
-        parser.add_argument("--out", type=Path, default=Path("out/wam-sensitivity"), help="output directory")
+        _programme_options(parser, "R1", 4, "out/wam-sensitivity")
 
     def config_from_args(self, args):
         from studies.wam_patients import PATIENTS
