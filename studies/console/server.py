@@ -158,15 +158,15 @@ def serve(host: str, port: int, out_dir: Path, replay_dir: Path | None, realtime
     # Ctrl-C and SIGTERM stop the loop between its callbacks: raised as KeyboardInterrupt
     # inside one (a page's periodic update), the interrupt could be caught there and lost.
     loop = server.io_loop.asyncio_loop
+    previous = {stop_signal: signal.getsignal(stop_signal) for stop_signal in STOP_SIGNALS}
     for stop_signal in STOP_SIGNALS:
         loop.add_signal_handler(stop_signal, server.io_loop.stop)
     try:
         server.io_loop.start()
-    except KeyboardInterrupt:
-        pass
     finally:
-        for stop_signal in STOP_SIGNALS:
+        for stop_signal, handler in previous.items():  # (remove_signal_handler leaves the default)
             loop.remove_signal_handler(stop_signal)
+            signal.signal(stop_signal, handler)
         if session.state in ("preparing", "running", "paused"):
             session.stop()
         session.wait()
