@@ -27,10 +27,11 @@ __all__ = ["sensitivity_configs", "verdicts", "main"]
 
 
 def sensitivity_configs(patients, weeks: int, out_dir, readings=None, fmu_dir=None, **options) -> list[ProgrammeConfig]:
-    """One programme per patient, controller and reading that matters to it."""
+    """One programme per patient, controller and reading that matters to it, patient by
+    patient (a run stopped part-way has whole patients done)."""
     configs = {}
-    for reading in readings or every_reading():
-        for patient in patients:
+    for patient in patients:
+        for reading in readings or every_reading():
             for controller in CONTROLLERS:
                 c = ProgrammeConfig(patient, controller, weeks, str(out_dir), fmu_dir, readings=reading, **options)
                 configs.setdefault(c.directory, c)

@@ -169,6 +169,7 @@ def test_readings_name_their_programme_and_the_sweep_runs_each_once(tmp_path):
     configs = sensitivity_configs(["R1", "R2"], 4, tmp_path)
     assert len(configs) == 2 * (48 + 2)  # the constant baseline once per training model
     assert len({c.directory for c in configs}) == len(configs)
+    assert [c.patient for c in configs] == ["R1"] * 50 + ["R2"] * 50  # stopped part-way, whole patients are done
     with pytest.raises(ValueError, match="eq1 must be one of accumulated, direct"):
         Readings(eq1="sum")
 
