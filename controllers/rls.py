@@ -46,6 +46,7 @@ class ImpedanceRLS(Block):
         super().__init__(inputs=inputs, outputs={"b_e": 1, "k_e": 1, "lambda": 1}, sample_time=sample_time)
         self.instrument = instrument
         self._eye_axes, self._eye_2 = np.eye(axes), np.eye(2)
+        self._phi = np.empty((axes, 2))  # the regressors (dx(k), dx(k-1)), filled in place
         if not 0 < lambda_min <= 1:
             raise ValueError(f"lambda_min must lie in (0, 1], not {lambda_min}")
         self.sigma0, self.lambda_min, self.p0 = sigma0, lambda_min, p0
@@ -71,7 +72,8 @@ class ImpedanceRLS(Block):
             self._instrumental_step(f, dx, z)
         elif self._previous is not None:
             f_prev, dx_prev, _ = self._previous
-            phi = np.column_stack([dx, dx_prev])
+            phi = self._phi
+            phi[:, 0], phi[:, 1] = dx, dx_prev
             PphiT = self.P @ phi.T
             S = self.lam * self._eye_axes + phi @ PphiT
             gain = np.linalg.solve(S, PphiT.T).T
@@ -82,11 +84,11 @@ class ImpedanceRLS(Block):
             i_kphi = self._eye_2 - gain @ phi
             self.P = (i_kphi @ self.P @ i_kphi.T + self.lam * gain @ gain.T) / self.lam
             self.P = (self.P + self.P.T) / 2
-            trace = np.trace(self.P)
+            trace = self.P[0, 0] + self.P[1, 1]
             if trace > 2 * self.p0:  # no excitation (hand at rest): stop P winding up
                 self.P *= 2 * self.p0 / trace
             info = self.lam * error @ np.linalg.solve(S, error)
-            self.lam = float(np.clip(1 - info / self.sigma0, self.lambda_min, 1.0))
+            self.lam = min(max(float(1 - info / self.sigma0), self.lambda_min), 1.0)  # np.clip, without its overhead
         self._previous = (f, dx, z)
         b_e, k_e = self.impedance
         return {"b_e": np.array([b_e]), "k_e": np.array([k_e]), "lambda": np.array([self.lam])}

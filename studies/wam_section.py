@@ -187,8 +187,8 @@ def _wiring(config: SectionConfig, arm: ArmModel, therapist=None) -> SectionRig:
         w.add("f_cmd", Constant([config.resistance], h))
     w.add("posture", NullSpaceHold(arm, q_a, kp=20.0, kd=2.0, sample_time=h))
     w.add("torque", Sum(4, h))
-    w.add("deflection", Sum(3, h, signs=(1, -1)))
-    w.add("impedance_force", Sum(3, h, signs=(1, -1)))
+    w.add("deflection", Sum(3, config.rls_step, signs=(1, -1)))  # the estimator's inputs, at its rate
+    w.add("impedance_force", Sum(3, config.rls_step, signs=(1, -1)))
     w.add("rls", ImpedanceRLS(config.rls_step, sigma0=config.rls_sigma0, lambda_min=config.rls_lambda_min,
                               p0=config.rls_p0, axes=3, instrument=config.rls_instrument))
     safety = w.add("safety", SafetySupervisor(*joint_limits(start_values(paths["WAM4DOF"]), 4), TAU_MAX, h))
