@@ -375,14 +375,14 @@ class Master:
         """Closures for one step, with every lookup done once."""
         w, jacobi = self.wiring, self.algorithm == "jacobi"
         seen = self._previous if jacobi else self._buffers  # what components read at t
-        actions = []
+        actions = []  # (action, ratio): the action runs at the steps k with k % ratio == 0
         for name in self.order:
             component = w.components[name]
             links = {port: self._link(name, port, seen) for port in component.inputs}
             if isinstance(component, Plant):
-                actions.append(self._plant_outputs(name, component, links, write=not jacobi))
+                actions.append((self._plant_outputs(name, component, links, write=not jacobi), 1))
             else:
-                actions.append(self._block_update(name, component, links, skip_first=jacobi))
+                actions.append((self._block_update(name, component, links, skip_first=jacobi), self._ratio[name]))
         # Gauss-Seidel: a feedthrough plant got its inputs at t when its outputs were read.
         feeds = [(name, plant, jacobi or not plant.feedthrough,
                   [(plant.input_ports[port], *self._link(name, port, self._buffers)) for port in plant.inputs])
@@ -393,8 +393,9 @@ class Master:
         floats = self._block_floats
 
         def evaluate(t, k):
-            for action in actions:
-                action(t, k)
+            for action, ratio in actions:
+                if not k % ratio:  # (checked here: a call that returns at once costs more)
+                    action(t, k)
             if not math.isfinite(_sum(floats)):  # NaN or Inf in some block's output (or overflow)
                 self._check_block_outputs(t)
             for previous, buf in snapshot:
@@ -434,7 +435,6 @@ class Master:
         return action
 
     def _block_update(self, name, block: Block, links, skip_first: bool):
-        ratio = self._ratio[name]
         inputs, scaled = {}, []  # a scaled connection gives the block its own buffer
         for port, (src, scale) in links.items():
             if scale is not None:
@@ -445,8 +445,8 @@ class Master:
                    for port, buf in ((p, self._buffers[_End(name, p)]) for p in block.outputs)]
         ndarray, float64 = np.ndarray, np.float64
 
-        def action(t, k):
-            if k % ratio or (skip_first and k == 0):
+        def action(t, k):  # at the block's samples
+            if skip_first and k == 0:
                 return
             for dst, src, scale in scaled:
                 _carry(dst, src, scale)
