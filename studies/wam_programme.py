@@ -19,6 +19,7 @@ everything needed to resume, so an interrupted run continues after the last fini
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -200,8 +201,6 @@ def _run_section(config, state, upper, f_first, when, u_v, fatigue, arm) -> dict
 def _timed(function, *args) -> dict:
     """``function(*args)`` on a Dask worker (which loads the FMUs itself), with its wall time.
     BLAS runs on one thread: the workers are the parallelism (cosim.parallel says why)."""
-    import time
-
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1)
@@ -231,8 +230,6 @@ def _run_on_dask(client, configs: list[ProgrammeConfig], calibration: dict) -> t
     """Submit one baseline task per patient and one programme task per config (waiting for
     its patient's baseline); follow them with a progress bar each. Returns the programme
     results in ``configs`` order and the baselines' wall times."""
-    import time
-
     from tqdm import tqdm
 
     any_config = {c.patient: c for c in configs}  # a baseline depends on the patient only
@@ -272,8 +269,6 @@ def run_programmes(configs: list[ProgrammeConfig], calibration_file: str | Path 
                    scheduler: str | None = None, workers: int = 2) -> tuple[list[dict], dict]:
     """Run (or resume) ``configs`` on Dask: their results in order, and the wall times (total,
     per programme, sections run now, the baselines')."""
-    import time
-
     from cosim.export import build
 
     patients = sorted({c.patient for c in configs})
