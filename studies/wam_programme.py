@@ -227,16 +227,24 @@ def _connect(scheduler: str | None, workers: int):
 
 
 def _run_on_dask(client, configs: list[ProgrammeConfig], calibration: dict) -> tuple[list[dict], dict]:
-    """Submit one baseline task per patient and one programme task per config (waiting for
-    its patient's baseline); follow them with a progress bar each. Returns the programme
-    results in ``configs`` order and the baselines' wall times."""
+    """Run one baseline task per patient, then one programme task per config; follow them
+    with a progress bar each. Returns the programme results in ``configs`` order and the
+    baselines' wall times.
+
+    A programme reads its patient's baseline from the files the baseline task cached
+    (``out_dir`` is shared with the workers, as the section files are): handed the baseline
+    future instead, Dask would send each programme to the worker holding it and run them
+    in that order, not in ``configs``'. Free of dependencies they start in ``configs`` order."""
+    from dask.distributed import wait
     from tqdm import tqdm
 
     any_config = {c.patient: c for c in configs}  # a baseline depends on the patient only
     baselines = {p: client.submit(_timed, patient_baseline, c, calibration[p], pure=False)
                  for p, c in any_config.items()}
-    futures = [client.submit(_timed, run_programme, c, calibration[c.patient], baselines[c.patient], pure=False)
-               for c in configs]
+    wait(list(baselines.values()))
+    for f in baselines.values():
+        f.result()  # raises a worker's exception here
+    futures = [client.submit(_timed, run_programme, c, calibration[c.patient], pure=False) for c in configs]
     # a bar per programme, or one for all of them when there are many (a sweep of readings)
     groups = [[c] for c in configs] if len(configs) <= MAX_BARS else [configs]
     names = [f"{g[0].patient} {g[0].directory.name}" if len(g) == 1 else f"{len(g)} programmes" for g in groups]
