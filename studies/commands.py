@@ -303,8 +303,9 @@ class WamProgramme(Command):
             print(f"{r['patient']:8s}{r['controller']:14s}{r['measure']:14s}{fmt(r['pre']):>8s}{fmt(r['post']):>8s}"
                   f"{r['paper_post']:>12g}  {r['improved']}")
         for c in summary["controller_comparison"]:
-            print(f"{c['patient']} {c['measure']}: hierarchical {c['hierarchical']:.1f} vs constant "
-                  f"{c['constant']:.1f} -> hierarchical {'better' if c['hierarchical_better'] else 'not better'}")
+            value = lambda v: "n/a (no completed reach)" if v is None else f"{v:.1f}"
+            print(f"{c['patient']} {c['measure']}: hierarchical {value(c['hierarchical'])} vs constant "
+                  f"{value(c['constant'])} -> hierarchical {'better' if c['hierarchical_better'] else 'not better'}")
         wall = summary["wall_time_s"]
         for name, seconds in wall["baseline_per_patient"].items():
             print(f"wall time {name} pre assessment and maximal tests (shared by its programmes): {seconds:.0f} s")

@@ -80,15 +80,20 @@ def _decisions(result: dict) -> dict:
 
 
 def compare_controllers(rows: list[dict]) -> list[dict]:
-    """Post-training outcome of the hierarchical controller against the constant baseline."""
+    """Post-training outcome of the hierarchical controller against the constant baseline.
+    A patient who completed no reach of the post assessment has no S_m or speed: the other
+    controller's patient, who did, is the better one on that measure."""
     out = []
     by = {(r["patient"], r["controller"], r["measure"]): r for r in rows}
     for (patient, controller, measure), r in by.items():
         base = by.get((patient, "constant", measure))
-        if controller != "hierarchical" or base is None or r["post"] is None or base["post"] is None:
+        if controller != "hierarchical" or base is None or (r["post"] is None and base["post"] is None):
             continue
         lower = MEASURES[[k for k, v in MEASURES.items() if v[0] == measure][0]][1] == "lower"
-        better = r["post"] < base["post"] if lower else r["post"] > base["post"]
+        if r["post"] is None or base["post"] is None:
+            better = base["post"] is None
+        else:
+            better = r["post"] < base["post"] if lower else r["post"] > base["post"]
         out.append({"patient": patient, "measure": measure, "hierarchical": r["post"], "constant": base["post"],
                     "hierarchical_better": bool(better)})
     return out

@@ -81,8 +81,15 @@ def _markdown(rows: list[dict], weeks: int) -> str:
                          f"{r['strength_post_N']['hierarchical']:.1f} vs {r['strength_post_N']['constant']:.1f} / "
                          f"{r['trigger_fired']}")
         lines.append("| " + " | ".join(reading) + " | " + " | ".join(cells) + " |")
+    lines.append("")
+    for controller in ("hierarchical", "constant"):
+        count = sum(m[controller] is None and m["hierarchical_better"] is not None
+                    for r in rows for m in r["measures"].values())
+        if count:
+            lines.append(f"In {count} comparisons the {controller} controller's patient completed no reach of the "
+                         "post assessment (no S_m, no speed): the other is counted better (not in the figure).")
     total = sum(r["hierarchical_better"] for r in rows)
-    lines += ["", f"Hierarchical better in {total} of {3 * len(rows)} comparisons "
+    lines += [f"Hierarchical better in {total} of {3 * len(rows)} comparisons "
               f"({len(by_reading)} readings x {len(patients)} patients x 3 measures). By reading:", ""]
     for name, values in CHOICES.items():
         counts = []

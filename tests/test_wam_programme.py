@@ -183,7 +183,7 @@ def test_verdicts_compare_each_hierarchical_reading_with_the_constant_baseline(t
     from dataclasses import asdict
 
     from studies.wam_readings import Readings
-    from studies.wam_sensitivity import verdicts, write_figure
+    from studies.wam_sensitivity import _markdown, verdicts, write_figure
 
     def result(controller, readings, post, f_ini=5.0):
         return {"patient": "R1", "controller": controller, "readings": asdict(readings),
@@ -197,6 +197,11 @@ def test_verdicts_compare_each_hierarchical_reading_with_the_constant_baseline(t
     assert by["fitness-fatigue"]["hierarchical_better"] == 0 and by["busso"]["hierarchical_better"] == 3
     assert by["busso"]["measures"]["S_m"] == {"hierarchical": 80, "constant": 90, "hierarchical_better": True}
     assert by["busso"]["trigger_fired"] == 1 and by["busso"]["f_ini_end_N"] == 5.0
+    # the baseline's patient completed no reach of the post assessment: no S_m, no speed
+    unmeasured = verdicts([result("hierarchical", busso, (80, 27, 25)), result("constant", busso, (None, None, 2))])[0]
+    assert unmeasured["hierarchical_better"] == 3
+    assert unmeasured["measures"]["speed cm/s"] == {"hierarchical": 27, "constant": None, "hierarchical_better": True}
+    assert "In 2 comparisons the constant controller's patient completed no reach" in _markdown([unmeasured], 4)
     assert (tmp_path / write_figure(rows, tmp_path)).stat().st_size > 0
 
 
