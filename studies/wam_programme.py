@@ -235,15 +235,13 @@ def _run_on_dask(client, configs: list[ProgrammeConfig], calibration: dict) -> t
     (``out_dir`` is shared with the workers, as the section files are): handed the baseline
     future instead, Dask would send each programme to the worker holding it and run them
     in that order, not in ``configs``'. Free of dependencies they start in ``configs`` order."""
-    from dask.distributed import wait
     from tqdm import tqdm
 
     any_config = {c.patient: c for c in configs}  # a baseline depends on the patient only
     baselines = {p: client.submit(_timed, patient_baseline, c, calibration[p], pure=False)
                  for p, c in any_config.items()}
-    wait(list(baselines.values()))
     for f in baselines.values():
-        f.result()  # raises a worker's exception here
+        f.result()  # waits; raises a worker's exception here
     futures = [client.submit(_timed, run_programme, c, calibration[c.patient], pure=False) for c in configs]
     # a bar per programme, or one for all of them when there are many (a sweep of readings)
     groups = [[c] for c in configs] if len(configs) <= MAX_BARS else [configs]
