@@ -298,14 +298,14 @@ class WamProgramme(Command):
         if summary.get("interrupted"):
             return _print_interrupted(summary, args.out)
         print(f"\n{'patient':8s}{'controller':14s}{'measure':14s}{'pre':>8s}{'post':>8s}{'paper post':>12s}  improved")
+        fmt = lambda v, none="n/a": none if v is None else f"{v:.1f}"
         for r in summary["table3"]:
-            fmt = lambda v: "n/a" if v is None else f"{v:.1f}"
             print(f"{r['patient']:8s}{r['controller']:14s}{r['measure']:14s}{fmt(r['pre']):>8s}{fmt(r['post']):>8s}"
                   f"{r['paper_post']:>12g}  {r['improved']}")
+        unmeasured = "n/a (no completed reach)"
         for c in summary["controller_comparison"]:
-            value = lambda v: "n/a (no completed reach)" if v is None else f"{v:.1f}"
-            print(f"{c['patient']} {c['measure']}: hierarchical {value(c['hierarchical'])} vs constant "
-                  f"{value(c['constant'])} -> hierarchical {'better' if c['hierarchical_better'] else 'not better'}")
+            print(f"{c['patient']} {c['measure']}: hierarchical {fmt(c['hierarchical'], unmeasured)} vs constant "
+                  f"{fmt(c['constant'], unmeasured)} -> hierarchical {'better' if c['hierarchical_better'] else 'not better'}")
         wall = summary["wall_time_s"]
         for name, seconds in wall["baseline_per_patient"].items():
             print(f"wall time {name} pre assessment and maximal tests (shared by its programmes): {seconds:.0f} s")

@@ -240,8 +240,7 @@ def _run_on_dask(client, configs: list[ProgrammeConfig], calibration: dict) -> t
     any_config = {c.patient: c for c in configs}  # a baseline depends on the patient only
     baselines = {p: client.submit(_timed, patient_baseline, c, calibration[p], pure=False)
                  for p, c in any_config.items()}
-    for f in baselines.values():
-        f.result()  # waits; raises a worker's exception here
+    baseline_wall = {p: f.result()["wall_time_s"] for p, f in baselines.items()}  # waits; raises a worker's exception
     futures = [client.submit(_timed, run_programme, c, calibration[c.patient], pure=False) for c in configs]
     # a bar per programme, or one for all of them when there are many (a sweep of readings)
     groups = [[c] for c in configs] if len(configs) <= MAX_BARS else [configs]
@@ -268,7 +267,7 @@ def _run_on_dask(client, configs: list[ProgrammeConfig], calibration: dict) -> t
     finally:
         for bar in bars:
             bar.close()
-    return [f.result() for f in futures], {p: f.result()["wall_time_s"] for p, f in baselines.items()}
+    return [f.result() for f in futures], baseline_wall
 
 
 def run_programmes(configs: list[ProgrammeConfig], calibration_file: str | Path | None = None,
