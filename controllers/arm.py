@@ -13,6 +13,7 @@ import math
 
 import casadi as ca
 import numpy as np
+from numba import njit
 
 from cosim.blocks import Block
 from cosim.compiled import CompiledFunction
@@ -139,12 +140,12 @@ class ResistanceController(Block):
 
     def update(self, t, inputs):
         f_res = max(float(inputs["f_cmd"][0]), 0.0)
-        force = self.force(f_res, inputs["v"])
-        if self.tau_limit is not None:
-            worst = _max(np.abs(self.arm.jacobian_transpose(inputs["q"]) @ force) / self.tau_limit)
-            if worst > 1:
-                f_res, force = f_res / worst, force / worst
-                self.limited += 1
+        v = np.asarray(inputs["v"], dtype=float)
+        if self.tau_limit is None:
+            return {"f_res": np.array([f_res]), "F": self.force(f_res, v)}
+        f_res, force, limited = _limited_resistance(f_res, v, self.v_smooth ** 2,
+                                                    self.arm.jacobian_transpose(inputs["q"]), self.tau_limit)
+        self.limited += limited
         return {"f_res": np.array([f_res]), "F": force}
 
 
@@ -162,8 +163,8 @@ class NullSpaceHold(Block):
         self.arm, self.q0, self.kp, self.kd = arm, np.asarray(q0, float), float(kp), float(kd)
 
     def update(self, t, inputs):
-        projection = self.arm.null_space_projection(inputs["q"])
-        return {"u": projection @ (self.kp * (self.q0 - inputs["q"]) - self.kd * inputs["qd"])}
+        q, qd = np.asarray(inputs["q"], dtype=float), np.asarray(inputs["qd"], dtype=float)
+        return {"u": _held(self.arm.null_space_projection(q), self.q0, q, qd, self.kp, self.kd)}
 
 
 class ForcePerturbation(Block):
@@ -190,3 +191,21 @@ class ForcePerturbation(Block):
             return {"u": np.zeros(self.arm.n), "F": np.zeros(3)}
         force = self.force(t)
         return {"u": self.arm.jacobian_transpose(inputs["q"]) @ force, "F": force}
+
+
+@njit(cache=True)
+def _limited_resistance(f_res, v, v_smooth_squared, jacobian_t, tau_limit):
+    """(f_res, F, whether scaled down) of ResistanceController.update with a torque limit.
+    (Compiled: a dozen numpy calls a sample cost more than the arithmetic; the product
+    goes to the same BLAS routine as numpy's.)"""
+    force = -f_res * v / math.sqrt(np.dot(v, v) + v_smooth_squared)
+    worst = np.max(np.abs(jacobian_t @ force) / tau_limit)
+    if worst > 1:
+        return f_res / worst, force / worst, True
+    return f_res, force, False
+
+
+@njit(cache=True)
+def _held(projection, q0, q, qd, kp, kd):
+    """NullSpaceHold's torque. (Compiled, as _limited_resistance.)"""
+    return projection @ (kp * (q0 - q) - kd * qd)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from cosim.blocks import Block
 
@@ -54,10 +55,16 @@ class ReachingCue(Block):
         return (s, rate) if outbound else (1 - s, -rate)
 
     def update(self, t, inputs):
-        s, rate = self.progress(t)
-        v = self._path * rate
-        return {"x": self.x_a + self._path * s, "v": v,
-                "F_load": self.load * v / math.sqrt(v @ v + self.v_fade ** 2)}
+        x, v, f_load = _cued(self.x_a, self._path, *self.progress(t), self.load, self.v_fade ** 2)
+        return {"x": x, "v": v, "F_load": f_load}
 
     def initial_outputs(self):
         return {"x": self.x_a.copy(), "v": np.zeros(3), "F_load": np.zeros(3)}
+
+
+@njit(cache=True)
+def _cued(x_a, path, s, rate, load, v_fade_squared):
+    """(x, v, F_load) at progress ``s`` and rate. (Compiled: numpy's per-call cost was most
+    of the cue's time.)"""
+    v = path * rate
+    return x_a + path * s, v, load * v / math.sqrt(np.dot(v, v) + v_fade_squared)

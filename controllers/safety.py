@@ -8,6 +8,7 @@ outside, and the event (time, joint, angle, which limit) is recorded in :attr:`e
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from cosim.blocks import BatchedBlock, Block
 
@@ -37,18 +38,16 @@ class SafetySupervisor(Block):
         self._tripped[:] = False
 
     def update(self, t, inputs):
-        q, command = inputs["q"], inputs["u"]
-        outside = (q < self.q_min) | (q > self.q_max)
-        any_outside = _any(outside)
+        q = np.asarray(inputs["q"], dtype=float)
+        u, outside, any_outside, clipped = _supervised(q, np.asarray(inputs["u"], dtype=float),
+                                                       self.q_min, self.q_max, self._u_min, self.u_max)
         if any_outside:
             for j in np.flatnonzero(outside & ~self._tripped):
                 self.events.append({"time": float(t), "joint": int(j + 1), "angle": float(q[j]),
                                     "limit": "lower" if q[j] < self.q_min[j] else "upper"})
         self._tripped = outside
-        u = np.minimum(np.maximum(command, self._u_min), self.u_max)  # np.clip, without its overhead
-        if _any(u != command):
-            self.saturated += 1
-        return {"u": np.where(outside, 0.0, u) if any_outside else u}
+        self.saturated += clipped
+        return {"u": u}
 
     def batched(self, blocks):
         return _Supervisors(blocks) if all(type(b) is type(self) and b.inputs == self.inputs
@@ -86,3 +85,16 @@ class _Supervisors(BatchedBlock):
     def end(self):
         for i, b in enumerate(self.blocks):
             b._tripped = self.tripped[i].copy()
+
+
+@njit(cache=True)
+def _supervised(q, command, q_min, q_max, u_min, u_max):
+    """(u, which joints are outside, whether any, whether any torque was clipped) of
+    SafetySupervisor.update. (Compiled: numpy's per-call cost was most of its time.)"""
+    outside = (q < q_min) | (q > q_max)
+    u = np.minimum(np.maximum(command, u_min), u_max)
+    clipped = np.any(u != command)
+    any_outside = np.any(outside)
+    if any_outside:
+        u = np.where(outside, 0.0, u)
+    return u, outside, any_outside, clipped

@@ -258,6 +258,10 @@ class Sum(Block):
         self.signs = tuple(float(s) for s in signs)
 
     def update(self, t, inputs):
+        if self.signs == (1.0, 1.0):  # (the usual cases in one numpy call: the same numbers)
+            return {"y": inputs["a"] + inputs["b"]}
+        if self.signs == (1.0, -1.0):
+            return {"y": inputs["a"] - inputs["b"]}
         return {"y": self.signs[0] * inputs["a"] + self.signs[1] * inputs["b"]}
 
     def batched(self, blocks):
