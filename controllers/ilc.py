@@ -32,11 +32,12 @@ second-order Butterworth low-pass: learning stops above its cut-off.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.signal import butter, filtfilt
 
 from cosim.blocks import BatchedBlock, Block
 
-from .saturation import Saturation
+from .saturation import Saturation, saturate
 
 __all__ = ["ILC", "NILC", "PIDILC"]
 
@@ -74,6 +75,9 @@ class ILC(Block):
         self._applied = None
         self._integral = np.zeros(n)
         self.trials = 0
+        self._f_parameters = np.zeros(4) if saturation is None else np.array(
+            [saturation.alpha, saturation.beta, saturation.delta, saturation.slope_at_zero])
+        """(alpha, beta, delta, slope) of f for the compiled sample; slope 0: f is the identity."""
 
     def f(self, x: np.ndarray) -> np.ndarray:
         return x if self.saturation is None else self.saturation.f(x)
@@ -141,19 +145,11 @@ class ILC(Block):
 
     def update(self, t, inputs):
         k = min(int(round(t / self.sample_time)), self.samples - 1)
-        x1 = inputs["q_d"] - inputs["q"]
-        x2 = inputs["qd_d"] - inputs["qd"]
-        fx = self.f(x1)
-        terms = self.kp * fx + self.ki * x1 + self.ki * self._integral + self.kd * x2
-        self._integral += fx * self.sample_time
-        if self.form == "current":
-            u = self.feedforward[k] + terms
-            self._this_trial[k] = u
-        else:
-            u = self.feedforward[k].copy()
-            self._this_trial[k] = terms
+        u = np.empty(self.kp.size)
+        _law_sample(*(np.asarray(inputs[p], dtype=float) for p in ("q_d", "qd_d", "q", "qd")),
+                    self.kp, self.ki, self.kd, self.sample_time, self._f_parameters, self._integral,
+                    self.feedforward[k], self._this_trial[k], self.form == "current", u)
         return {"u": u}
-
 
     def batched(self, blocks):
         """Laws of this update (saturated or not, with their own gains) that share the form,
@@ -165,30 +161,25 @@ class ILC(Block):
 
 
 class _Laws(BatchedBlock):
-    """Several laws at once, by ILC.update itself: row i of every array is law i (the
-    feed-forward and trial memory are (samples, laws, n)); f saturates each law's rows with
-    its own saturation."""
+    """Several laws at once (row i of every array is law i; the feed-forward and trial memory
+    are (samples, laws, n)), each with its own gains and f."""
 
     def __init__(self, blocks):
         super().__init__(blocks)
         first = blocks[0]
         self.sample_time, self.samples, self.form = first.sample_time, first.samples, first.form
-        self.kp, self.ki, self.kd = (np.stack([getattr(b, g) for b in blocks]) for g in ("kp", "ki", "kd"))
-        saturations = list(dict.fromkeys(b.saturation for b in blocks if b.saturation is not None))
-        self.saturated = [(np.array([i for i, b in enumerate(blocks) if b.saturation == s]), s)
-                          for s in saturations]
-        if len(self.saturated) == 1 and len(self.saturated[0][0]) == len(blocks):
-            self.saturated = [(slice(None), self.saturated[0][1])]  # all alike: no gathering
+        self.kp, self.ki, self.kd, self._f_parameters = (
+            np.stack([getattr(b, g) for b in blocks]) for g in ("kp", "ki", "kd", "_f_parameters"))
 
-    def f(self, x):
-        if not self.saturated:
-            return x
-        fx = x.copy()
-        for rows, saturation in self.saturated:
-            fx[rows] = saturation.f(x[rows])
-        return fx
-
-    update = ILC.update
+    def update(self, t, inputs):
+        k = min(int(round(t / self.sample_time)), self.samples - 1)
+        u = np.empty(self.kp.shape)
+        q_d, qd_d, q, qd = (np.asarray(inputs[p], dtype=float) for p in ("q_d", "qd_d", "q", "qd"))
+        for i in range(len(u)):
+            _law_sample(q_d[i], qd_d[i], q[i], qd[i], self.kp[i], self.ki[i], self.kd[i], self.sample_time,
+                        self._f_parameters[i], self._integral[i], self.feedforward[k, i],
+                        self._this_trial[k, i], self.form == "current", u[i])
+        return {"u": u}
 
     def begin(self):
         self.feedforward = np.stack([b.feedforward for b in self.blocks], axis=1)
@@ -216,3 +207,23 @@ class PIDILC(ILC):
     def __init__(self, kp, ki, kd, sample_time: float, duration: float, form: str = "current",
                  q_filter_hz: float | None = None, shift: int = 0):
         super().__init__(kp, ki, kd, sample_time, duration, None, form, q_filter_hz, shift)
+
+
+@njit(cache=True)
+def _law_sample(q_d, qd_d, q, qd, kp, ki, kd, h, f_parameters, integral, feedforward, memory,
+                current, u):
+    """One sample of the law, joint by joint, into ``u``; the integral and the trial memory
+    updated in place. (Compiled: a dozen numpy calls a sample cost more than the arithmetic.)"""
+    alpha, beta, delta, slope = f_parameters
+    for j in range(u.size):
+        x1 = q_d[j] - q[j]
+        x2 = qd_d[j] - qd[j]
+        fx = saturate(x1, alpha, beta, delta, slope) if slope > 0 else x1
+        terms = kp[j] * fx + ki[j] * x1 + ki[j] * integral[j] + kd[j] * x2
+        integral[j] += fx * h
+        if current:
+            u[j] = feedforward[j] + terms
+            memory[j] = u[j]
+        else:
+            u[j] = feedforward[j]
+            memory[j] = terms

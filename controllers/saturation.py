@@ -22,11 +22,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
+from numba import njit
 
 __all__ = ["Saturation"]
-
-_max = np.maximum.reduce  # (ndarray.max goes through a Python wrapper; f runs every sample)
 
 
 @dataclass(frozen=True)
@@ -44,14 +45,9 @@ class Saturation:
         object.__setattr__(self, "_slope", self.delta ** (self.alpha - 1))  # (f runs every sample)
 
     def f(self, x):
-        """Eq. 9, element-wise. (min(|x|, beta)^alpha covers both outer pieces at once.)"""
-        if type(x) is not np.ndarray or x.dtype != np.float64:
-            x = np.asarray(x, dtype=float)
-        ax = np.abs(x)
-        if _max(ax, axis=None) <= self.delta:  # all on the linear piece (the usual case once learnt)
-            return self.slope_at_zero * x
-        return np.where(ax <= self.delta, self.slope_at_zero * x,
-                        np.copysign(np.minimum(ax, self.beta) ** self.alpha, x))
+        """Eq. 9, element-wise."""
+        x = np.asarray(x, dtype=float)
+        return _saturated(x.ravel(), self.alpha, self.beta, self.delta, self._slope).reshape(x.shape)
 
     def F(self, x):
         """The antiderivative of f with F(0) = 0 (corrected eq. 8), element-wise."""
@@ -81,3 +77,21 @@ class Saturation:
     @property
     def slope_at_zero(self) -> float:
         return self._slope
+
+
+@njit(cache=True)
+def saturate(x, alpha, beta, delta, slope):
+    """Eq. 9 for one value; ``slope`` = delta^(alpha-1). (Compiled: the learning law calls
+    it for every joint at every sample. min(|x|, beta)^alpha covers both outer pieces.)"""
+    ax = abs(x)
+    if ax <= delta:
+        return slope * x
+    return math.copysign(min(ax, beta) ** alpha, x)
+
+
+@njit(cache=True)
+def _saturated(x, alpha, beta, delta, slope):
+    out = np.empty_like(x)
+    for i in range(x.size):
+        out[i] = saturate(x[i], alpha, beta, delta, slope)
+    return out

@@ -15,6 +15,7 @@ learning law to store.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.signal import cont2discrete
 
 from cosim.blocks import BatchedBlock, Block
@@ -58,11 +59,8 @@ class VelocityEstimator(Block):
         if self._q_prev is None:  # the first sample: the known initial velocity
             self._q_prev = np.array(q, dtype=float)
             return {"qd": self._v_prev.copy()}
-        b0, b1, a1 = self._coefficients
-        v = b0 * q + b1 * self._q_prev - a1 * self._v_prev
-        self._q_prev[:] = q
-        self._v_prev = v
-        return {"qd": v}
+        self._v_prev = _filtered(q, self._q_prev, self._v_prev, *self._coefficients)
+        return {"qd": self._v_prev}
 
     def batched(self, blocks):
         same = all(type(b) is type(self) and b._coefficients == self._coefficients
@@ -82,13 +80,19 @@ class _Estimators(BatchedBlock):
         if self.q_prev is None:
             self.q_prev = np.array(q, dtype=float)
             return {"qd": self.v_prev.copy()}
-        b0, b1, a1 = self.blocks[0]._coefficients
-        v = b0 * q + b1 * self.q_prev - a1 * self.v_prev
-        self.q_prev[:] = q
-        self.v_prev = v
-        return {"qd": v}
+        self.v_prev = _filtered(q, self.q_prev, self.v_prev, *self.blocks[0]._coefficients)
+        return {"qd": self.v_prev}
 
     def end(self):
         for i, b in enumerate(self.blocks):
             b._q_prev = None if self.q_prev is None else self.q_prev[i].copy()
             b._v_prev = self.v_prev[i].copy()
+
+
+@njit(cache=True)
+def _filtered(q, q_prev, v_prev, b0, b1, a1):
+    """The next velocity, b0 q + b1 q_prev - a1 v_prev (any shape); q_prev becomes q.
+    (Compiled: numpy's per-call cost was most of the estimator's time.)"""
+    v = b0 * q + b1 * q_prev - a1 * v_prev
+    q_prev[:] = q
+    return v
