@@ -200,13 +200,14 @@ class Table(Block):
         super().__init__(inputs={}, outputs={name: values.shape[1]}, sample_time=sample_time,
                          feedthrough=False, output_types={name: kind})
         self.times, self.values, self.name = times, values, name
+        self._times = times.tolist()  # (Python floats: cheaper to index every sample)
         self.interpolation = interpolation
         self._row = 0  # where the last sample was: time only moves forward within a trial
 
     def _row_at(self, t: float) -> int:
         """The last row with time <= t (within round-off); 0 before the first."""
         t_eps = t + 1e-12 * max(1.0, abs(t))
-        row, times, last = self._row, self.times, len(self.times) - 1
+        row, times, last = self._row, self._times, len(self._times) - 1
         if times[row] > t_eps:  # time went back (a new trial): search from the start
             row = 0
         while row < last and times[row + 1] <= t_eps:
@@ -214,13 +215,16 @@ class Table(Block):
         self._row = row
         return row
 
+    def _interval(self, t: float) -> tuple[int, float | None]:
+        """The row at ``t`` and, if between it and the next (linear), the next one's weight."""
+        row, times = self._row_at(t), self._times
+        if self.interpolation == "hold" or row + 1 >= len(times) or t <= times[row]:
+            return row, None
+        t0, t1 = times[row], times[row + 1]
+        return row, (t - t0) / (t1 - t0)  # t1 > t0: equal times would have moved row past them
+
     def update(self, t, inputs):
-        row = self._row_at(t)
-        if self.interpolation == "hold" or row + 1 >= len(self.times) or t <= self.times[row]:
-            return {self.name: self.values[row]}
-        t0, t1 = self.times[row], self.times[row + 1]
-        w = (t - t0) / (t1 - t0)  # t1 > t0: equal times would have moved row past them
-        return {self.name: (1 - w) * self.values[row] + w * self.values[row + 1]}
+        return {self.name: _interpolated(self.values, *self._interval(t))}
 
     def batched(self, blocks):
         """Tables of one class, name, interpolation and times (their values may differ)."""
@@ -230,6 +234,10 @@ class Table(Block):
         return _Tables(blocks) if same else None
 
 
+def _interpolated(values: np.ndarray, row: int, w: float | None) -> np.ndarray:
+    return values[row] if w is None else (1 - w) * values[row] + w * values[row + 1]
+
+
 class _Tables(BatchedBlock):
     def __init__(self, blocks):
         super().__init__(blocks)
@@ -237,12 +245,7 @@ class _Tables(BatchedBlock):
 
     def update(self, t, inputs):
         first = self.blocks[0]
-        row = first._row_at(t)
-        if first.interpolation == "hold" or row + 1 >= len(first.times) or t <= first.times[row]:
-            return {first.name: self.values[row]}
-        t0, t1 = first.times[row], first.times[row + 1]
-        w = (t - t0) / (t1 - t0)
-        return {first.name: (1 - w) * self.values[row] + w * self.values[row + 1]}
+        return {first.name: _interpolated(self.values, *first._interval(t))}
 
     def end(self):
         for b in self.blocks:
