@@ -8,7 +8,9 @@ L: the same loop, NILC and PID-type ILC alternating, 2, 4 and 8 instances in loc
    (cosim.lockstep): the cost per instance and step.
 B: the master's bare loop from benchmarks/master_overhead.py: Exoskeleton5DOF.fmu under a
    PD block at 1 ms.
-Each figure is the best of three trials of 5 s (after one to warm up).
+Each figure is the best of five trials of 5 s (after one to warm up), the five taken in
+rounds that visit every configuration in turn: a slow spell of the machine then slows all
+of them, not one.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from studies import exo_nilc  # noqa: E402
 
 DURATION = 5.0
 INSTANCES = (1, 2, 4, 8)
+ROUNDS = 5
 
 
 def study_masters(config, count: int) -> list[Master]:
@@ -43,26 +46,26 @@ def study_masters(config, count: int) -> list[Master]:
     return masters
 
 
-def per_instance_step(config, count: int) -> float:
-    """Best of three trials: seconds per instance and step."""
-    masters = study_masters(config, count)
-    run = masters[0].run_trial if count == 1 else Lockstep(masters).run_trial
-    run(DURATION)
-    best = float("inf")
-    for _ in range(3):
-        start = time.perf_counter()
-        run(DURATION)
-        best = min(best, time.perf_counter() - start)
-    for master in masters:
-        master.close()
-    return best / (DURATION / config.step) / count
-
-
 def main() -> None:
     config = exo_nilc.StudyConfig(duration=DURATION)
     steps = round(DURATION / config.step)
-    cost = {n: per_instance_step(config, n) * 1e6 for n in INSTANCES}
-    bare = min(master_run(build("Exoskeleton5DOF", 2).path, DURATION) for _ in range(3)) / steps * 1e6
+    masters = {n: study_masters(config, n) for n in INSTANCES}
+    runs = {n: masters[n][0].run_trial if n == 1 else Lockstep(masters[n]).run_trial for n in INSTANCES}
+    path = build("Exoskeleton5DOF", 2).path
+    for run in runs.values():
+        run(DURATION)  # warm up (opens the FMUs)
+    best = {n: float("inf") for n in (*INSTANCES, "bare")}
+    for _ in range(ROUNDS):
+        for n, run in runs.items():
+            start = time.perf_counter()
+            run(DURATION)
+            best[n] = min(best[n], time.perf_counter() - start)
+        best["bare"] = min(best["bare"], master_run(path, DURATION))
+    for group in masters.values():
+        for master in group:
+            master.close()
+    cost = {n: best[n] / steps / n * 1e6 for n in INSTANCES}
+    bare = best["bare"] / steps * 1e6
     print(f"master bare: PD block + arm FMU, 1 ms               {bare:7.1f} us per step")
     print(f"study A, one instance on its Master                 {cost[1]:7.1f} us per step"
           f"   ratio to bare {cost[1] / bare:5.2f}")

@@ -174,11 +174,9 @@ class _Laws(BatchedBlock):
     def update(self, t, inputs):
         k = min(int(round(t / self.sample_time)), self.samples - 1)
         u = np.empty(self.kp.shape)
-        q_d, qd_d, q, qd = (np.asarray(inputs[p], dtype=float) for p in ("q_d", "qd_d", "q", "qd"))
-        for i in range(len(u)):
-            _law_sample(q_d[i], qd_d[i], q[i], qd[i], self.kp[i], self.ki[i], self.kd[i], self.sample_time,
-                        self._f_parameters[i], self._integral[i], self.feedforward[k, i],
-                        self._this_trial[k, i], self.form == "current", u[i])
+        _laws_sample(*(np.asarray(inputs[p], dtype=float) for p in ("q_d", "qd_d", "q", "qd")),
+                     self.kp, self.ki, self.kd, self.sample_time, self._f_parameters, self._integral,
+                     self.feedforward[k], self._this_trial[k], self.form == "current", u)
         return {"u": u}
 
     def begin(self):
@@ -227,3 +225,12 @@ def _law_sample(q_d, qd_d, q, qd, kp, ki, kd, h, f_parameters, integral, feedfor
         else:
             u[j] = feedforward[j]
             memory[j] = terms
+
+
+@njit(cache=True)
+def _laws_sample(q_d, qd_d, q, qd, kp, ki, kd, h, f_parameters, integral, feedforward, memory,
+                 current, u):
+    """_law_sample for each row (law) of the arrays."""
+    for i in range(u.shape[0]):
+        _law_sample(q_d[i], qd_d[i], q[i], qd[i], kp[i], ki[i], kd[i], h, f_parameters[i],
+                    integral[i], feedforward[i], memory[i], current, u[i])

@@ -14,8 +14,6 @@ from cosim.blocks import BatchedBlock, Block
 
 __all__ = ["SafetySupervisor"]
 
-_any = np.logical_or.reduce  # (ndarray.any goes through a Python wrapper; this runs every sample)
-
 
 class SafetySupervisor(Block):
     """Inputs ``u`` (command) and ``q`` (measured angles); output ``u`` (what the motors get)."""
@@ -67,20 +65,17 @@ class _Supervisors(BatchedBlock):
         self.tripped = np.stack([b._tripped for b in self.blocks])
 
     def update(self, t, inputs):
-        q, command = inputs["q"], inputs["u"]
-        outside = (q < self.q_min) | (q > self.q_max)
-        any_outside = _any(outside, axis=1)
-        if _any(any_outside):
-            for i, j in zip(*np.nonzero(outside & ~self.tripped)):
+        q = np.asarray(inputs["q"], dtype=float)
+        u, outside, any_outside, clipped = _supervised_rows(q, np.asarray(inputs["u"], dtype=float),
+                                                            self.q_min, self.q_max, self.u_min, self.u_max)
+        for i in np.flatnonzero(any_outside):
+            for j in np.flatnonzero(outside[i] & ~self.tripped[i]):
                 self.blocks[i].events.append({"time": float(t), "joint": int(j + 1), "angle": float(q[i, j]),
                                               "limit": "lower" if q[i, j] < self.q_min[i, j] else "upper"})
         self.tripped = outside
-        u = np.minimum(np.maximum(command, self.u_min), self.u_max)
-        clipped = _any(u != command, axis=1)
-        if _any(clipped):
-            for i in np.flatnonzero(clipped):
-                self.blocks[i].saturated += 1
-        return {"u": np.where(outside, 0.0, u)}
+        for i in np.flatnonzero(clipped):
+            self.blocks[i].saturated += 1
+        return {"u": u}
 
     def end(self):
         for i, b in enumerate(self.blocks):
@@ -97,4 +92,15 @@ def _supervised(q, command, q_min, q_max, u_min, u_max):
     any_outside = np.any(outside)
     if any_outside:
         u = np.where(outside, 0.0, u)
+    return u, outside, any_outside, clipped
+
+
+@njit(cache=True)
+def _supervised_rows(q, command, q_min, q_max, u_min, u_max):
+    """_supervised for each row (supervisor) of the arrays."""
+    u, outside = np.empty_like(command), np.empty(q.shape, dtype=np.bool_)
+    any_outside, clipped = np.empty(len(q), dtype=np.bool_), np.empty(len(q), dtype=np.bool_)
+    for i in range(len(q)):
+        u[i], outside[i], any_outside[i], clipped[i] = _supervised(q[i], command[i], q_min[i], q_max[i],
+                                                                   u_min[i], u_max[i])
     return u, outside, any_outside, clipped
