@@ -40,9 +40,10 @@ def test_wheel_carries_the_modelica_library_c_sources_and_study_data(wheel):
 
 
 def _tree(folder: Path) -> dict[str, int]:
-    # __pycache__ is the interpreter's own bytecode cache (pip pre-compiles it at install)
+    # *.pyc: the interpreter's own bytecode cache (pip pre-compiles it at install); numba's
+    # compiled kernels would sit beside them, in __pycache__, and are counted
     return {str(p.relative_to(folder)): p.stat().st_mtime_ns for p in folder.rglob("*")
-            if "__pycache__" not in p.parts}
+            if p.suffix != ".pyc" and p.name != "__pycache__"}
 
 
 def test_installed_package_is_never_written_into(installed, tmp_path):
@@ -66,6 +67,7 @@ def test_installed_package_is_never_written_into(installed, tmp_path):
     run("report", "convergence")
     assert _tree(installed) == before
     assert str(tmp_path / "cache" / "rehab-cosim" / "fmu") in built  # the per-user cache
+    assert any((tmp_path / "cache" / "rehab-cosim" / "numba").rglob("*.nbi"))  # numba's, too
     assert (work / "out" / "exo-nilc" / "summary.json").exists()
     assert (work / "out" / "convergence" / "report.html").exists()
 
