@@ -56,13 +56,13 @@ examples:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = _parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "command", None):
-        parser.print_help()
-        return 2
     try:
-        with terminate_as_interrupt():
+        with terminate_as_interrupt():  # (from the start: loading the study plug-ins takes seconds)
+            parser = _parser()
+            args = parser.parse_args(argv)
+            if not getattr(args, "command", None):
+                parser.print_help()
+                return 2
             return args.run(args)
     except (UsageError, SSPError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -89,7 +89,7 @@ def test_sigterm_stops_simulate_with_nothing_half_written(fmus, tmp_path):
     process = subprocess.Popen([sys.executable, "-m", "cosim", "simulate", str(fmus[("Exoskeleton5DOF", 2)].path),
                                 "--stop-time", "2000", "--step", "0.001", "--output", str(out)],
                                stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)  # past start-up, inside the run (2,000 s at 1 ms take about a minute)
+    time.sleep(8.0)  # past start-up, inside the run (2,000 s at 1 ms take about a minute)
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate(timeout=60)
     assert process.returncode == 130, err
