@@ -47,8 +47,8 @@ def _tree(folder: Path) -> dict[str, int]:
 
 
 def test_installed_package_is_never_written_into(installed, tmp_path):
-    env = {**os.environ, "PYTHONPATH": str(installed), "XDG_CACHE_HOME": str(tmp_path / "cache"),
-           "MPLBACKEND": "Agg"}
+    env = {**{k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"},  # (set if controllers ran here)
+           "PYTHONPATH": str(installed), "XDG_CACHE_HOME": str(tmp_path / "cache"), "MPLBACKEND": "Agg"}
     work = tmp_path / "work"
     work.mkdir()
 
