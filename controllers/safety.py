@@ -86,12 +86,20 @@ class _Supervisors(BatchedBlock):
 def _supervised(q, command, q_min, q_max, u_min, u_max):
     """(u, which joints are outside, whether any, whether any torque was clipped) of
     SafetySupervisor.update. (Compiled: numpy's per-call cost was most of its time.)"""
-    outside = (q < q_min) | (q > q_max)
-    u = np.minimum(np.maximum(command, u_min), u_max)
-    clipped = np.any(u != command)
-    any_outside = np.any(outside)
-    if any_outside:
-        u = np.where(outside, 0.0, u)
+    u, outside = np.empty(q.size), np.empty(q.size, dtype=np.bool_)
+    any_outside = clipped = False
+    for j in range(q.size):  # (as loops: numba compiles them in a fraction of the array form's time)
+        outside[j] = q[j] < q_min[j] or q[j] > q_max[j]
+        u[j] = command[j]
+        if u[j] < u_min[j]:  # (np.minimum/np.maximum's result, NaN included)
+            u[j] = u_min[j]
+        if u[j] > u_max[j]:
+            u[j] = u_max[j]
+        clipped |= u[j] != command[j]
+        any_outside |= outside[j]
+    for j in range(q.size):
+        if outside[j]:
+            u[j] = 0.0
     return u, outside, any_outside, clipped
 
 

@@ -93,6 +93,8 @@ class _Estimators(BatchedBlock):
 def _filtered(q, q_prev, v_prev, b0, b1, a1):
     """The next velocity, b0 q + b1 q_prev - a1 v_prev (any shape); q_prev becomes q.
     (Compiled: numpy's per-call cost was most of the estimator's time.)"""
-    v = b0 * q + b1 * q_prev - a1 * v_prev
-    q_prev[:] = q
+    v = np.empty_like(v_prev)
+    for i in np.ndindex(q.shape):  # (a loop: numba compiles it faster than the array form)
+        v[i] = b0 * q[i] + b1 * q_prev[i] - a1 * v_prev[i]
+        q_prev[i] = q[i]
     return v
