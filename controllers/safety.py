@@ -66,14 +66,14 @@ class _Supervisors(BatchedBlock):
 
     def update(self, t, inputs):
         q = np.asarray(inputs["q"], dtype=float)
-        u, outside, any_outside, clipped = _supervised_rows(q, np.asarray(inputs["u"], dtype=float),
-                                                            self.q_min, self.q_max, self.u_min, self.u_max)
-        for i in np.flatnonzero(any_outside):
+        u, outside, rows_outside, rows_clipped = _supervised_rows(q, np.asarray(inputs["u"], dtype=float),
+                                                                  self.q_min, self.q_max, self.u_min, self.u_max)
+        for i in rows_outside:
             for j in np.flatnonzero(outside[i] & ~self.tripped[i]):
                 self.blocks[i].events.append({"time": float(t), "joint": int(j + 1), "angle": float(q[i, j]),
                                               "limit": "lower" if q[i, j] < self.q_min[i, j] else "upper"})
         self.tripped = outside
-        for i in np.flatnonzero(clipped):
+        for i in rows_clipped:
             self.blocks[i].saturated += 1
         return {"u": u}
 
@@ -105,10 +105,11 @@ def _supervised(q, command, q_min, q_max, u_min, u_max):
 
 @njit(cache=True)
 def _supervised_rows(q, command, q_min, q_max, u_min, u_max):
-    """_supervised for each row (supervisor) of the arrays."""
+    """_supervised for each row (supervisor) of the arrays; the rows with a joint outside and
+    the rows with a torque clipped as indices (usually none)."""
     u, outside = np.empty_like(command), np.empty(q.shape, dtype=np.bool_)
     any_outside, clipped = np.empty(len(q), dtype=np.bool_), np.empty(len(q), dtype=np.bool_)
     for i in range(len(q)):
         u[i], outside[i], any_outside[i], clipped[i] = _supervised(q[i], command[i], q_min[i], q_max[i],
                                                                    u_min[i], u_max[i])
-    return u, outside, any_outside, clipped
+    return u, outside, np.flatnonzero(any_outside), np.flatnonzero(clipped)
