@@ -30,7 +30,6 @@ lambda e' S^-1 e, which reduces to the scalar formula for one axis.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from cosim.blocks import Block
 
@@ -46,6 +45,8 @@ class ImpedanceRLS(Block):
         inputs = {"f": axes, "dx": axes, **({"z": axes} if instrument else {})}
         super().__init__(inputs=inputs, outputs={"b_e": 1, "k_e": 1, "lambda": 1}, sample_time=sample_time)
         self.instrument = instrument
+        self._eye_axes, self._eye_2 = np.eye(axes), np.eye(2)
+        self._phi = np.empty((axes, 2))  # the regressors (dx(k), dx(k-1)), filled in place
         if not 0 < lambda_min <= 1:
             raise ValueError(f"lambda_min must lie in (0, 1], not {lambda_min}")
         self.sigma0, self.lambda_min, self.p0 = sigma0, lambda_min, p0
@@ -65,15 +66,30 @@ class ImpedanceRLS(Block):
         return self.sample_time * (a1 - a2) / 4, (a1 + a2) / 2
 
     def update(self, t, inputs):
-        f, dx = _floats(inputs["f"]), _floats(inputs["dx"])
-        z = _floats(inputs["z"]) if self.instrument else dx
+        f, dx = np.array(inputs["f"], float), np.array(inputs["dx"], float)
+        z = np.array(inputs["z"], float) if self.instrument else dx
         if self._previous is not None and self.instrument:
             self._instrumental_step(f, dx, z)
         elif self._previous is not None:
             f_prev, dx_prev, _ = self._previous
-            self.lam = _least_squares_step(self.theta, self.P, self.lam, f, f_prev, dx, dx_prev,
-                                           self.p0, self.sigma0, self.lambda_min)
-        self._previous = (f.copy(), dx.copy(), z.copy())
+            phi = self._phi
+            phi[:, 0], phi[:, 1] = dx, dx_prev
+            PphiT = self.P @ phi.T
+            S = self.lam * self._eye_axes + phi @ PphiT
+            gain = np.linalg.solve(S, PphiT.T).T
+            error = f + f_prev - phi @ self.theta
+            self.theta = self.theta + gain @ error
+            # Joseph form: algebraically (P - K Phi P) / lambda, but it keeps P symmetric
+            # positive definite in floating point (the short form loses it under noise).
+            i_kphi = self._eye_2 - gain @ phi
+            self.P = (i_kphi @ self.P @ i_kphi.T + self.lam * gain @ gain.T) / self.lam
+            self.P = (self.P + self.P.T) / 2
+            trace = self.P[0, 0] + self.P[1, 1]
+            if trace > 2 * self.p0:  # no excitation (hand at rest): stop P winding up
+                self.P *= 2 * self.p0 / trace
+            info = self.lam * error @ np.linalg.solve(S, error)
+            self.lam = min(max(float(1 - info / self.sigma0), self.lambda_min), 1.0)  # np.clip, without its overhead
+        self._previous = (f, dx, z)
         b_e, k_e = self.impedance
         return {"b_e": np.array([b_e]), "k_e": np.array([k_e]), "lambda": np.array([self.lam])}
 
@@ -93,31 +109,3 @@ class ImpedanceRLS(Block):
             self.P *= 2 * self.p0 / abs(trace)
         info = self.lam * error @ np.linalg.solve(S, error)
         self.lam = float(np.clip(1 - abs(info) / self.sigma0, self.lambda_min, 1.0))
-
-
-def _floats(x) -> np.ndarray:
-    return x if type(x) is np.ndarray and x.dtype == np.float64 else np.asarray(x, dtype=float)
-
-
-@njit(cache=True)
-def _least_squares_step(theta, P, lam, f, f_prev, dx, dx_prev, p0, sigma0, lambda_min):
-    """One RLS step: theta and P updated in place; the new forgetting factor returned.
-    (Compiled: numpy's per-call cost made this step ~50 us; the products and solves go to
-    the same BLAS and LAPACK routines, with the same memory layouts, as numpy's would.)"""
-    phi = np.empty((dx.size, 2))
-    phi[:, 0], phi[:, 1] = dx, dx_prev
-    PphiT = P @ phi.T
-    S = lam * np.eye(dx.size) + phi @ PphiT
-    gain = np.ascontiguousarray(np.linalg.solve(S, PphiT.T.copy())).T
-    error = f + f_prev - phi @ theta
-    theta += gain @ error
-    # Joseph form: algebraically (P - K Phi P) / lambda, but it keeps P symmetric positive
-    # definite in floating point (the short form loses it under noise).
-    i_kphi = np.eye(2) - gain @ phi
-    updated = (i_kphi @ P @ i_kphi.T + lam * gain @ gain.T) / lam
-    P[:] = (updated + updated.T) / 2
-    trace = P[0, 0] + P[1, 1]
-    if trace > 2 * p0:  # no excitation (hand at rest): stop P winding up
-        P *= 2 * p0 / trace
-    info = lam * error @ np.linalg.solve(S, error)
-    return min(max(1 - info / sigma0, lambda_min), 1.0)
