@@ -20,8 +20,6 @@ from cosim.compiled import CompiledFunction
 
 __all__ = ["ArmModel", "ForcePerturbation", "GravityCompensation", "NullSpaceHold", "ResistanceController"]
 
-_max = np.maximum.reduce  # (np.max goes through a Python wrapper; the blocks run every sample)
-
 
 class ArmModel:
     """G(q), J(q)', its null-space projection and p(q) of an arm ExplicitODE with inputs
