@@ -20,9 +20,8 @@ which is continuous, with F' = f everywhere (tests check both).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
