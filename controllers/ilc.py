@@ -145,10 +145,10 @@ class ILC(Block):
 
     def update(self, t, inputs):
         k = min(int(round(t / self.sample_time)), self.samples - 1)
-        u = np.empty(self.kp.size)
-        _law_sample(*(np.asarray(inputs[p], dtype=float) for p in ("q_d", "qd_d", "q", "qd")),
-                    self.kp, self.ki, self.kd, self.sample_time, self._f_parameters, self._integral,
-                    self.feedforward[k], self._this_trial[k], self.form == "current", u)
+        u = np.empty(self.kp.shape)
+        self._sample(*(np.asarray(inputs[p], dtype=float) for p in ("q_d", "qd_d", "q", "qd")),
+                     self.kp, self.ki, self.kd, self.sample_time, self._f_parameters, self._integral,
+                     self.feedforward[k], self._this_trial[k], self.form == "current", u)
         return {"u": u}
 
     def batched(self, blocks):
@@ -171,13 +171,7 @@ class _Laws(BatchedBlock):
         self.kp, self.ki, self.kd, self._f_parameters = (
             np.stack([getattr(b, g) for b in blocks]) for g in ("kp", "ki", "kd", "_f_parameters"))
 
-    def update(self, t, inputs):
-        k = min(int(round(t / self.sample_time)), self.samples - 1)
-        u = np.empty(self.kp.shape)
-        _laws_sample(*(np.asarray(inputs[p], dtype=float) for p in ("q_d", "qd_d", "q", "qd")),
-                     self.kp, self.ki, self.kd, self.sample_time, self._f_parameters, self._integral,
-                     self.feedforward[k], self._this_trial[k], self.form == "current", u)
-        return {"u": u}
+    update = ILC.update  # (with the batched sample: row by row)
 
     def begin(self):
         self.feedforward = np.stack([b.feedforward for b in self.blocks], axis=1)
@@ -234,3 +228,7 @@ def _laws_sample(q_d, qd_d, q, qd, kp, ki, kd, h, f_parameters, integral, feedfo
     for i in range(u.shape[0]):
         _law_sample(q_d[i], qd_d[i], q[i], qd[i], kp[i], ki[i], kd[i], h, f_parameters[i],
                     integral[i], feedforward[i], memory[i], current, u[i])
+
+
+ILC._sample = staticmethod(_law_sample)  # (the kernels are defined after the classes)
+_Laws._sample = staticmethod(_laws_sample)
