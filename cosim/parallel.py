@@ -4,21 +4,27 @@
 processes and returns the results in task order. ``report(event)`` in a worker hands
 ``event`` to ``on_progress`` in the parent (for a progress bar).
 
+Each worker talks to the parent over a pipe of its own, and the parent hands out the tasks
+one at a time: no lock is shared between processes, so a worker that dies (killed, crashed)
+cannot block the others (with one shared queue, a worker killed while writing to it held
+its lock for ever and the run hung).
+
 Ctrl-C or SIGTERM (a KeyboardInterrupt in the parent) is passed on to every worker as
 SIGINT, where it is a KeyboardInterrupt as in a run of one process: the function ends its
 run early and returns what it finished (a worker takes no further task, and ignores any
 further signal while it hands its result over). The parent collects those results and
 returns them; tasks that never started give None. An exception in a worker is raised in
-the parent after every worker has stopped; a worker that dies without a result (killed,
-crashed) is a RuntimeError.
+the parent after every worker has stopped; a worker that dies without a result is a
+RuntimeError.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
-import queue
 import signal
+from collections import deque
+from multiprocessing.connection import Connection, wait
 from typing import Callable
 
 from threadpoolctl import threadpool_limits
@@ -36,32 +42,34 @@ def _interrupt_once(signum, frame):
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
-def _worker(function, tasks, results) -> None:
+def _worker(function, parent: Connection) -> None:
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, _interrupt_once)
     # The processes are the parallelism: BLAS threads on top of them would compete for the
     # same cores (measured: the convergence report's two laws took 19 s instead of 7 s).
     threadpool_limits(1)
     try:
-        while True:
-            item = tasks.get()
-            if item is None:
-                return
+        while (item := parent.recv()) is not None:
             index, task = item
             try:
-                value = function(*task, lambda event: results.put(("progress", index, event)))
+                value = function(*task, lambda event: parent.send(("progress", index, event)))
             except KeyboardInterrupt:
                 return  # interrupted outside the function's own handling: nothing to hand over
             except BaseException as exc:  # noqa: BLE001 - handed to the parent to raise
-                results.put(("error", index, exc))
+                parent.send(("error", index, exc))
                 return
-            results.put(("result", index, value))
+            parent.send(("result", index, value))
             if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
                 return  # interrupted during the task: take no further one
     except KeyboardInterrupt:
         return
-    finally:
-        results.put(("done", None, None))
+
+
+def _hand_next(connection: Connection, todo: deque) -> None:
+    try:
+        connection.send(todo.popleft() if todo else None)
+    except (BrokenPipeError, ConnectionResetError):
+        pass  # (the worker has died: its end of the pipe reads as closed)
 
 
 def run_parallel(function: Callable, tasks: list[tuple], workers: int,
@@ -69,41 +77,43 @@ def run_parallel(function: Callable, tasks: list[tuple], workers: int,
     """``function(*task, report)`` for every task in ``workers`` processes: (results in task
     order, None where a task did not run; whether the run was interrupted)."""
     context = multiprocessing.get_context("fork")
-    pending, results = context.Queue(), context.Queue()
-    for index, task in enumerate(tasks):
-        pending.put((index, task))
-    processes = [context.Process(target=_worker, args=(function, pending, results), daemon=True)
-                 for _ in range(max(1, min(workers, len(tasks))))]
-    for _ in processes:
-        pending.put(None)
-    for process in processes:
+    todo = deque(enumerate(tasks))
+    processes, connections = [], []
+    for _ in range(max(1, min(workers, len(tasks)))):
+        ours, theirs = context.Pipe()
+        process = context.Process(target=_worker, args=(function, theirs), daemon=True)
         process.start()
-    values, error, running = [_MISSING] * len(tasks), None, len(processes)
+        theirs.close()  # (so that the worker's death reads as the end of the pipe)
+        processes.append(process)
+        connections.append(ours)
+        _hand_next(ours, todo)
+    values, error, running = [_MISSING] * len(tasks), None, list(connections)
     with deferred(raise_after=False) as received:  # signals are noted here, not raised
         forwarded = False
         while running:
             if received and not forwarded:
                 forwarded = True
+                todo.clear()
                 for process in processes:
                     if process.is_alive():
                         os.kill(process.pid, signal.SIGINT)
-            try:
-                kind, index, payload = results.get(timeout=0.2)
-            except queue.Empty:
-                if not any(p.is_alive() for p in processes):
-                    break  # (a worker killed without saying done)
-                continue
-            if kind == "progress" and on_progress is not None:
-                on_progress(index, payload)
-            elif kind == "result":
-                values[index] = payload
-            elif kind == "error" and error is None:
-                error = payload
-            elif kind == "done":
-                running -= 1
+            for connection in wait(running, timeout=0.2):
+                try:
+                    kind, index, payload = connection.recv()
+                except (EOFError, OSError):  # the worker has ended (or died mid-message)
+                    running.remove(connection)
+                    continue
+                if kind == "progress" and on_progress is not None:
+                    on_progress(index, payload)
+                elif kind == "result":
+                    values[index] = payload
+                    _hand_next(connection, todo)
+                elif kind == "error" and error is None:
+                    error = payload
         interrupted = bool(received)
-    for process in processes:
+    for process, connection in zip(processes, connections):
         process.join()
+        connection.close()
     if error is not None:
         raise error
     if not interrupted and any(v is _MISSING for v in values):

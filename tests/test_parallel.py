@@ -2,6 +2,8 @@
 reported in the parent."""
 
 import os
+import subprocess
+import sys
 
 import pytest
 
@@ -38,3 +40,30 @@ def test_an_exception_in_a_worker_is_raised_in_the_parent():
 def test_a_worker_that_dies_without_a_result_is_an_error():
     with pytest.raises(RuntimeError, match="without handing its result over.*3"):
         run_parallel(crash_on_two, [(1,), (2,)], 2)
+
+
+CRASH_WHILE_ANOTHER_RUNS = """
+import os, time
+from cosim.parallel import run_parallel
+
+def task(x, report):
+    if x == 0:
+        report("a small event")  # the parent is slow to take it (below), so ...
+        report(bytes(5_000_000))  # ... this long write is still going on when ...
+        time.sleep(0.3)
+        os._exit(3)  # ... the worker is killed
+    time.sleep(0.6)  # the other worker hands its result over after that
+    return x
+
+try:
+    run_parallel(task, [(0,), (1,)], 2, lambda index, event: time.sleep(1.0))
+except RuntimeError as error:
+    print(error)
+"""
+
+
+def test_a_worker_killed_mid_write_does_not_hang_the_others():
+    # (in a process of its own: were the run to hang, the test fails at the timeout)
+    result = subprocess.run([sys.executable, "-c", CRASH_WHILE_ANOTHER_RUNS], capture_output=True,
+                            text=True, timeout=120)
+    assert "without handing its result over (exit codes 3, 0)" in result.stdout, result.stderr
