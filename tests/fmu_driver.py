@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import atexit
+import shutil
+
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
@@ -10,6 +13,9 @@ from fmpy.fmi3 import FMU3Slave
 
 __all__ = ["Driver", "FMICallException"]
 
+_EXTRACTED: list[str] = []  # removed when the test process ends (the binaries stay loaded till then)
+atexit.register(lambda: [shutil.rmtree(folder, ignore_errors=True) for folder in _EXTRACTED])
+
 
 class Driver:
     """One loaded FMU binary and (at most) one instance of it; messages go to ``self.log``."""
@@ -17,7 +23,10 @@ class Driver:
     def __init__(self, path, unzip_dir=None, name="instance"):
         self.md = read_model_description(path)
         self.version = int(self.md.fmiVersion[0])
-        self.unzip_dir = unzip_dir or extract(path)
+        if unzip_dir is None:
+            unzip_dir = extract(path)
+            _EXTRACTED.append(unzip_dir)
+        self.unzip_dir = unzip_dir
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.type = {v.name: v.type for v in self.md.modelVariables}
         self.log: list[tuple[int, str]] = []
