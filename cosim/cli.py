@@ -58,7 +58,8 @@ examples:
 def main(argv: list[str] | None = None) -> int:
     try:
         with terminate_as_interrupt():  # (from the start: loading the study plug-ins takes seconds)
-            parser = _parser()
+            argv = sys.argv[1:] if argv is None else list(argv)
+            parser = _parser(named=set(argv))
             args = parser.parse_args(argv)
             if not getattr(args, "command", None):
                 parser.print_help()
@@ -76,15 +77,18 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
-def _add_command(subparsers, command: Command) -> None:
-    """A plug-in's subcommand: its options, and its main as what runs."""
+def _add_command(subparsers, command: Command, named: set[str]) -> None:
+    """A plug-in's subcommand: its options, and its main as what runs. The options only if
+    the command line names the command: declaring them imports its study (seconds), which
+    ``rehab-cosim --help`` and the other commands do not need."""
     parser = subparsers.add_parser(command.name, help=command.help,
                                    description=command.description or command.help)
-    command.add_arguments(parser)
+    if command.name in named:
+        command.add_arguments(parser)
     parser.set_defaults(run=command.main)
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(named: set[str]) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rehab-cosim", description=DESCRIPTION, epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -162,9 +166,9 @@ def _parser() -> argparse.ArgumentParser:
                                        "(cosim.study): an installed package adds its own.")
     studies = study.add_subparsers(dest="name", required=True, metavar="STUDY")
     for command in registered("study"):
-        _add_command(studies, command)
+        _add_command(studies, command, named)
     for command in registered("command"):
-        _add_command(sub, command)
+        _add_command(sub, command, named)
     return parser
 
 

@@ -147,6 +147,26 @@ def test_console_script_help():
     assert "inspect" in result.stdout and "rehab-cosim" in result.stdout
 
 
+HELP_IMPORTS = """
+import contextlib, io, sys
+from cosim.cli import main
+with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()):
+    main(sys.argv[1:])
+print(sorted(m for m in sys.modules if m.startswith("studies.") and m != "studies.commands"))
+"""
+
+
+def test_help_imports_only_the_study_it_is_asked_about():
+    def studies_imported(*argv):
+        result = subprocess.run([sys.executable, "-c", HELP_IMPORTS, *argv], capture_output=True,
+                                text=True, check=True)
+        return result.stdout.strip()
+
+    assert studies_imported("--help") == "[]"  # (each study's options import it: seconds)
+    assert "'studies.exo_nilc'" in studies_imported("study", "exo-nilc", "--help")
+    assert "'studies.wam_section'" not in studies_imported("study", "exo-nilc", "--help")
+
+
 def test_top_level_function_and_array_builtins(tmp_path):
     from cosim.causalize import causalize
 

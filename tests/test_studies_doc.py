@@ -14,7 +14,7 @@ def test_the_example_study_runs(capsys):
     namespace = {}
     exec(compile(code, str(DOC), "exec"), namespace)
     parser = argparse.ArgumentParser()
-    _add_command(parser.add_subparsers(dest="command"), namespace["COMMAND"])
+    _add_command(parser.add_subparsers(dest="command"), namespace["COMMAND"], {"pd-sweep"})
     args = parser.parse_args(["pd-sweep", "--duration", "1"])
     assert args.run(args) == 0
     lines = capsys.readouterr().out.splitlines()
