@@ -31,6 +31,7 @@ from typing import Callable
 import numpy as np
 
 from .blocks import BatchedBlock
+from .fmi_batch import PlantBatch, batchable
 from .master import (CosimulationError, Master, WiringError, _carry, _check_finite, _check_returned, _End,
                      _float_ports, _read_only, _step_plant, _store, _sum)
 from .plant import PlantError, PlantTerminated
@@ -207,7 +208,29 @@ class Lockstep:
                 except PlantError as exc:
                     raise self._error(i, name, str(exc), exc.variable, t) from None
 
+        plants = [plant for _, _, plant, _, _ in feeds]
+        if batchable(plants):
+            step_plants = self._batched_step(PlantBatch(plants, [write for *_, write, _ in feeds]), feeds, h)
         return actions, step_plants
+
+    def _batched_step(self, batch: PlantBatch, feeds, h: float):
+        """``step_plants`` with the inputs copied, then every plant set and stepped in one call."""
+        copies = [link for *_, write, links in feeds if write for link in links]
+
+        def step_plants(t):
+            for dst, src, scale in copies:
+                _carry(dst, src, scale)
+            try:
+                batch.step(t, h)
+            except PlantTerminated as stop:
+                i, name = feeds[batch.failed][:2]
+                raise self._error(i, name, f"{stop}; a lockstep trial is whole for every instance "
+                                           "(run this one alone with its Master)", stop.variable, t) from None
+            except PlantError as exc:
+                i, name = feeds[batch.failed][:2]
+                raise self._error(i, name, str(exc), exc.variable, t) from None
+
+        return step_plants
 
     def _links(self, i: int, name: str, destinations: dict[str, np.ndarray]):
         """(destination, source buffer, scale) for each input port of instance ``i``'s ``name``."""
@@ -233,11 +256,22 @@ class Lockstep:
         write = plants[0][1].feedthrough
         stacks = [list(zip(stacked, (self._buffers[i][end] for i in range(len(self.masters)))))
                   for end, stacked in self._plant_stacks.items() if end.component == name]
+        batch = PlantBatch([p for _, p, _ in plants], [False] * len(plants)) \
+            if batchable([p for _, p, _ in plants]) else None
 
         def action(t, k):
             if write:
                 self._check_outputs(t)  # (a NaN must not reach an FMU)
-            for i, plant, links in plants:
+            if batch is not None:
+                if write:
+                    for _, _, links in plants:
+                        for dst, src, scale in links:
+                            _carry(dst, src, scale)
+                try:
+                    batch.read(t, write)
+                except PlantError as exc:
+                    raise self._error(batch.failed, name, str(exc), exc.variable, t) from None
+            for i, plant, links in () if batch is not None else plants:
                 try:
                     if write:
                         for dst, src, scale in links:

@@ -49,6 +49,7 @@ from typing import Callable, Iterable, Union
 import numpy as np
 
 from .blocks import Block
+from .fmi_batch import PlantBatch, batchable
 from .port_types import can_connect, canonical_type, dtype_of, empty, kind_of
 from .plant import Plant, PlantError, PlantTerminated
 from .realtime import Pacer, RunStopped
@@ -410,6 +411,9 @@ class Master:
                 except PlantError as exc:
                     raise CosimulationError(str(exc), name, exc.variable, t) from None
 
+        plants = list(self.plants.values())
+        if batchable(plants):
+            step_plants = _batched_step(PlantBatch(plants, [write for _, _, write, _ in feeds]), feeds, h)
         return evaluate, step_plants
 
     def _link(self, name: str, port: str, buffers) -> tuple[np.ndarray, tuple[float, float] | None]:
@@ -420,6 +424,20 @@ class Master:
     def _plant_outputs(self, name, plant: Plant, links, write: bool):
         feed = [(plant.input_ports[p], src, scale) for p, (src, scale) in links.items()]
         write = write and plant.feedthrough
+        if batchable([plant]):
+            read = PlantBatch([plant], [False]).read
+
+            def action(t, k):
+                try:
+                    if write:
+                        self._check_block_outputs(t)  # (a NaN must not reach the FMU)
+                        for dst, src, scale in feed:
+                            _carry(dst, src, scale)
+                    read(t, write)
+                except PlantError as exc:
+                    raise CosimulationError(str(exc), name, exc.variable, t) from None
+
+            return action
 
         def action(t, k):
             try:
@@ -510,6 +528,27 @@ def _step_plant(plant: Plant, write: bool, links, t: float, h: float) -> None:
                 _carry(dst, src, scale)
         plant.write_inputs(t)
     plant.do_step(t, h)
+
+
+def _batched_step(batch: PlantBatch, feeds, h: float):
+    """``step_plants`` with every plant's inputs copied, then all set and stepped in one call."""
+    names = [name for name, *_ in feeds]
+    copies = [link for _, _, write, links in feeds if write for link in links]
+
+    def step_plants(t):
+        for dst, src, scale in copies:
+            if scale is None:  # (inline: the hot loop)
+                dst[:] = src
+            else:
+                _carry(dst, src, scale)
+        try:
+            batch.step(t, h)
+        except PlantTerminated:
+            raise
+        except PlantError as exc:
+            raise CosimulationError(str(exc), names[batch.failed], exc.variable, t) from None
+
+    return step_plants
 
 
 def _carry(destination: np.ndarray, source: np.ndarray, scale: tuple[float, float] | None) -> None:

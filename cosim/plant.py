@@ -398,6 +398,7 @@ class Plant:
         self.input_ports, self._in_c, self._in_vr_c, n_in, v_in = self._buffers(self._in)
         self.output_ports, self._out_c, self._out_vr_c, n_out, v_out = self._buffers(self._out)
         self._real_in, self._real_out = n_in > 0, n_out > 0
+        self._counts = (n_in, n_out, v_in, v_out)  # value references and values
         self._real_out_names = [n for port in self._out.values() if port.fmi_type in _REAL_TYPES
                                 for n in port.element_names()]
         self._real_out_values = np.ctypeslib.as_array(self._out_c)[:v_out]
@@ -436,6 +437,8 @@ class Plant:
 
             self._raw_step = raw_step
         self._raw_names = dict(zip(("get outputs", "set inputs", "do step"), names))
+        self._addresses = dict(zip(("get", "set", "step"),
+                                   (ctypes.cast(getattr(fmu.dll, f), ctypes.c_void_p).value for f in names)))
         if self._me is not None:
             self._raw_step = lambda t, h: self._me.advance(t, t + h)
 
@@ -457,6 +460,31 @@ class Plant:
                 arrays[name] = empty(port.size, port.fmi_type)
         refs_c = (ctypes.c_uint32 * max(len(refs), 1))(*refs)
         return arrays, values_c, refs_c, len(refs), n_values
+
+    @property
+    def fmi_calls(self) -> dict | None:
+        """What :mod:`cosim.fmi_batch` needs to set, step and read this plant from C (its
+        FMI functions, instance, value references and buffers), or None if it cannot (Model
+        Exchange, ports that are not Real); the plant must be open."""
+        if self._me is not None or self._typed_in or self._typed_out:
+            return None
+        address = ctypes.addressof
+        calls = {"instance": self._fmu.component, "version": self.version, **self._addresses,
+                 "in_refs": address(self._in_vr_c), "out_refs": address(self._out_vr_c),
+                 **dict(zip(("n_in", "n_out", "v_in", "v_out"), self._counts)),
+                 "in_values": address(self._in_c), "out_values": address(self._out_c)}
+        if self.version == 3:
+            event, terminate, early, last = self._step_flags
+            calls.update(event=address(event), terminate=address(terminate), early=address(early),
+                         last_time=address(last))
+        return calls
+
+    def check_read(self, call: str, status: int, t: float) -> None:
+        """Raise the error :meth:`read_outputs` (or :meth:`write_inputs`) raises for a batched
+        call (:mod:`cosim.fmi_batch`) that failed: ``call`` "set", "get" or "not finite"."""
+        if call == "not finite":
+            self._check_finite(self._real_out_values, self._real_out_names, t)
+        self._failed({"set": "set inputs", "get": "get outputs"}[call], status, t)
 
     def reset(self, duration: float | None = None) -> None:
         """Back to the state right after initialisation, for a new trial (of ``duration``:
@@ -569,11 +597,15 @@ class Plant:
 
     def do_step(self, t: float, h: float) -> None:
         """Step from ``t`` to ``t + h``; :class:`PlantTerminated` if the FMU asks to stop."""
+        if self._me is not None:
+            self._iterate_or_terminate(lambda: self._raw_step(t, h), t)
+        else:
+            self.check_step(self._raw_step(t, h), t)
+
+    def check_step(self, status: int, t: float) -> None:
+        """Raise for what a Co-Simulation step from ``t`` returned: :class:`PlantError` for
+        discard or worse, :class:`PlantTerminated` if the FMU asks to stop."""
         try:
-            if self._me is not None:
-                self._iterate_or_terminate(lambda: self._raw_step(t, h), t)
-                return
-            status = self._raw_step(t, h)
             if status > 1:
                 self._failed("do step", status, t)
         except PlantError as exc:

@@ -34,7 +34,7 @@ def test_wheel_carries_the_modelica_library_c_sources_and_study_data(wheel):
     expected = {f"cosim/models/RehabLib/{p.name}" for p in (ROOT / "cosim/models/RehabLib").iterdir()}
     expected |= {f"cosim/fmi_c/{p.relative_to(ROOT / 'cosim/fmi_c').as_posix()}"
                  for p in (ROOT / "cosim/fmi_c").rglob("*") if p.is_file()}
-    expected |= {"studies/data/wam_patients.json", "cosim/__main__.py"}
+    expected |= {"studies/data/wam_patients.json", "cosim/__main__.py", "cosim/native/fmi_batch.c"}
     assert expected <= names, sorted(expected - names)
     assert not any(n.startswith(("tests/", "models/", "docs/")) for n in names)
 
@@ -68,6 +68,7 @@ def test_installed_package_is_never_written_into(installed, tmp_path):
     assert _tree(installed) == before
     assert str(tmp_path / "cache" / "rehab-cosim" / "fmu") in built  # the per-user cache
     assert any((tmp_path / "cache" / "rehab-cosim" / "numba").rglob("*.nbi"))  # numba's, too
+    assert any((tmp_path / "cache" / "rehab-cosim" / "compiled").glob("fmi_batch_*.so"))  # and the FMI loop
     assert (work / "out" / "exo-nilc" / "summary.json").exists()
     assert (work / "out" / "convergence" / "report.html").exists()
 
