@@ -33,7 +33,7 @@ import numpy as np
 from .blocks import BatchedBlock
 from .fmi_batch import PlantBatch, batchable
 from .master import (CosimulationError, Master, WiringError, _carry, _check_finite, _check_returned, _End,
-                     _float_ports, _read_only, _step_plant, _store, _sum)
+                     _float_ports, _read_only, _reraise_interrupt, _step_plant, _store, _sum)
 from .plant import PlantError, PlantTerminated
 from .port_types import canonical_type, empty
 from .results import TrialResult
@@ -324,6 +324,7 @@ class Lockstep:
                                          f"not {array.shape} (instances, size)")
                     array[:] = value
             except Exception as exc:
+                _reraise_interrupt(exc)
                 self._check_outputs(t)  # a NaN upstream is the cause to name
                 raise self._error(None, name, f"batched block {name!r} raised {type(exc).__name__} at "
                                               f"t = {t:.9g}: {exc}", "", t) from exc
@@ -351,6 +352,7 @@ class Lockstep:
             try:
                 values = block.update(t, inputs)
             except Exception as exc:
+                _reraise_interrupt(exc)
                 self._check_outputs(t)
                 raise self._error(i, name, f"block {name!r} raised {type(exc).__name__} at t = {t:.9g}: {exc}",
                                   "", t) from exc

@@ -471,6 +471,7 @@ class Master:
             try:
                 values = block.update(t, inputs)
             except Exception as exc:
+                _reraise_interrupt(exc)
                 self._check_block_outputs(t)  # a NaN upstream is the cause to name
                 hint = " (block inputs are read-only: copy one to change it)" \
                     if "read-only" in str(exc) else ""
@@ -549,6 +550,17 @@ def _batched_step(batch: PlantBatch, feeds, h: float):
             raise CosimulationError(str(exc), names[batch.failed], exc.variable, t) from None
 
     return step_plants
+
+
+def _reraise_interrupt(exc: Exception) -> None:
+    """Raise the Ctrl-C (or SIGTERM, cosim.interrupt) behind ``exc``, if there is one: when
+    it arrives while a block calls a numba-compiled function, Python's signal handler runs
+    inside numba's call machinery and it surfaces as a SystemError whose context it is."""
+    cause = exc
+    while cause is not None:
+        if isinstance(cause, KeyboardInterrupt):
+            raise cause.with_traceback(None) from None
+        cause = cause.__cause__ or cause.__context__
 
 
 def _carry(destination: np.ndarray, source: np.ndarray, scale: tuple[float, float] | None) -> None:

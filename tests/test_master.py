@@ -213,6 +213,11 @@ class Faulty(Block):
                 return {"y": np.array([0, 0, np.nan, 0, 0])}
             if self.mode == "interrupt":
                 raise KeyboardInterrupt
+            if self.mode == "interrupt in numba":  # what a Ctrl-C inside a numba function gives
+                try:
+                    raise KeyboardInterrupt
+                except KeyboardInterrupt:
+                    raise SystemError("CPUDispatcher(<function f>) returned a result with an exception set")
             if self.mode == "huge":
                 return {"y": np.full(N, 1e300)}
         return {"y": np.array(inputs["x"])}
@@ -253,8 +258,9 @@ def test_non_finite_plant_output_is_named(python_plant):
     master.close()
 
 
-def test_ctrl_c_keeps_finished_trials(fmus):
-    master = faulty_master(fmus, "interrupt", trial=1)
+@pytest.mark.parametrize("mode", ["interrupt", "interrupt in numba"])
+def test_ctrl_c_keeps_finished_trials(fmus, mode):
+    master = faulty_master(fmus, mode, trial=1)
     results = master.run(trials=5, duration=0.1)
     assert len(results) == 1 and results.metadata["interrupted"]
     master.close()
