@@ -198,19 +198,17 @@ class Lockstep:
                  for i, m in enumerate(self.masters) for name, plant in m.plants.items()]
         h = first.step
 
+        plants = [plant for _, _, plant, _, _ in feeds]
+        if batchable(plants):
+            return actions, self._batched_step(PlantBatch(plants, [write for *_, write, _ in feeds]), feeds, h)
+
         def step_plants(t):
             for i, name, plant, write, links in feeds:
                 try:
                     _step_plant(plant, write, links, t, h)
-                except PlantTerminated as stop:
-                    raise self._error(i, name, f"{stop}; a lockstep trial is whole for every instance "
-                                               "(run this one alone with its Master)", stop.variable, t) from None
                 except PlantError as exc:
-                    raise self._error(i, name, str(exc), exc.variable, t) from None
+                    raise self._plant_error(i, name, exc, t) from None
 
-        plants = [plant for _, _, plant, _, _ in feeds]
-        if batchable(plants):
-            step_plants = self._batched_step(PlantBatch(plants, [write for *_, write, _ in feeds]), feeds, h)
         return actions, step_plants
 
     def _batched_step(self, batch: PlantBatch, feeds, h: float):
@@ -222,15 +220,17 @@ class Lockstep:
                 _carry(dst, src, scale)
             try:
                 batch.step(t, h)
-            except PlantTerminated as stop:
-                i, name = feeds[batch.failed][:2]
-                raise self._error(i, name, f"{stop}; a lockstep trial is whole for every instance "
-                                           "(run this one alone with its Master)", stop.variable, t) from None
             except PlantError as exc:
                 i, name = feeds[batch.failed][:2]
-                raise self._error(i, name, str(exc), exc.variable, t) from None
+                raise self._plant_error(i, name, exc, t) from None
 
         return step_plants
+
+    def _plant_error(self, i: int, name: str, exc: PlantError, t: float):
+        message = str(exc)
+        if isinstance(exc, PlantTerminated):
+            message += "; a lockstep trial is whole for every instance (run this one alone with its Master)"
+        return self._error(i, name, message, exc.variable, t)
 
     def _links(self, i: int, name: str, destinations: dict[str, np.ndarray]):
         """(destination, source buffer, scale) for each input port of instance ``i``'s ``name``."""
@@ -256,30 +256,26 @@ class Lockstep:
         write = plants[0][1].feedthrough
         stacks = [list(zip(stacked, (self._buffers[i][end] for i in range(len(self.masters)))))
                   for end, stacked in self._plant_stacks.items() if end.component == name]
-        batch = PlantBatch([p for _, p, _ in plants], [False] * len(plants)) \
-            if batchable([p for _, p, _ in plants]) else None
+        members = [plant for _, plant, _ in plants]
+        batch = PlantBatch(members, [False] * len(members)) if batchable(members) else None
 
         def action(t, k):
             if write:
                 self._check_outputs(t)  # (a NaN must not reach an FMU)
-            if batch is not None:
-                if write:
-                    for _, _, links in plants:
-                        for dst, src, scale in links:
-                            _carry(dst, src, scale)
-                try:
+                for _, _, links in plants:
+                    for dst, src, scale in links:
+                        _carry(dst, src, scale)
+            i = None
+            try:
+                if batch is not None:
                     batch.read(t, write)
-                except PlantError as exc:
-                    raise self._error(batch.failed, name, str(exc), exc.variable, t) from None
-            for i, plant, links in () if batch is not None else plants:
-                try:
-                    if write:
-                        for dst, src, scale in links:
-                            _carry(dst, src, scale)
-                        plant.write_inputs(t)
-                    plant.read_outputs(t)
-                except PlantError as exc:
-                    raise self._error(i, name, str(exc), exc.variable, t) from None
+                else:
+                    for i, plant, _ in plants:
+                        if write:
+                            plant.write_inputs(t)
+                        plant.read_outputs(t)
+            except PlantError as exc:
+                raise self._plant_error(i if batch is None else batch.failed, name, exc, t) from None
             for rows in stacks:
                 for row, values in rows:
                     row[:] = values

@@ -402,6 +402,10 @@ class Master:
             for previous, buf in snapshot:
                 previous[:] = buf
 
+        plants = list(self.plants.values())
+        if batchable(plants):
+            return evaluate, _batched_step(PlantBatch(plants, [write for _, _, write, _ in feeds]), feeds, h)
+
         def step_plants(t):
             for name, plant, write, links in feeds:
                 try:
@@ -411,9 +415,6 @@ class Master:
                 except PlantError as exc:
                     raise CosimulationError(str(exc), name, exc.variable, t) from None
 
-        plants = list(self.plants.values())
-        if batchable(plants):
-            step_plants = _batched_step(PlantBatch(plants, [write for _, _, write, _ in feeds]), feeds, h)
         return evaluate, step_plants
 
     def _link(self, name: str, port: str, buffers) -> tuple[np.ndarray, tuple[float, float] | None]:
@@ -424,20 +425,7 @@ class Master:
     def _plant_outputs(self, name, plant: Plant, links, write: bool):
         feed = [(plant.input_ports[p], src, scale) for p, (src, scale) in links.items()]
         write = write and plant.feedthrough
-        if batchable([plant]):
-            read = PlantBatch([plant], [False]).read
-
-            def action(t, k):
-                try:
-                    if write:
-                        self._check_block_outputs(t)  # (a NaN must not reach the FMU)
-                        for dst, src, scale in feed:
-                            _carry(dst, src, scale)
-                    read(t, write)
-                except PlantError as exc:
-                    raise CosimulationError(str(exc), name, exc.variable, t) from None
-
-            return action
+        batch = PlantBatch([plant], [False]) if batchable([plant]) else None
 
         def action(t, k):
             try:
@@ -445,8 +433,12 @@ class Master:
                     self._check_block_outputs(t)  # (a NaN must not reach the FMU)
                     for dst, src, scale in feed:
                         _carry(dst, src, scale)
-                    plant.write_inputs(t)
-                plant.read_outputs(t)
+                if batch is not None:
+                    batch.read(t, write)
+                else:
+                    if write:
+                        plant.write_inputs(t)
+                    plant.read_outputs(t)
             except PlantError as exc:
                 raise CosimulationError(str(exc), name, exc.variable, t) from None
 
