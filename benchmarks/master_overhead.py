@@ -26,7 +26,8 @@ STEP = 1e-3
 PARAMETERS = {"solver.method": 2, **{f"b_joint[{i + 1}]": 0.5 for i in range(N)}}
 
 
-def master_run(path, duration: float) -> float:
+def bare_master(path, duration: float) -> Master:
+    """The arm FMU under a PD block, the master's lightest closed loop."""
     ports = PortMap.from_toml(path.with_suffix(".toml"))
     ports.parameters.update(PARAMETERS)
     w = Wiring()
@@ -37,8 +38,13 @@ def master_run(path, duration: float) -> float:
     for src, dst in (("ref.y", "pd.r"), ("zero.y", "pd.r_dot"), ("arm.q", "pd.y"),
                      ("arm.qd", "pd.y_dot"), ("pd.u", "arm.u"), ("zero.y", "arm.tau_ext")):
         w.connect(src, dst)
+    return Master(w, STEP, record=["arm.q"], progress=False)
+
+
+def master_run(path, duration: float) -> float:
+    """Wall time of one run, opening the FMU included (as fmpy's simulate_fmu does)."""
     start = time.perf_counter()
-    master = Master(w, STEP, record=["arm.q"], progress=False)
+    master = bare_master(path, duration)
     master.run_trial(duration)
     master.close()
     return time.perf_counter() - start

@@ -8,7 +8,7 @@ L: the same loop, NILC and PID-type ILC alternating, 2, 4 and 8 instances in loc
    (cosim.lockstep): the cost per instance and step.
 B: the master's bare loop from benchmarks/master_overhead.py: Exoskeleton5DOF.fmu under a
    PD block at 1 ms.
-Each figure is the best of five trials of 5 s (after one to warm up), the five taken in
+All are trials of masters opened once (the FMUs reset, not extracted again). Each figure is the best of five trials of 5 s (after one to warm up), the five taken in
 rounds that visit every configuration in turn: a slow spell of the machine then slows all
 of them, not one.
 """
@@ -21,7 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from master_overhead import master_run  # noqa: E402
+from master_overhead import bare_master  # noqa: E402
 
 from cosim.export import build  # noqa: E402
 from cosim.fmu_tools import joint_limits, start_values  # noqa: E402
@@ -51,19 +51,18 @@ def main() -> None:
     steps = round(DURATION / config.step)
     masters = {n: study_masters(config, n) for n in INSTANCES}
     runs = {n: masters[n][0].run_trial if n == 1 else Lockstep(masters[n]).run_trial for n in INSTANCES}
-    path = build("Exoskeleton5DOF", 2).path
+    bare = bare_master(build("Exoskeleton5DOF", 2).path, DURATION)
+    runs["bare"] = bare.run_trial
     for run in runs.values():
         run(DURATION)  # warm up (opens the FMUs)
-    best = {n: float("inf") for n in (*INSTANCES, "bare")}
+    best = {n: float("inf") for n in runs}
     for _ in range(ROUNDS):
         for n, run in runs.items():
             start = time.perf_counter()
             run(DURATION)
             best[n] = min(best[n], time.perf_counter() - start)
-        best["bare"] = min(best["bare"], master_run(path, DURATION))
-    for group in masters.values():
-        for master in group:
-            master.close()
+    for master in [bare, *(m for group in masters.values() for m in group)]:
+        master.close()
     cost = {n: best[n] / steps / n * 1e6 for n in INSTANCES}
     bare = best["bare"] / steps * 1e6
     print(f"master bare: PD block + arm FMU, 1 ms               {bare:7.1f} us per step")
