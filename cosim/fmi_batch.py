@@ -72,12 +72,10 @@ class PlantBatch:
         self._calls = (_PlantCalls * len(plants))(
             *(_PlantCalls(write=int(w), **p.fmi_calls) for p, w in zip(plants, write)))
         self._what, self._status = ctypes.c_int(), ctypes.c_int()
-        library = _library()
+        self._flags = (ctypes.addressof(self._what), ctypes.addressof(self._status))
         arguments = (len(plants), ctypes.addressof(self._calls))
-        flags = (ctypes.addressof(self._what), ctypes.addressof(self._status))
-        self._step = functools.partial(library.batch_step, *arguments)
-        self._read = functools.partial(library.batch_read, *arguments)
-        self._flags = flags
+        self._step = functools.partial(_library().batch_step, *arguments)
+        self._read = functools.partial(_library().batch_read, *arguments)
 
     def step(self, t: float, h: float) -> None:
         """Set the inputs (where ``write``) and step every plant from ``t`` by ``h``."""
@@ -92,6 +90,7 @@ class PlantBatch:
             self._raise(i, t)
 
     def _raise(self, i: int, t: float):
+        """Have plant ``i`` raise its own error for the call the loop stopped at."""
         self.failed = i
         call, status = _CALLS[self._what.value], self._status.value
         if call == "step":

@@ -484,7 +484,8 @@ class Plant:
         call (:mod:`cosim.fmi_batch`) that failed: ``call`` "set", "get" or "not finite"."""
         if call == "not finite":
             self._check_finite(self._real_out_values, self._real_out_names, t)
-        self._failed({"set": "set inputs", "get": "get outputs"}[call], status, t)
+        else:
+            self._failed({"set": "set inputs", "get": "get outputs"}[call], status, t)
 
     def reset(self, duration: float | None = None) -> None:
         """Back to the state right after initialisation, for a new trial (of ``duration``:
