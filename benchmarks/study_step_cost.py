@@ -8,9 +8,10 @@ L: the same loop, NILC and PID-type ILC alternating, 2, 4 and 8 instances in loc
    (cosim.lockstep): the cost per instance and step.
 B: the master's bare loop from benchmarks/master_overhead.py: Exoskeleton5DOF.fmu under a
    PD block at 1 ms.
-All are trials of masters opened once (the FMUs reset, not extracted again). Each figure is the best of five trials of 5 s (after one to warm up), the five taken in
-rounds that visit every configuration in turn: a slow spell of the machine then slows all
-of them, not one.
+All are trials of masters opened once (the FMUs reset, not extracted again). Each figure
+is the best of five trials of 5 s (after one to warm up), the five taken in rounds that
+visit every configuration in turn: a slow spell of the machine then slows all of them, not
+one.
 """
 
 from __future__ import annotations
@@ -51,8 +52,8 @@ def main() -> None:
     steps = round(DURATION / config.step)
     masters = {n: study_masters(config, n) for n in INSTANCES}
     runs = {n: masters[n][0].run_trial if n == 1 else Lockstep(masters[n]).run_trial for n in INSTANCES}
-    bare = bare_master(build("Exoskeleton5DOF", 2).path, DURATION)
-    runs["bare"] = bare.run_trial
+    bare_loop = bare_master(build("Exoskeleton5DOF", 2).path, DURATION)
+    runs["bare"] = bare_loop.run_trial
     for run in runs.values():
         run(DURATION)  # warm up (opens the FMUs)
     best = {n: float("inf") for n in runs}
@@ -61,7 +62,7 @@ def main() -> None:
             start = time.perf_counter()
             run(DURATION)
             best[n] = min(best[n], time.perf_counter() - start)
-    for master in [bare, *(m for group in masters.values() for m in group)]:
+    for master in [bare_loop, *(m for group in masters.values() for m in group)]:
         master.close()
     cost = {n: best[n] / steps / n * 1e6 for n in INSTANCES}
     bare = best["bare"] / steps * 1e6

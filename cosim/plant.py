@@ -52,10 +52,10 @@ _sum = np.add.reduce  # (ndarray.sum goes through a Python wrapper: this is the 
 """Default cap on the unpacked size of an FMU archive (1 GiB; ``Plant(max_extract_bytes=)``)."""
 
 
-def _unconverted(dll, name: str):
-    """The FMU library's function ``name`` called with ctypes objects as they are (no per-call
-    argument conversion), returning the int status."""
-    return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(getattr(dll, name), ctypes.c_void_p).value)
+def _unconverted(address: int):
+    """The FMU library's function at ``address`` called with ctypes objects as they are (no
+    per-call argument conversion), returning the int status."""
+    return ctypes.CFUNCTYPE(ctypes.c_int)(address)
 
 
 class PlantError(RuntimeError):
@@ -413,9 +413,12 @@ class Plant:
         c, t_c, h_c = ctypes.c_void_p(fmu.component), ctypes.c_double(), ctypes.c_double()
         n_in_c, n_out_c, v_in_c, v_out_c = (ctypes.c_size_t(n) for n in (n_in, n_out, v_in, v_out))
         in_vr, in_values, out_vr, out_values = self._in_vr_c, self._in_c, self._out_vr_c, self._out_c
+        names = (("fmi2GetReal", "fmi2SetReal", "fmi2DoStep") if self.version == 2
+                 else ("fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep"))
+        self._addresses = {call: ctypes.cast(getattr(fmu.dll, f), ctypes.c_void_p).value
+                           for call, f in zip(("get", "set", "step"), names)}  # (also for fmi_batch)
+        get_, set_, step_ = (_unconverted(a) for a in self._addresses.values())
         if self.version == 2:
-            names = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep")
-            get_, set_, step_ = (_unconverted(fmu.dll, f) for f in names)
             self._raw_get = lambda: get_(c, out_vr, n_out_c, out_values)
             self._raw_set = lambda: set_(c, in_vr, n_in_c, in_values)
             step_args = (c, t_c, h_c, ctypes.c_int(1))
@@ -425,8 +428,6 @@ class Plant:
             flags = [fmi3Boolean() for _ in range(3)]
             last = fmi3Float64()
             self._step_flags = (*flags, last)  # event, terminate, early return, last time
-            names = ("fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep")
-            get_, set_, step_ = (_unconverted(fmu.dll, f) for f in names)
             self._raw_get = lambda: get_(c, out_vr, n_out_c, out_values, v_out_c)
             self._raw_set = lambda: set_(c, in_vr, n_in_c, in_values, v_in_c)
             step_args = (c, t_c, h_c, fmi3Boolean(True), *(ctypes.byref(f) for f in (*flags, last)))
@@ -437,8 +438,6 @@ class Plant:
 
             self._raw_step = raw_step
         self._raw_names = dict(zip(("get outputs", "set inputs", "do step"), names))
-        self._addresses = dict(zip(("get", "set", "step"),
-                                   (ctypes.cast(getattr(fmu.dll, f), ctypes.c_void_p).value for f in names)))
         if self._me is not None:
             self._raw_step = lambda t, h: self._me.advance(t, t + h)
 
