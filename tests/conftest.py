@@ -20,10 +20,12 @@ def exo(exo_dae):
 
 
 @pytest.fixture(scope="session")
-def fmus(tmp_path_factory):
-    """The default FMUs, FMI 2.0 and 3.0, built once per session: {(model, version): BuildResult}."""
-    out = tmp_path_factory.mktemp("fmu")
-    return {(m, v): build(m, v, out) for m in DEFAULT_MODELS for v in (2, 3)}
+def fmus():
+    """The default FMUs, FMI 2.0 and 3.0: {(model, version): BuildResult}. From the per-user
+    cache as `rehab-cosim build` leaves them there (rebuilt when the sources, the exporter or
+    the tools change: the cache is keyed by their hash), so the test processes do not each
+    build them again; the build itself is tested in test_fmu_export.py. Tests only read them."""
+    return {(m, v): build(m, v) for m in DEFAULT_MODELS for v in (2, 3)}
 
 
 @pytest.fixture(scope="session")
