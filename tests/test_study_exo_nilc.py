@@ -8,7 +8,7 @@ import pytest
 from cosim.cli import main
 from cosim.study_result import SchemaError
 from serial_chain_reference import Chain
-from studies.exo_nilc import StudyConfig, desired_trajectory, run_controller
+from studies.exo_nilc import StudyConfig, desired_trajectory, run_controller, run_controllers
 from studies.exo_nilc_result import StudyAResult
 
 N = 5
@@ -48,7 +48,7 @@ def test_study_command_writes_figures_and_summary(fmus, tmp_path, capsys):
 @pytest.fixture(scope="module")
 def q_filtered_runs(fmus):
     config = StudyConfig(start="aligned", q_filter_hz=1.0)
-    return {kind: run_controller(config, kind) for kind in ("nilc", "ilc")}
+    return run_controllers(config, ["nilc", "ilc"])  # (in lockstep, as the study runs them)
 
 
 def test_learning_reduces_the_error_from_iteration_1_to_20(q_filtered_runs):
@@ -66,9 +66,9 @@ def test_learning_reduces_the_error_from_iteration_1_to_20(q_filtered_runs):
 @pytest.mark.slow
 def test_papers_law_learns_at_first_then_diverges(fmus):
     """Without a Q-filter the error falls for a few iterations, then grows (docs/study_a.md)."""
-    config = StudyConfig(start="aligned")
-    for kind in ("nilc", "ilc"):
-        total = np.linalg.norm(np.array(run_controller(config, kind)["rms_error"]), axis=1)
+    runs = run_controllers(StudyConfig(start="aligned"), ["nilc", "ilc"])
+    for kind, run in runs.items():
+        total = np.linalg.norm(np.array(run["rms_error"]), axis=1)
         best = int(total.argmin())
         assert total[best] < total[0] / 3 and 1 <= best <= 8, kind
         assert total[-1] > 2 * total[best], kind
