@@ -33,7 +33,7 @@ import numpy as np
 from .blocks import BatchedBlock
 from .fmi_batch import PlantBatch, batchable
 from .master import (CosimulationError, Master, WiringError, _carry, _check_finite, _check_returned, _End,
-                     _float_ports, _read_only, _reraise_interrupt, _step_plant, _store, _sum)
+                     _batched_step, _float_ports, _read_only, _reraise_interrupt, _step_plant, _store, _sum)
 from .plant import PlantError, PlantTerminated
 from .port_types import canonical_type, empty
 from .results import TrialResult
@@ -200,7 +200,10 @@ class Lockstep:
 
         plants = [plant for _, _, plant, _, _ in feeds]
         if batchable(plants):
-            return actions, self._batched_step(PlantBatch(plants, [write for *_, write, _ in feeds]), feeds, h)
+            batch = PlantBatch(plants, [write for *_, write, _ in feeds])
+            copies = [link for *_, write, links in feeds if write for link in links]
+            return actions, _batched_step(batch, copies, h,
+                                          lambda i, exc, t: self._plant_error(*feeds[i][:2], exc, t))
 
         def step_plants(t):
             for i, name, plant, write, links in feeds:
@@ -210,21 +213,6 @@ class Lockstep:
                     raise self._plant_error(i, name, exc, t) from None
 
         return actions, step_plants
-
-    def _batched_step(self, batch: PlantBatch, feeds, h: float):
-        """``step_plants`` with the inputs copied, then every plant set and stepped in one call."""
-        copies = [link for *_, write, links in feeds if write for link in links]
-
-        def step_plants(t):
-            for dst, src, scale in copies:
-                _carry(dst, src, scale)
-            try:
-                batch.step(t, h)
-            except PlantError as exc:
-                i, name = feeds[batch.failed][:2]
-                raise self._plant_error(i, name, exc, t) from None
-
-        return step_plants
 
     def _plant_error(self, i: int, name: str, exc: PlantError, t: float):
         message = str(exc)

@@ -404,16 +404,16 @@ class Master:
 
         plants = list(self.plants.values())
         if batchable(plants):
-            return evaluate, _batched_step(PlantBatch(plants, [write for _, _, write, _ in feeds]), feeds, h)
+            batch = PlantBatch(plants, [write for _, _, write, _ in feeds])
+            copies = [link for _, _, write, links in feeds if write for link in links]
+            return evaluate, _batched_step(batch, copies, h, lambda i, exc, t: _plant_error(feeds[i][0], exc, t))
 
         def step_plants(t):
             for name, plant, write, links in feeds:
                 try:
                     _step_plant(plant, write, links, t, h)
-                except PlantTerminated:
-                    raise
                 except PlantError as exc:
-                    raise CosimulationError(str(exc), name, exc.variable, t) from None
+                    raise _plant_error(name, exc, t) from None
 
         return evaluate, step_plants
 
@@ -523,10 +523,10 @@ def _step_plant(plant: Plant, write: bool, links, t: float, h: float) -> None:
     plant.do_step(t, h)
 
 
-def _batched_step(batch: PlantBatch, feeds, h: float):
-    """``step_plants`` with every plant's inputs copied, then all set and stepped in one call."""
-    names = [name for name, *_ in feeds]
-    copies = [link for _, _, write, links in feeds if write for link in links]
+def _batched_step(batch: PlantBatch, copies, h: float, error: Callable[[int, PlantError, float], Exception]):
+    """``step_plants`` (of a master or a lockstep): the connections ``copies`` (destination,
+    source, scale) carried to the plants' inputs, then every plant of ``batch`` set and stepped
+    in one call; when plant i fails, ``error(i, exc, t)`` is raised."""
 
     def step_plants(t):
         for dst, src, scale in copies:
@@ -536,12 +536,16 @@ def _batched_step(batch: PlantBatch, feeds, h: float):
                 _carry(dst, src, scale)
         try:
             batch.step(t, h)
-        except PlantTerminated:
-            raise
         except PlantError as exc:
-            raise CosimulationError(str(exc), names[batch.failed], exc.variable, t) from None
+            raise error(batch.failed, exc, t) from None
 
     return step_plants
+
+
+def _plant_error(name: str, exc: PlantError, t: float) -> Exception:
+    """What a master raises for plant ``name``'s error: a request to terminate as it is (the
+    trial ends early), any other as a CosimulationError."""
+    return exc if isinstance(exc, PlantTerminated) else CosimulationError(str(exc), name, exc.variable, t)
 
 
 def _reraise_interrupt(exc: Exception) -> None:
