@@ -5,17 +5,19 @@ a C compiler the masters fall back to those calls."""
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from cosim import fmi_batch
 from cosim.lockstep import Lockstep
-from cosim.master import CosimulationError, Master
+from cosim.master import CosimulationError, Master, Wiring
 from cosim.plant import Plant, PortMap
 from test_master import PATIENT, fmu, tracking_wiring
 
 H = 1e-3
+REFERENCE = Path(__file__).parent / "data" / "reference-fmus"
 
 
 def split_master(fmus, version):
@@ -75,3 +77,32 @@ def test_without_a_c_compiler_the_master_calls_the_plants_one_by_one(fmus, tmp_p
                           text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split("\n")[0] == "True (301, 5)"
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_a_batched_plant_asking_to_terminate_ends_the_trial_as_one_by_one(version, monkeypatch):
+    """Stair asks to terminate at t = 9 (its Integer output left out: it is batched)."""
+    stair = REFERENCE / f"fmi{version}" / "Stair.fmu"
+
+    def run(master):
+        master.open()
+        batched = fmi_batch.batchable(list(master.plants.values()))
+        result = master.run_trial(12.0)
+        master.close()
+        return batched, result.metadata["terminated"], len(result.time)
+
+    def stair_master():
+        w = Wiring()
+        w.add("stair", Plant(stair, PortMap()))
+        return Master(w, 0.5, progress=False)
+
+    batched = run(stair_master())
+    monkeypatch.setattr(fmi_batch, "_library", lambda: None)
+    one_by_one = run(stair_master())
+    assert batched[0] and not one_by_one[0]
+    assert batched[1:] == one_by_one[1:]
+    assert batched[1]["plant"] == "Stair" and batched[1]["time"] == pytest.approx(9.0)
+    lockstep = Lockstep([stair_master(), stair_master()])
+    with pytest.raises(CosimulationError, match="instance 0: .*terminate.*whole for every instance"):
+        lockstep.run_trial(12.0)
+    lockstep.close()
