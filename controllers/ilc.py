@@ -36,6 +36,7 @@ from numba import njit
 from scipy.signal import butter, filtfilt
 
 from cosim.blocks import BatchedBlock, Block
+from cosim.kernels import Kernel, compiled_kernel, port
 
 from .saturation import Saturation, saturate
 
@@ -151,6 +152,14 @@ class ILC(Block):
                      self.feedforward[k], self._this_trial[k], self.form == "current", u)
         return {"u": u}
 
+    def kernel(self):
+        if type(self).update is not ILC.update:
+            return None
+        this_trial = self._this_trial.reshape(-1)  # (a view: the kernel writes the trial memory)
+        constants = np.array([self.sample_time, self.samples, self.form == "current"], dtype=float)
+        return Kernel(_KERNEL, (self.kp, self.ki, self.kd, self._f_parameters, self._integral,
+                                np.ascontiguousarray(self.feedforward).reshape(-1), this_trial, constants))
+
     def batched(self, blocks):
         """Laws of this update (saturated or not, with their own gains) that share the form,
         shift, sample time and trial length run as one (cosim.lockstep)."""
@@ -230,5 +239,24 @@ def _laws_sample(q_d, qd_d, q, qd, kp, ki, kd, h, f_parameters, integral, feedfo
                     integral[i], feedforward[i], memory[i], current, u[i])
 
 
+def _kernel(t, k, ports, sizes):
+    """ILC.update: ports q_d, qd_d, q, qd, u; kp, ki, kd, f's parameters, the integral, the
+    feed-forward and the trial memory (samples x n, flattened), (h, samples, current form?)."""
+    q_d, qd_d, q, qd, u = (
+        port(ports, sizes, 0), port(ports, sizes, 1), port(ports, sizes, 2),
+        port(ports, sizes, 3), port(ports, sizes, 4))
+    kp, ki, kd, f_parameters, integral = (
+        port(ports, sizes, 5), port(ports, sizes, 6), port(ports, sizes, 7),
+        port(ports, sizes, 8), port(ports, sizes, 9))
+    feedforward, memory, constants = (
+        port(ports, sizes, 10), port(ports, sizes, 11), port(ports, sizes, 12))
+    h, n = constants[0], u.size
+    row = min(int(round(t / h)), int(constants[1]) - 1) * n
+    _law_sample(q_d, qd_d, q, qd, kp, ki, kd, h, f_parameters, integral, feedforward[row:row + n],
+                memory[row:row + n], constants[2] != 0.0, u)
+    return 0
+
+
+_KERNEL = compiled_kernel(_kernel)
 ILC._sample = staticmethod(_law_sample)  # (the kernels are defined after the classes)
 _Laws._sample = staticmethod(_laws_sample)

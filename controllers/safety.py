@@ -11,6 +11,7 @@ import numpy as np
 from numba import njit
 
 from cosim.blocks import BatchedBlock, Block
+from cosim.kernels import Kernel, compiled_kernel, port
 
 __all__ = ["SafetySupervisor"]
 
@@ -26,13 +27,17 @@ class SafetySupervisor(Block):
         super().__init__(inputs={"u": n, "q": n}, outputs={"u": n}, sample_time=sample_time)
         self.events: list[dict] = []
         """Limit-switch trips of the running trial."""
-        self.saturated = 0
-        """Samples of the running trial with at least one torque clipped."""
+        self._saturated = np.zeros(1)  # (an array: the compiled kernel counts in it too)
         self._tripped = np.zeros(n, dtype=bool)
+
+    @property
+    def saturated(self) -> int:
+        """Samples of the running trial with at least one torque clipped."""
+        return int(self._saturated[0])
 
     def reset(self) -> None:
         self.events = []
-        self.saturated = 0
+        self._saturated[:] = 0
         self._tripped[:] = False
 
     def update(self, t, inputs):
@@ -44,8 +49,14 @@ class SafetySupervisor(Block):
                 self.events.append({"time": float(t), "joint": int(j + 1), "angle": float(q[j]),
                                     "limit": "lower" if q[j] < self.q_min[j] else "upper"})
         self._tripped = outside
-        self.saturated += clipped
+        self._saturated += clipped
         return {"u": u}
+
+    def kernel(self):
+        """(A joint outside its range, or tripped at the last sample, runs in Python: it logs
+        the event.)"""
+        tripped = np.array([self._tripped.any()], dtype=float)
+        return Kernel(_KERNEL, (self.q_min, self.q_max, self._u_min, self.u_max, self._saturated, tripped))
 
     def batched(self, blocks):
         return _Supervisors(blocks) if all(type(b) is type(self) and b.inputs == self.inputs
@@ -74,7 +85,7 @@ class _Supervisors(BatchedBlock):
                                               "limit": "lower" if q[i, j] < self.q_min[i, j] else "upper"})
         self.tripped = outside
         for i in rows_clipped:
-            self.blocks[i].saturated += 1
+            self.blocks[i]._saturated += 1
         return {"u": u}
 
     def end(self):
@@ -113,3 +124,24 @@ def _supervised_rows(q, command, q_min, q_max, u_min, u_max):
         u[i], outside[i], any_outside[i], clipped[i] = _supervised(q[i], command[i], q_min[i], q_max[i],
                                                                    u_min[i], u_max[i])
     return u, outside, np.flatnonzero(any_outside), np.flatnonzero(clipped)
+
+
+def _kernel(t, k, ports, sizes):
+    """SafetySupervisor.update without limit-switch events: ports u, q, u (out); q_min, q_max,
+    u_min, u_max, the clipped-sample count, (a joint tripped at the last sample?)."""
+    command, q, u = port(ports, sizes, 0), port(ports, sizes, 1), port(ports, sizes, 2)
+    q_min, q_max, u_min, u_max = (
+        port(ports, sizes, 3), port(ports, sizes, 4), port(ports, sizes, 5),
+        port(ports, sizes, 6))
+    saturated, tripped = port(ports, sizes, 7), port(ports, sizes, 8)
+    if tripped[0]:
+        return 1
+    supervised, outside, any_outside, clipped = _supervised(q, command, q_min, q_max, u_min, u_max)
+    if any_outside:
+        return 1
+    u[:] = supervised
+    saturated[0] += clipped
+    return 0
+
+
+_KERNEL = compiled_kernel(_kernel)

@@ -19,6 +19,7 @@ from numba import njit
 from scipy.signal import cont2discrete
 
 from cosim.blocks import BatchedBlock, Block
+from cosim.kernels import Kernel, compiled_kernel, port
 
 __all__ = ["VelocityEstimator"]
 
@@ -62,6 +63,11 @@ class VelocityEstimator(Block):
         self._v_prev = _filtered(q, self._q_prev, self._v_prev, *self._coefficients)
         return {"qd": self._v_prev}
 
+    def kernel(self):
+        first = self._q_prev is None  # (the first sample runs in Python: it sets q_prev)
+        q_prev = np.zeros(self.initial_velocity.size) if first else self._q_prev
+        return Kernel(_KERNEL, (np.array([first, *self._coefficients], dtype=float), q_prev, self._v_prev))
+
     def batched(self, blocks):
         same = all(type(b) is type(self) and b._coefficients == self._coefficients
                    and b.inputs == self.inputs for b in blocks)
@@ -98,3 +104,18 @@ def _filtered(q, q_prev, v_prev, b0, b1, a1):
         v[i] = b0 * q[i] + b1 * q_prev[i] - a1 * v_prev[i]
         q_prev[i] = q[i]
     return v
+
+
+def _kernel(t, k, ports, sizes):
+    """VelocityEstimator.update: ports q, qd; (first sample?, b0, b1, a1), q_prev, v_prev."""
+    q, qd, constants = port(ports, sizes, 0), port(ports, sizes, 1), port(ports, sizes, 2)
+    q_prev, v_prev = port(ports, sizes, 3), port(ports, sizes, 4)
+    if constants[0]:
+        return 1
+    v = _filtered(q, q_prev, v_prev, constants[1], constants[2], constants[3])
+    v_prev[:] = v
+    qd[:] = v
+    return 0
+
+
+_KERNEL = compiled_kernel(_kernel)

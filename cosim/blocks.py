@@ -74,6 +74,12 @@ class Block:
         return {name: empty(size, canonical_type(self.output_types[name]))
                 for name, size in self.outputs.items()}
 
+    def kernel(self) -> "Kernel | None":
+        """The compiled form of :meth:`update` for the master's native loop
+        (:mod:`cosim.kernels`), asked for at the start of every trial; None (the default):
+        the block runs in Python."""
+        return None
+
     def batched(self, blocks: list["Block"]) -> "BatchedBlock | None":
         """A :class:`BatchedBlock` that updates ``blocks`` (this one first: the same place in
         wirings run in lockstep, :mod:`cosim.lockstep`) together, or None if it cannot (then
@@ -122,6 +128,12 @@ class PDController(Block):
     def update(self, t, inputs):
         return {"u": self.kp * (inputs["r"] - inputs["y"]) + self.kd * (inputs["r_dot"] - inputs["y_dot"])}
 
+    def kernel(self):
+        from .block_kernels import PD
+        from .kernels import Kernel
+
+        return Kernel(PD, (self.kp, self.kd))
+
     def batched(self, blocks):
         return _PDControllers(blocks) if same_type(blocks) else None
 
@@ -149,6 +161,12 @@ class Constant(Block):
 
     def initial_outputs(self):
         return {"y": self.value.copy()}
+
+    def kernel(self):
+        from .block_kernels import CONSTANT
+        from .kernels import Kernel
+
+        return Kernel(CONSTANT, (np.ascontiguousarray(self.value),))
 
     def batched(self, blocks):
         return _Constants(blocks) if same_type(blocks) else None
@@ -226,6 +244,16 @@ class Table(Block):
     def update(self, t, inputs):
         return {self.name: _interpolated(self.values, *self._interval(t))}
 
+    def kernel(self):
+        """(Float tables.)"""
+        from .block_kernels import TABLE
+        from .kernels import Kernel
+
+        if self.values.dtype != np.float64:
+            return None
+        state = np.array([self._row, self.interpolation == "linear"], dtype=float)
+        return Kernel(TABLE, (np.ascontiguousarray(self.times), np.ascontiguousarray(self.values).reshape(-1), state))
+
     def batched(self, blocks):
         """Tables of one class, name, interpolation and times (their values may differ)."""
         same = same_type(blocks) and all(
@@ -266,6 +294,12 @@ class Sum(Block):
         if self.signs == (1.0, -1.0):
             return {"y": inputs["a"] - inputs["b"]}
         return {"y": self.signs[0] * inputs["a"] + self.signs[1] * inputs["b"]}
+
+    def kernel(self):
+        from .block_kernels import SUM
+        from .kernels import Kernel
+
+        return Kernel(SUM, (np.array(self.signs),))
 
     def batched(self, blocks):
         return _Sums(blocks) if same_type(blocks) and all(b.signs == self.signs for b in blocks) else None

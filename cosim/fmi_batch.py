@@ -81,16 +81,17 @@ class PlantBatch:
         """Set the inputs (where ``write``) and step every plant from ``t`` by ``h``."""
         i = self._step(t, h, *self._flags)
         if i >= 0:
-            self._raise(i, t)
+            self.raise_failure(i, t)
 
     def read(self, t: float, write: bool = False) -> None:
         """Set every plant's inputs (if ``write``), then get its outputs, checked finite."""
         i = self._read(int(write), *self._flags)
         if i >= 0:
-            self._raise(i, t)
+            self.raise_failure(i, t)
 
-    def _raise(self, i: int, t: float):
-        """Have plant ``i`` raise its own error for the call the loop stopped at."""
+    def raise_failure(self, i: int, t: float):
+        """Have plant ``i`` raise its own error for the call the loop stopped at (also the
+        native loop's, cosim.native_loop, which shares this batch's flags)."""
         self.failed = i
         call, status = _CALLS[self._what.value], self._status.value
         if call == "step":

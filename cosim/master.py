@@ -49,7 +49,9 @@ from typing import Callable, Iterable, Union
 import numpy as np
 
 from .blocks import Block
+from . import native_loop
 from .fmi_batch import PlantBatch, batchable
+from .native_loop import NativeLoop, Stop
 from .port_types import can_connect, canonical_type, dtype_of, empty, kind_of
 from .plant import Plant, PlantError, PlantTerminated
 from .realtime import Pacer, RunStopped
@@ -184,14 +186,18 @@ class Master:
 
     def __init__(self, wiring: Wiring, step: float, record: Iterable[str] = (),
                  start_time: float = 0.0, progress: bool | None = None, keep_trials: bool = True,
-                 algorithm: str = "gauss-seidel", realtime: "float | Pacer | None" = None):
+                 algorithm: str = "gauss-seidel", realtime: "float | Pacer | None" = None,
+                 native: bool = True):
         """``keep_trials=False``: :meth:`run_trial` returns each trial's result without keeping
         it in :attr:`results` (a long study then holds one trial at a time).
         ``algorithm``: "gauss-seidel" (the default) or "jacobi" (module docstring).
         ``realtime``: None runs as fast as it can; a factor (1.0: real time) or a
         :class:`cosim.realtime.Pacer` paces every communication point to the wall clock
         (the lag is in each trial's ``metadata["realtime"]``; a stopped pacer ends the trial
-        there, ``metadata["stopped"]``)."""
+        there, ``metadata["stopped"]``).
+        ``native``: run a trial in the native loop (:mod:`cosim.native_loop`) when it can
+        (Gauss-Seidel, not paced, plants batchable, blocks with compiled kernels); the same
+        results. False: always the Python loop."""
         if not step > 0:
             raise WiringError(f"the base step must be positive, not {step}")
         if algorithm not in ALGORITHMS:
@@ -199,7 +205,7 @@ class Master:
         self.algorithm = algorithm
         self.pacer = realtime if isinstance(realtime, Pacer) or realtime is None else Pacer(realtime)
         self.wiring, self.step, self.start_time = wiring, float(step), float(start_time)
-        self.progress, self.keep_trials = progress, keep_trials
+        self.progress, self.keep_trials, self.native = progress, keep_trials, native
         missing = wiring.unconnected_inputs()
         if missing:
             raise WiringError(f"unconnected input port(s): {', '.join(missing)}")
@@ -289,33 +295,17 @@ class Master:
             for rec, buf in pairs:
                 rec[k] = buf
 
-        terminated, stopped, rows = None, None, n + 1
-        pacer = self.pacer
-        if pacer is not None:
-            pacer.start(self.start_time)
-        for k in range(n + 1):
-            t = at[k]
-            if pacer is not None:
-                try:
-                    pacer.wait(t)
-                except RunStopped:
-                    stopped, rows = float(t), k
-                    break
-            sample(k)
-            if k < n:
-                try:
-                    step_plants(t)
-                except PlantTerminated as stop:
-                    terminated, rows = self._terminate(stop, times, k, sample)
-                    break
-                if progress is not None and k % every == 0:
-                    progress(t - self.start_time)
+        native = self._native_loop(pairs, times)
+        if native is not None:
+            (terminated, rows), stopped = self._run_native(native, times, sample, progress, every), None
+        else:
+            terminated, stopped, rows = self._run_python(times, sample, step_plants, progress, every)
         meta = {"trial": self._trials_run, "duration": float(duration), "step": self.step,
                 "steps": rows - 1, "wall_time_s": clock.perf_counter() - wall}
         if terminated:
             meta["terminated"] = terminated
-        if pacer is not None:
-            meta["realtime"] = pacer.report()
+        if self.pacer is not None:
+            meta["realtime"] = self.pacer.report()
         if stopped is not None:
             meta["stopped"] = stopped
         events = {name: plant.events for name, plant in self.plants.items() if plant.events}
@@ -326,6 +316,29 @@ class Master:
         if self.keep_trials:
             self.results.trials.append(result)
         return result
+
+    def _run_python(self, times, sample, step_plants, progress, every: int):
+        """Run the trial point by point in Python; (terminated, stopped, rows)."""
+        n, at, pacer = len(times) - 1, times.tolist(), self.pacer
+        if pacer is not None:
+            pacer.start(self.start_time)
+        for k in range(n + 1):
+            t = at[k]
+            if pacer is not None:
+                try:
+                    pacer.wait(t)
+                except RunStopped:
+                    return None, float(t), k
+            sample(k)
+            if k < n:
+                try:
+                    step_plants(t)
+                except PlantTerminated as stop:
+                    terminated, rows = self._terminate(stop, times, k, sample)
+                    return terminated, None, rows
+                if progress is not None and k % every == 0:
+                    progress(t - self.start_time)
+        return None, None, n + 1
 
     def _terminate(self, stop: PlantTerminated, times, k, sample):
         """A plant asked to end the trial during the step from times[k]: keep the rows up to
@@ -338,6 +351,74 @@ class Master:
             except CosimulationError:
                 pass  # the outputs there are not to be had: end at times[k]
         return {"plant": stop.plant, "time": float(times[rows - 1]), "reason": str(stop)}, rows
+
+    def _native_loop(self, records, times) -> NativeLoop | None:
+        """This trial's native loop (cosim.native_loop), or None if it cannot run there."""
+        if not (self.native and self.algorithm == "gauss-seidel" and self.pacer is None
+                and self._step_batch is not None and native_loop.available()):
+            return None
+        float64 = np.dtype(np.float64)
+        actions = []
+        for name, action, ratio, links in self._actions:
+            component = self.wiring.components[name]
+            if isinstance(component, Plant):
+                write = component.feedthrough
+                copies = [(component.input_ports[p], src, scale) for p, (src, scale) in links.items()] if write else []
+                if any(src.dtype != float64 for _, src, _ in copies):
+                    return None
+                actions.append({"kind": "read", "ratio": 1, "copies": copies, "write": write,
+                                "batch": PlantBatch([component], [False])})
+                continue
+            outputs = [self._buffers[_End(name, p)] for p in component.outputs]
+            if (component.kernel() is None or any(src.dtype != float64 for src, _ in links.values())
+                    or any(buf.dtype != float64 for buf in outputs)):
+                actions.append({"kind": "python", "ratio": ratio, "copies": []})
+                continue
+            scaled = [(np.empty(len(src)), src, scale) for src, scale in links.values() if scale is not None]
+            private = iter(dst for dst, _, _ in scaled)
+            inputs = [src if scale is None else next(private) for src, scale in links.values()]
+            actions.append({"kind": "kernel", "ratio": ratio, "copies": scaled, "block": component,
+                            "ports": inputs + outputs})
+        if not any(a["kind"] == "kernel" for a in actions):
+            return None  # (the Python loop, with no C call around each block)
+        return NativeLoop(actions, times, self.step, self._block_floats, records, self._step_copies,
+                          self._step_batch)
+
+    def _run_native(self, loop: NativeLoop, times, sample, progress, every: int):
+        """Run the trial in ``loop``, doing in Python what it hands back; (terminated, rows)
+        as the Python loop leaves them."""
+        n, last, at = len(times) - 1, len(loop.actions), times.tolist()
+        k, a = 0, 0
+        while k <= n:
+            why, k, a = loop.run(k, a, min(n + 1, (k // every + 1) * every))
+            if why is Stop.DONE:
+                if progress is not None and k <= n:
+                    progress(at[k - 1] - self.start_time)
+                continue
+            t = at[k]
+            name, action, _, _ = self._actions[min(a, last - 1)]
+            if why is Stop.NOT_FINITE and a == last:
+                self._check_block_outputs(t)  # (finite values whose sum overflowed: go on)
+                a += 1
+            elif why is Stop.READ_FAILED:
+                try:
+                    loop.actions[a]["batch"].raise_failure(0, t)
+                except PlantError as exc:
+                    raise CosimulationError(str(exc), name, exc.variable, t) from None
+            elif why is Stop.STEP_FAILED:
+                try:
+                    loop.plants.raise_failure(loop.failed_plant, t)
+                except PlantError as exc:
+                    error = _plant_error(list(self.plants)[loop.plants.failed], exc, t)
+                    if not isinstance(error, PlantTerminated):
+                        raise error from None
+                    return self._terminate(error, times, k, sample)
+            else:  # a block in Python, or a NaN before a feedthrough plant: as the Python loop
+                action(t, k)
+                if loop.actions[a]["kind"] == "kernel":
+                    loop.fetch_kernel(a)
+                a += 1
+        return None, n + 1
 
     def run(self, trials: int, duration: float,
             after_trial: Callable[[int, TrialResult], None] | None = None) -> Results:
@@ -376,14 +457,16 @@ class Master:
         """Closures for one step, with every lookup done once."""
         w, jacobi = self.wiring, self.algorithm == "jacobi"
         seen = self._previous if jacobi else self._buffers  # what components read at t
-        actions = []  # (action, ratio): the action runs at the steps k with k % ratio == 0
+        self._actions = []  # (name, action, ratio, links): the action runs at the steps k with k % ratio == 0
         for name in self.order:
             component = w.components[name]
             links = {port: self._link(name, port, seen) for port in component.inputs}
             if isinstance(component, Plant):
-                actions.append((self._plant_outputs(name, component, links, write=not jacobi), 1))
+                action, ratio = self._plant_outputs(name, component, links, write=not jacobi), 1
             else:
-                actions.append((self._block_update(name, component, links, skip_first=jacobi), self._ratio[name]))
+                action, ratio = self._block_update(name, component, links, skip_first=jacobi), self._ratio[name]
+            self._actions.append((name, action, ratio, links))
+        actions = [(action, ratio) for _, action, ratio, _ in self._actions]
         # Gauss-Seidel: a feedthrough plant got its inputs at t when its outputs were read.
         feeds = [(name, plant, jacobi or not plant.feedthrough,
                   [(plant.input_ports[port], *self._link(name, port, self._buffers)) for port in plant.inputs])
@@ -403,9 +486,11 @@ class Master:
                 previous[:] = buf
 
         plants = list(self.plants.values())
+        self._step_batch = None
         if batchable(plants):
             batch = PlantBatch(plants, [write for _, _, write, _ in feeds])
             copies = [link for _, _, write, links in feeds if write for link in links]
+            self._step_batch, self._step_copies = batch, copies
             return evaluate, _batched_step(batch, copies, h, lambda i, exc, t: _plant_error(feeds[i][0], exc, t))
 
         def step_plants(t):

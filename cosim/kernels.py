@@ -1,0 +1,78 @@
+"""Compiled kernels: a block's update as native code, for the master's native loop.
+
+A block may offer, beside :meth:`~cosim.blocks.Block.update`, a :meth:`~cosim.blocks.Block.kernel`:
+a :class:`Kernel` whose function, compiled by numba as a C callback of :data:`SIGNATURE`, the
+master's native loop (:mod:`cosim.native_loop`) calls at the block's samples without
+returning to Python::
+
+    status = function(t, k, ports, sizes)
+
+``ports[i]`` points at ``sizes[i]`` float64 values: first the block's inputs (in the order
+of ``block.inputs``), then its outputs (``block.outputs``), then the kernel's ``arrays`` (its
+parameters and state, which it updates in place). It must compute exactly what ``update``
+computes (the same operations in the same order give the same bits) and return 0; or return
+1 *before changing anything*, and the master calls ``update`` for that sample instead (for
+what is rare or needs Python: a first sample, an event to log) and then asks the block for
+its kernel again (``update`` may have replaced the arrays). The master asks for the kernel at
+the start of every trial, after ``reset``. A block without one runs in Python as before.
+
+Example: a gain (``ports`` 0: input e, 1: output u, 2: the gains)::
+
+    def _gain(t, k, ports, sizes):
+        e, u, gains = port(ports, sizes, 0), port(ports, sizes, 1), port(ports, sizes, 2)
+        for i in range(u.size):
+            u[i] = gains[i] * e[i]
+        return 0
+
+    GAIN = compiled_kernel(_gain)        # in the block: Kernel(GAIN, (self.k,))
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+from numba import carray, cfunc, njit, types
+
+__all__ = ["SIGNATURE", "Kernel", "compiled_kernel", "port"]
+
+SIGNATURE = types.int64(types.float64, types.int64, types.CPointer(types.CPointer(types.float64)),
+                        types.CPointer(types.int64))
+
+
+class compiled_kernel:
+    """A Python function of :data:`SIGNATURE`, compiled (once, cached on disk) when a master
+    first needs it: importing a block costs no compilation."""
+
+    def __init__(self, function):
+        self.function = function
+        functools.update_wrapper(self, function)
+
+    @functools.cached_property
+    def address(self) -> int:
+        return cfunc(SIGNATURE, cache=True)(self.function).address
+
+
+@njit(inline="always")
+def port(ports, sizes, i):
+    """Port or array ``i`` of a kernel's arguments, as a 1-D array."""
+    return carray(ports[i], (sizes[i],))
+
+
+@dataclass(frozen=True)
+class Kernel:
+    """A block's compiled update: ``function`` (a :class:`compiled_kernel`) and the float64,
+    C-contiguous 1-D arrays it works on after the ports (those it writes: the block's own
+    state, not copies of it)."""
+
+    function: compiled_kernel
+    arrays: tuple[np.ndarray, ...] = ()
+
+    def __post_init__(self):
+        for i, a in enumerate(self.arrays):
+            if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 1
+                    and a.flags.c_contiguous):
+                raise TypeError(f"kernel {self.function.__name__}: array {i} must be a C-contiguous "
+                                f"1-D float64 array, not {getattr(a, 'dtype', type(a))} "
+                                f"of shape {getattr(a, 'shape', '?')}")
