@@ -352,10 +352,24 @@ class Master:
                 pass  # the outputs there are not to be had: end at times[k]
         return {"plant": stop.plant, "time": float(times[rows - 1]), "reason": str(stop)}, rows
 
+    @property
+    def runs_natively(self) -> bool:
+        """Whether the trials run in the native loop (cosim.native_loop): ``native``,
+        Gauss-Seidel, not paced, every plant batchable and some block with a compiled kernel
+        (and each connection into a plant a float64 one). Opens the plants."""
+        if not (self.native and self.algorithm == "gauss-seidel" and self.pacer is None
+                and any(b.kernel() is not None for b in self.blocks.values()) and native_loop.available()):
+            return False
+        if not self._opened:
+            self.open()
+        if not batchable(list(self.plants.values())):
+            return False
+        links = (self._link(name, port, self._buffers) for name, plant in self.plants.items() for port in plant.inputs)
+        return all(src.dtype == np.float64 for src, _ in links)
+
     def _native_loop(self, records, times) -> NativeLoop | None:
         """This trial's native loop (cosim.native_loop), or None if it cannot run there."""
-        if not (self.native and self.algorithm == "gauss-seidel" and self.pacer is None
-                and self._step_batch is not None and native_loop.available()):
+        if not self.runs_natively:
             return None
         float64 = np.dtype(np.float64)
         actions = []
@@ -364,8 +378,6 @@ class Master:
             if isinstance(component, Plant):
                 write = component.feedthrough
                 copies = [(component.input_ports[p], src, scale) for p, (src, scale) in links.items()] if write else []
-                if any(src.dtype != float64 for _, src, _ in copies):
-                    return None
                 actions.append({"kind": "read", "ratio": 1, "copies": copies, "write": write,
                                 "batch": PlantBatch([component], [False])})
                 continue
@@ -379,8 +391,6 @@ class Master:
             inputs = [src if scale is None else next(private) for src, scale in links.values()]
             actions.append({"kind": "kernel", "ratio": ratio, "copies": scaled, "block": component,
                             "ports": inputs + outputs})
-        if not any(a["kind"] == "kernel" for a in actions):
-            return None  # (the Python loop, with no C call around each block)
         return NativeLoop(actions, times, self.step, self._block_floats, records, self._step_copies,
                           self._step_batch)
 

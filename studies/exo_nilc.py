@@ -199,8 +199,9 @@ def run_controller(config: StudyConfig, kind: str, progress=None) -> dict:
 
 
 def run_controllers(config: StudyConfig, kinds: list[str], progress=None) -> dict[str, dict]:
-    """All iterations of several controllers at one start, their trials stepped together
-    (cosim.lockstep: each computes what it would alone): {kind: metrics and traces}.
+    """All iterations of several controllers at one start, their trials in the masters' native
+    loops one after the other, or else stepped together (cosim.lockstep; each computes what
+    it would alone): {kind: metrics and traces}.
     ``progress(kind, iteration)`` after each finished iteration of each."""
     if config.learn_from not in ("applied", "command"):
         raise ValueError(f"learn_from must be 'applied' or 'command', not {config.learn_from!r}")
@@ -217,7 +218,10 @@ def run_controllers(config: StudyConfig, kinds: list[str], progress=None) -> dic
             supervisors[kind], q_d = rig.safety, rig.q_d
             masters.append(Master(rig.wiring, config.step, record=["arm.q", "safety.u"], progress=False,
                                   keep_trials=False))
-        run_trial = Lockstep(masters).run_trial if len(masters) > 1 else lambda d: [masters[0].run_trial(d)]
+        if len(masters) > 1 and not all(m.runs_natively for m in masters):
+            run_trial = Lockstep(masters).run_trial
+        else:  # (one after the other in the native loop costs less than the lockstep in Python)
+            run_trial = lambda d: [m.run_trial(d) for m in masters]
         for iteration in range(1, config.iterations + 1):
             results = run_trial(config.duration)
             for kind, result in zip(kinds, results):
@@ -326,7 +330,7 @@ def _timed_study(config: StudyConfig, report) -> tuple[dict, float]:
 def main(config: StudyConfig, starts: list[str], out_dir: str | Path, workers: int = 2) -> dict:
     """Run the study for each start with a progress bar; write summary.json, traces, figures.
     With ``workers`` > 1 the starts run in processes of their own (cosim.parallel), each
-    start's controllers stepped together (cosim.lockstep).
+    start's controllers one after the other in their native loops (cosim.native_loop).
 
     Ctrl-C (or SIGTERM) stops it: the finished iterations are written, with
     ``"interrupted": true``; if none had finished, nothing is written and KeyboardInterrupt
