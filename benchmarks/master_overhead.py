@@ -26,8 +26,9 @@ STEP = 1e-3
 PARAMETERS = {"solver.method": 2, **{f"b_joint[{i + 1}]": 0.5 for i in range(N)}}
 
 
-def bare_master(path, duration: float) -> Master:
-    """The arm FMU under a PD block, the master's lightest closed loop."""
+def bare_master(path, duration: float, native: bool = True) -> Master:
+    """The arm FMU under a PD block, the master's lightest closed loop (``native``: in the
+    native loop, cosim.native_loop, or in Python)."""
     ports = PortMap.from_toml(path.with_suffix(".toml"))
     ports.parameters.update(PARAMETERS)
     w = Wiring()
@@ -38,7 +39,7 @@ def bare_master(path, duration: float) -> Master:
     for src, dst in (("ref.y", "pd.r"), ("zero.y", "pd.r_dot"), ("arm.q", "pd.y"),
                      ("arm.qd", "pd.y_dot"), ("pd.u", "arm.u"), ("zero.y", "arm.tau_ext")):
         w.connect(src, dst)
-    return Master(w, STEP, record=["arm.q"], progress=False)
+    return Master(w, STEP, record=["arm.q"], progress=False, native=native)
 
 
 def master_run(path, duration: float) -> float:
