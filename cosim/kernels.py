@@ -47,11 +47,21 @@ class compiled_kernel:
 
     def __init__(self, function):
         self.function = function
+        self._compiled = None
         functools.update_wrapper(self, function)
 
-    @functools.cached_property
+    @property
     def address(self) -> int:
-        return cfunc(SIGNATURE, cache=True)(self.function).address
+        """The C function's address (valid while this object lives)."""
+        if self._compiled is None:
+            try:
+                self._compiled = cfunc(SIGNATURE, cache=True)(self.function)
+            except RuntimeError:  # no file to cache by (a block unpickled from a block FMU)
+                self._compiled = cfunc(SIGNATURE)(self.function)
+        return self._compiled.address
+
+    def __getstate__(self):  # (a block travels into a block FMU: it compiles there again)
+        return {**self.__dict__, "_compiled": None}
 
 
 @njit(inline="always")

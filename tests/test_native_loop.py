@@ -1,0 +1,201 @@
+"""cosim.native_loop: a trial in the native loop, with the blocks' compiled kernels, gives the
+Python loop's results to the last bit (learning across trials, a supervisor's limit-switch
+events and clipping, Python blocks among compiled ones, scaled connections), and its errors
+are the Python loop's, named the same."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controllers.ilc import NILC
+from controllers.safety import SafetySupervisor
+from controllers.saturation import Saturation
+from cosim.blocks import Block, Constant, PDController, Signal, Sum, Table
+from cosim.kernels import Kernel, compiled_kernel
+from cosim.master import CosimulationError, Master, Wiring
+from cosim.plant import Plant, PortMap
+from studies import exo_nilc
+from test_master import fmu, reference, reference_rate, tracking_wiring
+
+H = 1e-3
+REFERENCE = Path(__file__).parent / "data" / "reference-fmus"
+
+
+def study_a_master(native: bool, tight_limits: bool = True) -> Master:
+    """Study A's closed loop for 0.4 s, its joint ranges narrowed and its torques limited so
+    that the supervisor trips and clips (the kernel's hand-back to Python is exercised)."""
+    config = exo_nilc.StudyConfig(duration=0.4, u_max=8.0)
+    arm, patient, _ = exo_nilc._plants(config)
+    q_d, _ = exo_nilc.desired_trajectory(np.zeros(1), config.omega)
+    q_min, q_max = (q_d[0] - 0.01, q_d[0] + 0.01) if tight_limits else (q_d[0] - 3, q_d[0] + 3)
+    law = NILC(config.kp, config.ki, config.kd, H, config.duration, saturation=Saturation(0.7, 1.0, 0.01))
+    wiring = exo_nilc._wiring(config, law, arm, patient, q_min, q_max).wiring
+    return Master(wiring, H, record=["arm.q", "safety.u", "velocity.qd"], progress=False, native=native)
+
+
+def trials(master: Master, count: int = 3):
+    """``count`` learning trials: each trial's signals, the supervisor's events and count."""
+    out = []
+    for _ in range(count):
+        result = master.run_trial(0.4)
+        master.blocks["ilc"].use_applied_input(result["safety.u"])
+        safety = master.blocks["safety"]
+        out.append((result, list(safety.events), safety.saturated))
+    master.close()
+    return out
+
+
+@pytest.mark.parametrize("tight_limits", [False, True])
+def test_study_a_in_the_native_loop_is_the_python_loop_to_the_bit(tight_limits):
+    """Wide joint ranges: the kernels do every sample, the supervisor's clipping included;
+    narrow ones: the supervisor's trips are logged by its update, in Python."""
+    native, python = study_a_master(True, tight_limits), study_a_master(False, tight_limits)
+    assert native.runs_natively and not python.runs_natively
+    runs = trials(native), trials(python)
+    for (a, events_a, clipped_a), (b, events_b, clipped_b) in zip(*runs):
+        for spec in ("arm.q", "safety.u", "velocity.qd"):
+            assert np.array_equal(a[spec], b[spec]), spec
+        assert events_a == events_b and clipped_a == clipped_b
+    assert any(events for _, events, _ in runs[0]) == tight_limits
+    assert all(clipped for *_, clipped in runs[0])
+    assert not np.array_equal(runs[0][0][0]["arm.q"], runs[0][2][0]["arm.q"])  # it learnt
+
+
+class Doubler(Block):
+    """A Python block without a kernel, with an int output."""
+
+    def __init__(self, n):
+        super().__init__(inputs={"x": n}, outputs={"y": n, "count": 1}, sample_time=2 * H,
+                         output_types={"count": "int"})
+        self.count = 0
+
+    def reset(self):
+        self.count = 0
+
+    def update(self, t, inputs):
+        self.count += 1
+        return {"y": 2.0 * inputs["x"], "count": np.array([self.count])}
+
+
+def mixed_master(fmus, native: bool) -> Master:
+    """Python blocks (signals, a doubler at twice the step) between compiled ones (PD, sum,
+    table, constant), a scaled connection into a compiled block, an int output recorded."""
+    w = Wiring()
+    w.add("arm", Plant(fmu(fmus, "Exoskeleton5DOF")))
+    w.add("ref", Signal(reference, 5, H))
+    w.add("ref_rate", Signal(reference_rate, 5, H))
+    w.add("pd", PDController([30, 30, 10, 1, 1], [3, 3, 1, 0.1, 0.1], H))
+    w.add("double", Doubler(5))
+    w.add("bias", Table([0.0, 0.1, 0.2], [[0.0] * 5, [0.5] * 5, [-0.5] * 5], H, interpolation="linear"))
+    w.add("total", Sum(5, H, signs=(1.0, 0.5)))
+    w.add("zero", Constant(np.zeros(5), H))
+    for src, dst in (("ref.y", "pd.r"), ("ref_rate.y", "pd.r_dot"), ("arm.q", "double.x"),
+                     ("arm.qd", "pd.y_dot"), ("pd.u", "total.a"), ("bias.y", "total.b"),
+                     ("total.y", "arm.u"), ("zero.y", "arm.tau_ext")):
+        w.connect(src, dst)
+    w.connect("double.y", "pd.y", factor=0.5)
+    return Master(w, H, record=["arm.q", "total.y", "double.count"], progress=False, native=native)
+
+
+def test_python_blocks_among_compiled_ones_give_the_python_loops_trial(fmus):
+    native, python = mixed_master(fmus, True), mixed_master(fmus, False)
+    assert native.runs_natively
+    ticks = []
+    a = native.run_trial(0.3, progress=ticks.append)
+    b = python.run_trial(0.3)
+    for spec in ("arm.q", "total.y", "double.count"):
+        assert np.array_equal(a[spec], b[spec]) and a[spec].dtype == b[spec].dtype, spec
+    assert a["double.count"][-1, 0] == 151  # sampled every other step, in Python
+    assert len(ticks) >= 40 and ticks == sorted(ticks) and ticks[-1] < 0.3
+    native.close(), python.close()
+
+
+class NaNAfter(Block):
+    """A Python block whose output turns NaN at ``t_bad``."""
+
+    def __init__(self, t_bad, n=5):
+        super().__init__(inputs={"x": n}, outputs={"y": n}, sample_time=H)
+        self.t_bad = t_bad
+
+    def update(self, t, inputs):
+        y = np.array(inputs["x"], dtype=float)
+        if t >= self.t_bad:
+            y[2] = np.nan
+        return {"y": y}
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_a_nan_before_a_feedthrough_plant_names_the_block_and_time(fmus, native):
+    w = tracking_wiring(Plant(fmu(fmus, "Exoskeleton5DOF")), H, "arm")
+    ports = PortMap.from_toml(fmu(fmus, "PatientLimb5").with_suffix(".toml"))
+    w.add("patient", Plant(fmu(fmus, "PatientLimb5"), ports))
+    w.add("spoil", NaNAfter(0.05))
+    for src, dst in (("arm.q", "spoil.x"), ("spoil.y", "patient.q"), ("arm.qd", "patient.qd"),
+                     ("patient.tau", "arm.tau_ext")):
+        w.connect(src, dst)
+    master = Master(w, H, progress=False, native=native)
+    assert master.runs_natively == native
+    with pytest.raises(CosimulationError, match=r"block 'spoil': output y\[3\] is nan at t = 0.05$") as caught:
+        master.run_trial(0.1)
+    assert (caught.value.component, caught.value.variable, caught.value.time) == ("spoil", "y[3]", 0.05)
+    master.close()
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_a_plant_output_gone_nan_is_named_as_in_the_python_loop(python_plant, native):
+    ports = PortMap.from_toml(python_plant.with_suffix(".toml"))
+    ports.parameters["nan_after"] = 0.1
+    w = tracking_wiring(Plant(python_plant, ports), H)
+    master = Master(w, H, progress=False, native=native)
+    assert master.runs_natively == native
+    with pytest.raises(CosimulationError, match=r"plant 'DecoupledArm': output angle_3 is nan at t = 0.10"):
+        master.run_trial(0.3)
+    master.close()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_a_plant_asking_to_terminate_ends_the_native_trial_as_the_python_one(version):
+    """Stair (its Integer output left out) asks to terminate at t = 9."""
+    def run(native):
+        w = Wiring()
+        w.add("stair", Plant(REFERENCE / f"fmi{version}" / "Stair.fmu", PortMap()))
+        w.add("level", Constant([1.0], 0.5))
+        master = Master(w, 0.5, record=["level.y"], progress=False, native=native)
+        assert master.runs_natively == native
+        result = master.run_trial(12.0)
+        master.close()
+        return result.metadata["terminated"], result.time.tolist(), result["level.y"].tolist()
+
+    assert run(True) == run(False)
+    assert run(True)[0]["time"] == pytest.approx(9.0)
+
+
+def _writes_nothing(t, k, ports, sizes):
+    return 0
+
+
+def test_a_kernel_with_a_wrong_array_is_a_clear_error():
+    with pytest.raises(TypeError, match=r"kernel _writes_nothing: array 1 must be a C-contiguous 1-D "
+                                        "float64 array, not int64"):
+        Kernel(compiled_kernel(_writes_nothing), (np.zeros(2), np.zeros(2, dtype=int)))
+
+
+def test_a_wiring_without_compiled_blocks_runs_in_python(fmus):
+    w = Wiring()
+    w.add("arm", Plant(fmu(fmus, "Exoskeleton5DOF")))
+    w.add("u", Signal(lambda t: np.zeros(5), 5, H))
+    w.add("tau", Signal(lambda t: np.zeros(5), 5, H))
+    w.connect("u.y", "arm.u"), w.connect("tau.y", "arm.tau_ext")
+    master = Master(w, H, progress=False)
+    assert not master.runs_natively
+    master.close()
+
+
+def test_the_supervisor_counts_the_same_when_it_runs_alone():
+    """update (Python) and the kernel share the clipped-sample count."""
+    supervisor = SafetySupervisor(-np.ones(2), np.ones(2), 1.0, H)
+    supervisor.update(0.0, {"u": np.array([3.0, 0.0]), "q": np.zeros(2)})
+    assert supervisor.saturated == 1
+    supervisor.reset()
+    assert supervisor.saturated == 0
