@@ -6,7 +6,9 @@ of the master's base step), whether its outputs depend on its inputs at the same
 The master calls :meth:`Block.update` once per sample with the current input values and
 holds the returned outputs until the next sample. Blocks never touch FMUs, so they can be
 tested alone. Ports carry floats unless ``input_types`` / ``output_types`` say otherwise
-("int", "bool", "string", "binary"; :mod:`cosim.port_types`).
+("int", "bool", "string", "binary"; :mod:`cosim.port_types`). A block may also offer a
+compiled form of its update (:meth:`Block.kernel`, :mod:`cosim.kernels`), which the master's
+native loop calls instead, and a batched one for lockstep runs (:meth:`Block.batched`).
 
 Example
 -------

@@ -12,7 +12,6 @@ import pytest
 
 import studies.exo_nilc as exo_nilc
 from cosim.cli import main
-from cosim.lockstep import Lockstep
 from cosim.master import Master
 from studies.exo_nilc import StudyConfig
 
@@ -38,10 +37,12 @@ def no_temporaries(directory):
     return not list(directory.rglob("*.tmp"))
 
 
-@pytest.mark.parametrize("call, finished", [(1, {"nilc": 0}), (3, {"nilc": 2, "ilc": 2})])
+@pytest.mark.parametrize("call, finished", [(1, {"nilc": 0}), (4, {"nilc": 1, "ilc": 1}),
+                                            (5, {"nilc": 2, "ilc": 2})])
 def test_study_a_interrupted_in_a_trial_keeps_the_finished_iterations(fmus, tmp_path, monkeypatch, call, finished):
-    """The two laws run in lockstep: an interrupt in a trial keeps the iterations before it."""
-    interrupt_on_call(monkeypatch, Lockstep, "run_trial", call)
+    """The two laws' trials alternate (NILC, ILC, NILC, ...): an interrupt in a trial keeps
+    the iterations before it (an iteration is kept whole, both laws, or not at all)."""
+    interrupt_on_call(monkeypatch, Master, "run_trial", call)
     config = StudyConfig(iterations=3, duration=1.0, fmu_dir=fmu_dir(fmus))
     if not any(finished.values()):
         with pytest.raises(KeyboardInterrupt):
