@@ -25,11 +25,14 @@ array([2., 2., 2.])
 
 from __future__ import annotations
 
-from typing import Mapping
+from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
 
 from .port_types import KINDS, VALUE_TYPES, canonical_type, dtype_of, empty, kind_of
+
+if TYPE_CHECKING:
+    from .kernels import Kernel
 
 __all__ = ["Block", "BatchedBlock", "PDController", "Constant", "Signal", "Table", "Sum"]
 
