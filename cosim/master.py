@@ -369,8 +369,8 @@ class Master:
 
     def _native_loop(self, records, times) -> NativeLoop | None:
         """This trial's native loop (cosim.native_loop), or None if it cannot run there."""
-        if not self.runs_natively:
-            return None
+        if not self.runs_natively or any(buf.dtype.hasobject for _, buf in records):
+            return None  # (a string or binary port is recorded in Python)
         float64 = np.dtype(np.float64)
         actions = []
         for name, action, ratio, links in self._actions:

@@ -122,7 +122,7 @@ class NativeLoop:
     def _describe(self, i: int, spec: dict) -> None:
         a = self._actions[i]
         copies = _copies(spec["copies"])
-        spec["_c"] = [copies]
+        spec["_alive"] = [copies]  # (what the C structures point at)
         a.kind, a.ratio, a.copies, a.n_copies = _KINDS[spec["kind"]], spec["ratio"], ctypes.addressof(copies), len(copies)
         if spec["kind"] == "read":
             batch = spec["batch"]
@@ -139,7 +139,7 @@ class NativeLoop:
         arrays = [*spec["ports"], *kernel.arrays]
         ports = (ctypes.c_void_p * len(arrays))(*(x.ctypes.data for x in arrays))
         sizes = (ctypes.c_int64 * len(arrays))(*(x.size for x in arrays))
-        spec["_c"][1:] = [kernel, ports, sizes]
+        spec["_alive"][1:] = [kernel, arrays, ports, sizes]
         a.kernel, a.ports, a.sizes = kernel.function.address, ctypes.addressof(ports), ctypes.addressof(sizes)
 
     def run(self, k: int, action: int, stop: int) -> tuple[Stop, int, int]:

@@ -199,3 +199,31 @@ def test_the_supervisor_counts_the_same_when_it_runs_alone():
     assert supervisor.saturated == 1
     supervisor.reset()
     assert supervisor.saturated == 0
+
+
+class Label(Block):
+    """A Python block with a string output."""
+
+    def __init__(self):
+        super().__init__(inputs={"x": 5}, outputs={"label": 1}, sample_time=H,
+                         output_types={"label": "string"})
+
+    def update(self, t, inputs):
+        return {"label": np.array(["up" if inputs["x"][0] > 0 else "down"], dtype=object)}
+
+
+def test_a_recorded_string_port_is_recorded_as_in_the_python_loop(fmus):
+    def run(native):
+        w = Wiring()
+        w.add("arm", Plant(fmu(fmus, "Exoskeleton5DOF")))
+        w.add("u", Constant(np.ones(5), H))
+        w.add("tau", Constant(np.zeros(5), H))
+        w.add("label", Label())
+        w.connect("u.y", "arm.u"), w.connect("tau.y", "arm.tau_ext"), w.connect("arm.qd", "label.x")
+        master = Master(w, H, record=["label.label", "arm.q"], progress=False, native=native)
+        result = master.run_trial(0.05)
+        master.close()
+        return result["label.label"].ravel().tolist(), result["arm.q"]
+
+    (labels, q), (labels_python, q_python) = run(True), run(False)
+    assert labels == labels_python and {"up", "down"} >= set(labels) and np.array_equal(q, q_python)
