@@ -20,6 +20,7 @@ import numpy as np
 from numba import njit
 
 from cosim.blocks import Block
+from cosim.kernels import Kernel, compiled_kernel, port
 
 __all__ = ["ReachingCue"]
 
@@ -61,6 +62,11 @@ class ReachingCue(Block):
     def initial_outputs(self):
         return {"x": self.x_a.copy(), "v": np.zeros(3), "F_load": np.zeros(3)}
 
+    def kernel(self):
+        constants = np.array([self.cycle, self.T_move + self.T_pause, self.T_move, self.load, self.v_fade ** 2,
+                              2.0, 3.0, 4.0, 5.0])
+        return Kernel(_KERNEL, (self.x_a, self._path, constants))
+
 
 @njit(cache=True)
 def _cued(x_a, path, s, rate, load, v_fade_squared):
@@ -68,3 +74,26 @@ def _cued(x_a, path, s, rate, load, v_fade_squared):
     of the cue's time.)"""
     v = path * rate
     return x_a + path * s, v, load * v / math.sqrt(np.dot(v, v) + v_fade_squared)
+
+
+def _kernel(t, k, ports, sizes):
+    """ReachingCue.update: ports x, v, F_load; x_a, the path, (cycle, half cycle, T_move,
+    load, v_fade^2, and the exponents 2, 3, 4, 5)."""
+    x, v, f_load = port(ports, sizes, 0), port(ports, sizes, 1), port(ports, sizes, 2)
+    x_a, path, constants = port(ports, sizes, 3), port(ports, sizes, 4), port(ports, sizes, 5)
+    cycle, half, t_move = constants[0], constants[1], constants[2]
+    # The exponents come from the array: Python's tau ** 2 is libm's pow, but a constant
+    # exponent 2.0 is compiled to tau * tau, which differs in the last bit about once in 1000.
+    two, three, four, five = constants[5], constants[6], constants[7], constants[8]
+    phase = t % cycle
+    outbound = phase < half
+    tau = min((phase if outbound else phase - half) / t_move, 1.0)
+    s = 10 * tau ** three - 15 * tau ** four + 6 * tau ** five
+    rate = (30 * tau ** two - 60 * tau ** three + 30 * tau ** four) / t_move if tau < 1.0 else 0.0
+    if not outbound:
+        s, rate = 1 - s, -rate
+    x[:], v[:], f_load[:] = _cued(x_a, path, s, rate, constants[3], constants[4])
+    return 0
+
+
+_KERNEL = compiled_kernel(_kernel)

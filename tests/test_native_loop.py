@@ -227,3 +227,49 @@ def test_a_recorded_string_port_is_recorded_as_in_the_python_loop(fmus):
 
     (labels, q), (labels_python, q_python) = run(True), run(False)
     assert labels == labels_python and {"up", "down"} >= set(labels) and np.array_equal(q, q_python)
+
+
+def test_a_triggered_study_b_section_in_the_native_loop_is_the_python_loop_to_the_bit(fmus, monkeypatch):
+    """Study B's section mixes compiled blocks (the cue, sums, the supervisor) with Python
+    ones (the arm-model blocks, the estimator, the fuzzy trigger)."""
+    import studies.wam_section as section
+
+    config = section.SectionConfig(patient="R1", controller="triggered", cycles=2,
+                                   fmu_dir=str(fmus[("WAM4DOF", 2)].path.parent.parent))
+    native_trials = []
+    run_native = Master._run_native
+    monkeypatch.setattr(Master, "_run_native", lambda self, *a: native_trials.append(1) or run_native(self, *a))
+    native = section.simulate_section(config, reaches=3)
+    assert native_trials == [1]
+    monkeypatch.setattr(section, "Master", lambda *args, **kwargs: Master(*args, **kwargs, native=False))
+    python = section.simulate_section(config, reaches=3)
+    for name, trace in native["traces"].items():
+        assert np.array_equal(trace, python["traces"][name]), name
+    assert native["trigger"] == python["trigger"] and native["limit_events"] == python["limit_events"]
+
+
+def kernel_update(block, t, inputs: dict) -> tuple[int, dict]:
+    """Call ``block``'s kernel as the native loop does: (its status, its outputs)."""
+    import ctypes
+
+    kernel = block.kernel()
+    outputs = {name: np.zeros(size) for name, size in block.outputs.items()}
+    arrays = [np.ascontiguousarray(inputs[name], dtype=float) for name in block.inputs]
+    arrays += [*outputs.values(), *kernel.arrays]
+    ports = (ctypes.c_void_p * len(arrays))(*(a.ctypes.data for a in arrays))
+    sizes = (ctypes.c_int64 * len(arrays))(*(a.size for a in arrays))
+    function = ctypes.CFUNCTYPE(ctypes.c_int64, ctypes.c_double, ctypes.c_int64, ctypes.c_void_p,
+                                ctypes.c_void_p)(kernel.function.address)
+    return function(t, 0, ports, sizes), outputs
+
+
+def test_the_reaching_cues_kernel_is_its_update_to_the_bit_over_whole_cycles():
+    """(Python's tau ** 2 is libm's pow; compiled with a constant exponent it would be
+    tau * tau, a last-bit difference at about one sample in 1000.)"""
+    from controllers.cue import ReachingCue
+
+    cue = ReachingCue([0.4, 0.1, 0.0], [0.55, -0.1, 0.05], 1.3, 0.4, 0.002, load=5.0)
+    for t in np.arange(0.0, 3 * cue.cycle, 0.0007).tolist():
+        status, outputs = kernel_update(cue, t, {})
+        expected = cue.update(t, {})
+        assert status == 0 and all(np.array_equal(outputs[p], expected[p]) for p in expected), t
