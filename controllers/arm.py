@@ -17,6 +17,7 @@ from numba import njit
 
 from cosim.blocks import Block
 from cosim.compiled import CompiledFunction
+from cosim.kernels import Kernel, call_compiled, compiled_kernel, port
 
 __all__ = ["ArmModel", "ForcePerturbation", "GravityCompensation", "NullSpaceHold", "ResistanceController"]
 
@@ -71,6 +72,12 @@ class ArmModel:
         """I - J' (J J')^-1 J: removes the torques that make a static hand force."""
         return self._at(q)[2]
 
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q's buffer, the terms' buffer, the calls) of the compiled terms, for a block's
+        kernel (cosim.kernels.call_compiled): the same function on the same buffers."""
+        (q,), (terms,) = self._terms.buffers
+        return q, terms, self._terms.kernel_calls()
+
     def hand_position(self, q) -> np.ndarray:
         return np.asarray(self._hand(q)).ravel()
 
@@ -106,6 +113,9 @@ class GravityCompensation(Block):
     def update(self, t, inputs):
         return {"u": self.fraction * self.arm.gravity(inputs["q"])}
 
+    def kernel(self):
+        return Kernel(_GRAVITY, (*self.arm.kernel_arrays(), np.array([self.fraction])))
+
 
 class ResistanceController(Block):
     """Sets the magnitude ``f_res`` of the resistance the WAM renders against the hand's
@@ -126,11 +136,15 @@ class ResistanceController(Block):
         self.tau_limit = None if tau_limit is None else np.broadcast_to(np.asarray(tau_limit, float), (arm.n,))
         if self.tau_limit is not None and not np.all(self.tau_limit > 0):
             raise ValueError(f"tau_limit must be positive, not {self.tau_limit}")
-        self.limited = 0
+        self._limited = np.zeros(1)  # (an array: the compiled kernel counts in it too)
+
+    @property
+    def limited(self) -> int:
         """Samples of the running trial at which the force was scaled down."""
+        return int(self._limited[0])
 
     def reset(self) -> None:
-        self.limited = 0
+        self._limited[:] = 0
 
     def force(self, f_res: float, v) -> np.ndarray:
         """The rendered resistance for magnitude ``f_res`` at hand velocity ``v``."""
@@ -143,8 +157,14 @@ class ResistanceController(Block):
             return {"f_res": np.array([f_res]), "F": self.force(f_res, v)}
         f_res, force, limited = _limited_resistance(f_res, v, self.v_smooth ** 2,
                                                     self.arm.jacobian_transpose(inputs["q"]), self.tau_limit)
-        self.limited += limited
+        self._limited += limited
         return {"f_res": np.array([f_res]), "F": force}
+
+    def kernel(self):
+        if self.tau_limit is None:
+            return None
+        return Kernel(_RESISTANCE, (*self.arm.kernel_arrays(), np.ascontiguousarray(self.tau_limit),
+                                    np.array([self.v_smooth ** 2]), self._limited))
 
 
 class NullSpaceHold(Block):
@@ -163,6 +183,9 @@ class NullSpaceHold(Block):
     def update(self, t, inputs):
         q, qd = np.asarray(inputs["q"], dtype=float), np.asarray(inputs["qd"], dtype=float)
         return {"u": _held(self.arm.null_space_projection(q), self.q0, q, qd, self.kp, self.kd)}
+
+    def kernel(self):
+        return Kernel(_HOLD, (*self.arm.kernel_arrays(), self.q0, np.array([self.kp, self.kd])))
 
 
 class ForcePerturbation(Block):
@@ -190,6 +213,10 @@ class ForcePerturbation(Block):
         force = self.force(t)
         return {"u": self.arm.jacobian_transpose(inputs["q"]) @ force, "F": force}
 
+    def kernel(self):
+        """(Off only: the multisine runs in Python.)"""
+        return None if self.amplitude else Kernel(_NO_PERTURBATION)
+
 
 @njit(cache=True)
 def _limited_resistance(f_res, v, v_smooth_squared, jacobian_t, tau_limit):
@@ -207,3 +234,67 @@ def _limited_resistance(f_res, v, v_smooth_squared, jacobian_t, tau_limit):
 def _held(projection, q0, q, qd, kp, kd):
     """NullSpaceHold's torque. (Compiled, as _limited_resistance.)"""
     return projection @ (kp * (q0 - q) - kd * qd)
+
+
+# The kernels (cosim.kernels) of the blocks above: the arm terms evaluated by the same
+# compiled function on the same buffers, then what each update computes, in its order.
+
+def _gravity(t, k, ports, sizes):
+    """GravityCompensation: ports q, u; the terms' q, terms and calls, (fraction)."""
+    q, u = port(ports, sizes, 0), port(ports, sizes, 1)
+    q_in, terms, calls = port(ports, sizes, 2), port(ports, sizes, 3), port(ports, sizes, 4)
+    fraction = port(ports, sizes, 5)
+    q_in[:] = q
+    if call_compiled(calls):
+        return 1  # (update raises the error)
+    for i in range(u.size):
+        u[i] = fraction[0] * terms[i]
+    return 0
+
+
+def _resistance(t, k, ports, sizes):
+    """ResistanceController with a torque limit: ports q, v, f_cmd, f_res, F; the terms' q,
+    terms and calls, tau_limit, (v_smooth^2), the limited-sample count."""
+    q, v, f_cmd, f_res, force = (
+        port(ports, sizes, 0), port(ports, sizes, 1), port(ports, sizes, 2),
+        port(ports, sizes, 3), port(ports, sizes, 4))
+    q_in, terms, calls = port(ports, sizes, 5), port(ports, sizes, 6), port(ports, sizes, 7)
+    tau_limit, v_smooth_squared = port(ports, sizes, 8), port(ports, sizes, 9)
+    limited = port(ports, sizes, 10)
+    q_in[:] = q
+    if call_compiled(calls):
+        return 1
+    n = q.size
+    jacobian_t = np.ascontiguousarray(terms[n:4 * n]).reshape((n, 3))
+    command = f_cmd[0] if not 0.0 > f_cmd[0] else 0.0  # (Python's max(f_cmd, 0.0))
+    magnitude, rendered, scaled = _limited_resistance(command, v, v_smooth_squared[0], jacobian_t, tau_limit)
+    f_res[0] = magnitude
+    force[:] = rendered
+    limited[0] += scaled
+    return 0
+
+
+def _hold(t, k, ports, sizes):
+    """NullSpaceHold: ports q, qd, u; the terms' q, terms and calls, q0, (kp, kd)."""
+    q, qd, u = port(ports, sizes, 0), port(ports, sizes, 1), port(ports, sizes, 2)
+    q_in, terms, calls = port(ports, sizes, 3), port(ports, sizes, 4), port(ports, sizes, 5)
+    q0, gains = port(ports, sizes, 6), port(ports, sizes, 7)
+    q_in[:] = q
+    if call_compiled(calls):
+        return 1
+    n = q.size
+    projection = np.ascontiguousarray(terms[4 * n:]).reshape((n, n))
+    u[:] = _held(projection, q0, q, qd, gains[0], gains[1])
+    return 0
+
+
+def _no_perturbation(t, k, ports, sizes):
+    """ForcePerturbation when off: ports q, u, F."""
+    u, force = port(ports, sizes, 1), port(ports, sizes, 2)
+    u[:] = 0.0
+    force[:] = 0.0
+    return 0
+
+
+_GRAVITY, _RESISTANCE, _HOLD, _NO_PERTURBATION = (
+    compiled_kernel(f) for f in (_gravity, _resistance, _hold, _no_perturbation))

@@ -63,6 +63,19 @@ class CompiledFunction:
                                                       self._iw.ctypes.data, self._w.ctypes.data)),
                       ctypes.c_int(0))
 
+    @property
+    def buffers(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """The input and output buffers a call reads and writes (column-major values)."""
+        return self._inputs, self._outputs
+
+    def kernel_calls(self) -> np.ndarray:
+        """The C function's address and its call's pointers (arguments, results, work
+        arrays), as the bits of five float64 values: what :func:`cosim.kernels.call_compiled`
+        takes to evaluate this function from a compiled kernel, on :attr:`buffers`."""
+        addresses = [ctypes.cast(self._entry, ctypes.c_void_p).value, ctypes.addressof(self._arg),
+                     ctypes.addressof(self._res), self._iw.ctypes.data, self._w.ctypes.data]
+        return np.array(addresses, dtype=np.int64).view(np.float64)
+
     def __getstate__(self):  # the CasADi function travels (e.g. into a block FMU) and is compiled there
         return {"function": self._function, "directory": self._directory}
 

@@ -33,9 +33,11 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
+from llvmlite import ir
 from numba import carray, cfunc, njit, types
+from numba.extending import intrinsic
 
-__all__ = ["SIGNATURE", "Kernel", "compiled_kernel", "port"]
+__all__ = ["SIGNATURE", "Kernel", "compiled_kernel", "port", "call_compiled"]
 
 SIGNATURE = types.int64(types.float64, types.int64, types.CPointer(types.CPointer(types.float64)),
                         types.CPointer(types.int64))
@@ -68,6 +70,28 @@ class compiled_kernel:
 def port(ports, sizes, i):
     """Port or array ``i`` of a kernel's arguments, as a 1-D array."""
     return carray(ports[i], (sizes[i],))
+
+
+@intrinsic
+def _call(typingctx, address, arg, res, iw, w):
+    """int f(void **arg, void **res, long long *iw, double *w, int mem) at ``address``."""
+    def codegen(context, builder, signature, args):
+        pointer = ir.IntType(8).as_pointer()
+        function_type = ir.FunctionType(ir.IntType(32), [pointer] * 4 + [ir.IntType(32)])
+        function = builder.inttoptr(args[0], function_type.as_pointer())
+        return builder.call(function, [builder.inttoptr(a, pointer) for a in args[1:]]
+                            + [ir.Constant(ir.IntType(32), 0)])
+
+    return types.int32(types.int64, types.int64, types.int64, types.int64, types.int64), codegen
+
+
+@njit(inline="always")
+def call_compiled(calls):
+    """Evaluate a :class:`cosim.compiled.CompiledFunction` from a kernel: ``calls`` is its
+    :meth:`~cosim.compiled.CompiledFunction.kernel_calls` (write its inputs into its input
+    buffers first, read its outputs from its output buffers after); 0 if it succeeded."""
+    c = calls.view(np.int64)
+    return _call(c[0], c[1], c[2], c[3], c[4])
 
 
 @dataclass(frozen=True)
