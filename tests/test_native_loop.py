@@ -273,3 +273,27 @@ def test_the_reaching_cues_kernel_is_its_update_to_the_bit_over_whole_cycles():
         status, outputs = kernel_update(cue, t, {})
         expected = cue.update(t, {})
         assert status == 0 and all(np.array_equal(outputs[p], expected[p]) for p in expected), t
+
+
+def test_the_arm_model_blocks_kernels_are_their_updates_to_the_bit():
+    """Gravity compensation, the torque-limited resistance (scaled down or not) and the
+    null-space hold at random postures and velocities."""
+    from controllers.arm import GravityCompensation, NullSpaceHold, ResistanceController
+    from studies.wam_section import _arm
+
+    arm, rng = _arm(), np.random.default_rng(7)
+    blocks = [GravityCompensation(arm, 0.8, H), NullSpaceHold(arm, [0.1, 0.4, -0.2, 1.2], 20.0, 2.0, H),
+              ResistanceController(arm, H, 0.01, tau_limit=[6.0, 6.0, 3.0, 2.0])]
+    scaled = 0
+    for _ in range(300):
+        inputs = {"q": rng.uniform(-1.5, 1.5, 4), "qd": rng.normal(0, 1, 4), "v": rng.normal(0, 0.3, 3),
+                  "f_cmd": rng.uniform(-5, 60, 1)}
+        for block in blocks:
+            ins = {name: inputs[name] for name in block.inputs}
+            before = block.limited if isinstance(block, ResistanceController) else 0
+            status, outputs = kernel_update(block, 0.0, ins)
+            expected = block.update(0.0, ins)
+            assert status == 0 and all(np.array_equal(outputs[p], expected[p]) for p in expected), type(block)
+            if isinstance(block, ResistanceController):
+                scaled += block.limited - before == 2  # (counted by the kernel and by update)
+    assert 0 < scaled < 300
