@@ -25,6 +25,12 @@ Example: a gain (``ports`` 0: input e, 1: output u, 2: the gains)::
         return 0
 
     GAIN = compiled_kernel(_gain)        # in the block: Kernel(GAIN, (self.k,))
+
+A kernel works on raw memory (numba checks no bounds), and "the same operations" is
+stricter than it looks: numba compiles ``x ** 2.0`` with a constant exponent to ``x * x``
+and integer powers to products, where Python calls libm's ``pow`` (a last-bit difference
+about once in 1000 samples for squares). Test a kernel against its ``update`` over many
+inputs, as tests/test_native_loop.py does.
 """
 
 from __future__ import annotations

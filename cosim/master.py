@@ -266,9 +266,10 @@ class Master:
     def run_trial(self, duration: float, progress: Callable[[float], None] | None = None) -> TrialResult:
         """Reset every plant and block, run for ``duration``, return the recorded result.
 
-        ``progress(t)`` is called about 50 times per trial with the simulated time. A plant
-        that asks to terminate ends the trial early: the result stops at its last successful
-        time and ``metadata["terminated"]`` says which plant, when and why."""
+        ``progress(t)`` is called about 50 times per trial (more in a long native one) with
+        the simulated time. A plant that asks to terminate ends the trial early: the result
+        stops at its last successful time and ``metadata["terminated"]`` says which plant,
+        when and why."""
         n = int(round(duration / self.step))
         if n < 1 or abs(n * self.step - duration) > 1e-9 * max(1.0, duration):
             raise WiringError(f"duration {duration} is not a positive multiple of the step {self.step}")
@@ -398,9 +399,10 @@ class Master:
         """Run the trial in ``loop``, doing in Python what it hands back; (terminated, rows)
         as the Python loop leaves them."""
         n, last, at = len(times) - 1, len(loop.actions), times.tolist()
+        chunk = min(every, 5000)  # (back in Python between chunks: progress, and Ctrl-C is seen)
         k, a = 0, 0
         while k <= n:
-            why, k, a = loop.run(k, a, min(n + 1, (k // every + 1) * every))
+            why, k, a = loop.run(k, a, min(n + 1, (k // chunk + 1) * chunk))
             if why is Stop.DONE:
                 if progress is not None and k <= n:
                     progress(at[k - 1] - self.start_time)

@@ -94,9 +94,9 @@ class NativeLoop:
     """One trial's loop. ``actions``: in evaluation order, dicts with ``kind`` ("read",
     "kernel" or "python"), ``ratio``, ``copies`` [(destination, source, scale)] and, for a
     read, ``batch`` (a :class:`PlantBatch` of one plant) and ``write``; for a kernel, the
-    ``ports`` (arrays: the block's inputs and outputs) and ``kernel`` (a
-    :class:`cosim.kernels.Kernel`). ``records``: [(array of rows, buffer)]; ``step_copies``
-    and ``plants`` (a :class:`PlantBatch`): what is carried and stepped at each step."""
+    ``block`` and its ``ports`` (arrays: its inputs and outputs). ``records``: [(array of
+    rows, buffer)]; ``step_copies`` and ``plants`` (a :class:`PlantBatch`): what is carried
+    and stepped at each step."""
 
     def __init__(self, actions, times: np.ndarray, h: float, floats: np.ndarray, records,
                  step_copies, plants: PlantBatch):
@@ -123,7 +123,8 @@ class NativeLoop:
         a = self._actions[i]
         copies = _copies(spec["copies"])
         spec["_alive"] = [copies]  # (what the C structures point at)
-        a.kind, a.ratio, a.copies, a.n_copies = _KINDS[spec["kind"]], spec["ratio"], ctypes.addressof(copies), len(copies)
+        a.kind, a.ratio = _KINDS[spec["kind"]], spec["ratio"]
+        a.copies, a.n_copies = ctypes.addressof(copies), len(copies)
         if spec["kind"] == "read":
             batch = spec["batch"]
             a.plant, a.write = ctypes.addressof(batch._calls), int(spec["write"])
@@ -136,6 +137,9 @@ class NativeLoop:
         ran in Python)."""
         spec, a = self.actions[i], self._actions[i]
         kernel = spec["block"].kernel()
+        if kernel is None:  # (it has none now: it runs in Python from here on)
+            spec["kind"], a.kind = "python", _KINDS["python"]
+            return
         arrays = [*spec["ports"], *kernel.arrays]
         ports = (ctypes.c_void_p * len(arrays))(*(x.ctypes.data for x in arrays))
         sizes = (ctypes.c_int64 * len(arrays))(*(x.size for x in arrays))
