@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import control
 import numpy as np
+from numba import njit
 from scipy.sparse.linalg import LinearOperator, eigsh
 
 from .ilc import fft_operators, markov
@@ -42,18 +43,22 @@ def simulate(sys, u: np.ndarray) -> np.ndarray:
     n = len(u)
     drive = _times(B, u)  # B_t u_t for every t at once: the loop does one product per sample
     x = np.zeros((n, A.shape[1]))
-    _recur(list(A) if len(A) > 1 else [A[0]] * (n - 1), list(drive[:n - 1]), list(x))
+    _recur(A, drive[:n - 1], x)
     return _times(C, x) + _times(D, u)
 
 
-def _recur(matrices: list, drives: list, rows: list) -> None:
-    """rows[t + 1] = matrices[t] rows[t] + drives[t], in place (rows: views of one array;
-    lists, because indexing them costs less than indexing arrays in this loop)."""
-    dot = np.dot
-    for t, (M, d) in enumerate(zip(matrices, drives)):
-        row = rows[t + 1]
-        dot(M, rows[t], out=row)
-        row += d
+@njit(cache=True)
+def _recur(matrices, drives, rows):
+    """rows[t + 1] = matrices[t] rows[t] + drives[t] for each t of ``drives``, in place
+    (one matrix: the same at every t). (Compiled: the pass is most of the lifted analysis.)"""
+    n = rows.shape[1]
+    for t in range(drives.shape[0]):
+        M = matrices[0] if matrices.shape[0] == 1 else matrices[t]
+        for i in range(n):
+            total = 0.0
+            for j in range(n):
+                total += M[i, j] * rows[t, j]
+            rows[t + 1, i] = total + drives[t, i]
 
 
 def adjoint(sys, y: np.ndarray) -> np.ndarray:
@@ -65,8 +70,7 @@ def adjoint(sys, y: np.ndarray) -> np.ndarray:
     lam = np.zeros((n + 1, A.shape[1]))  # lam[t + 1] = lambda_{t+1}, lambda_N = 0
     At = np.transpose(A, (0, 2, 1))
     # backwards: lam[t] = A_t' lam[t + 1] + source[t] for t = n - 1 .. 1, as a forward recursion
-    matrices = list(At[n - 1:0:-1]) if len(A) > 1 else [np.ascontiguousarray(At[0])] * (n - 1)
-    _recur(matrices, list(source[n - 1:0:-1]), list(lam[n:0:-1]))
+    _recur(At[n - 1:0:-1] if len(A) > 1 else At, source[n - 1:0:-1], lam[n:0:-1])
     return _times(np.transpose(B, (0, 2, 1)), lam[1:]) + _times(np.transpose(D, (0, 2, 1)), y)
 
 
