@@ -2,14 +2,7 @@
 safety supervision (study A); online bio-impedance estimation (study B). Each is a
 :class:`cosim.blocks.Block`, testable without any FMU.
 
-Their per-sample arithmetic is compiled by numba; the compiled code is kept in the per-user
-cache (``NUMBA_CACHE_DIR``, unless set), never beside the installed sources."""
-
-import os
-
-from cosim.paths import cache_dir
-
-os.environ.setdefault("NUMBA_CACHE_DIR", str(cache_dir() / "numba"))  # (before numba is imported)
+Their per-sample arithmetic is compiled by numba (cached per user: see :mod:`cosim`)."""
 
 from .ilc import ILC, NILC, PIDILC
 from .rls import ImpedanceRLS

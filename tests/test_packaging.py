@@ -34,7 +34,8 @@ def test_wheel_carries_the_modelica_library_c_sources_and_study_data(wheel):
     expected = {f"cosim/models/RehabLib/{p.name}" for p in (ROOT / "cosim/models/RehabLib").iterdir()}
     expected |= {f"cosim/fmi_c/{p.relative_to(ROOT / 'cosim/fmi_c').as_posix()}"
                  for p in (ROOT / "cosim/fmi_c").rglob("*") if p.is_file()}
-    expected |= {"studies/data/wam_patients.json", "cosim/__main__.py", "cosim/native/fmi_batch.c"}
+    expected |= {"studies/data/wam_patients.json", "cosim/__main__.py", "cosim/native/fmi_batch.c",
+                 "cosim/native/trial_loop.c"}
     assert expected <= names, sorted(expected - names)
     assert not any(n.startswith(("tests/", "models/", "docs/")) for n in names)
 
@@ -63,12 +64,16 @@ def test_installed_package_is_never_written_into(installed, tmp_path):
     assert Path(located.stdout.strip()).is_relative_to(installed)  # the wheel, not the checkout
     before = _tree(installed)
     built = run("build", "ExoPatient")
+    fmu = next(line.split()[0] for line in built.splitlines() if ".fmu" in line)
+    (work / "u.csv").write_text("time,u[1],u[2],u[3],u[4],u[5]\n0,0,0,0,0,0\n1,1,1,1,1,1\n")
+    run("simulate", fmu, "--stop-time", "0.01", "--input", "u.csv")  # (cosim alone: a table kernel)
     run("study", "exo-nilc", "--iterations", "1", "--duration", "1")
     run("report", "convergence")
     assert _tree(installed) == before
     assert str(tmp_path / "cache" / "rehab-cosim" / "fmu") in built  # the per-user cache
     assert any((tmp_path / "cache" / "rehab-cosim" / "numba").rglob("*.nbi"))  # numba's, too
     assert any((tmp_path / "cache" / "rehab-cosim" / "compiled").glob("fmi_batch_*.so"))  # and the FMI loop
+    assert any((tmp_path / "cache" / "rehab-cosim" / "compiled").glob("trial_loop_*.so"))
     assert (work / "out" / "exo-nilc" / "summary.json").exists()
     assert (work / "out" / "convergence" / "report.html").exists()
 
