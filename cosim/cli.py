@@ -44,7 +44,7 @@ examples:
   rehab-cosim inspect fmus/fmi3/ExoPatient.fmu            # any FMU file
   rehab-cosim simulate fmus/fmi2/ExoPatient.fmu --stop-time 20 --step 0.001 \\
       --input torques.csv --output result.csv --set patient.spasm.sigma[1]=50
-  rehab-cosim study exo-nilc             # study A: NILC vs PID-type ILC (30-60 s on 2 cores)
+  rehab-cosim study exo-nilc             # study A: NILC vs PID-type ILC (20-40 s on 2 cores)
   rehab-cosim study exo-nilc --controllers nilc,ilc,norm-optimal   # and a designed law
   rehab-cosim study exo-nilc --export-ssp exo.ssp  # the closed loop as SSP, for other masters
   rehab-cosim simulate exo.ssp --output exo.csv    # any SSP 1.0 system
