@@ -71,8 +71,7 @@ def _library():
         return None
     source = "\n".join(package_path("cosim", "native", name).read_text()
                        for name in ("fmi_batch.c", "trial_loop.c"))
-    library = ctypes.CDLL(str(build_library("trial_loop", "#include <string.h>\n" + source,
-                                            cache_dir() / "compiled")))
+    library = ctypes.CDLL(str(build_library("trial_loop", source, cache_dir() / "compiled")))
     library.loop_run.restype = ctypes.c_long
     library.loop_run.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_long]
     return library
