@@ -3,7 +3,9 @@ computes, in the same order. (A module of its own: importing cosim.blocks import
 
 from __future__ import annotations
 
-from .kernels import compiled_kernel, port
+from .kernels import Kernel, compiled_kernel, port
+
+__all__ = ["Kernel", "PD", "CONSTANT", "SUM", "TABLE"]
 
 
 def _pd(t, k, ports, sizes):

@@ -134,8 +134,7 @@ class PDController(Block):
         return {"u": self.kp * (inputs["r"] - inputs["y"]) + self.kd * (inputs["r_dot"] - inputs["y_dot"])}
 
     def kernel(self):
-        from .block_kernels import PD
-        from .kernels import Kernel
+        from .block_kernels import PD, Kernel
 
         return Kernel(PD, (self.kp, self.kd))
 
@@ -168,8 +167,7 @@ class Constant(Block):
         return {"y": self.value.copy()}
 
     def kernel(self):
-        from .block_kernels import CONSTANT
-        from .kernels import Kernel
+        from .block_kernels import CONSTANT, Kernel
 
         return Kernel(CONSTANT, (np.ascontiguousarray(self.value),))
 
@@ -251,13 +249,13 @@ class Table(Block):
 
     def kernel(self):
         """(Float tables.)"""
-        from .block_kernels import TABLE
-        from .kernels import Kernel
+        from .block_kernels import TABLE, Kernel
 
         if self.values.dtype != np.float64:
             return None
         state = np.array([self._row, self.interpolation == "linear"], dtype=float)
-        return Kernel(TABLE, (np.ascontiguousarray(self.times), np.ascontiguousarray(self.values).reshape(-1), state))
+        values = np.ascontiguousarray(self.values).reshape(-1)
+        return Kernel(TABLE, (np.ascontiguousarray(self.times), values, state))
 
     def batched(self, blocks):
         """Tables of one class, name, interpolation and times (their values may differ)."""
@@ -301,8 +299,7 @@ class Sum(Block):
         return {"y": self.signs[0] * inputs["a"] + self.signs[1] * inputs["b"]}
 
     def kernel(self):
-        from .block_kernels import SUM
-        from .kernels import Kernel
+        from .block_kernels import SUM, Kernel
 
         return Kernel(SUM, (np.array(self.signs),))
 
