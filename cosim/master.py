@@ -298,9 +298,9 @@ class Master:
 
         native = self._native_loop(pairs, times)
         if native is not None:
-            (terminated, rows), stopped = self._run_native(native, times, sample, progress, every), None
+            (terminated, rows), stopped = self._run_native(native, times, at, sample, progress, every), None
         else:
-            terminated, stopped, rows = self._run_python(times, sample, step_plants, progress, every)
+            terminated, stopped, rows = self._run_python(times, at, sample, step_plants, progress, every)
         meta = {"trial": self._trials_run, "duration": float(duration), "step": self.step,
                 "steps": rows - 1, "wall_time_s": clock.perf_counter() - wall}
         if terminated:
@@ -318,9 +318,10 @@ class Master:
             self.results.trials.append(result)
         return result
 
-    def _run_python(self, times, sample, step_plants, progress, every: int):
-        """Run the trial point by point in Python; (terminated, stopped, rows)."""
-        n, at, pacer = len(times) - 1, times.tolist(), self.pacer
+    def _run_python(self, times, at, sample, step_plants, progress, every: int):
+        """Run the trial point by point in Python (``at``: ``times`` as floats); (terminated,
+        stopped, rows)."""
+        n, pacer = len(times) - 1, self.pacer
         if pacer is not None:
             pacer.start(self.start_time)
         for k in range(n + 1):
@@ -365,7 +366,8 @@ class Master:
             self.open()
         if not batchable(list(self.plants.values())):
             return False
-        links = (self._link(name, port, self._buffers) for name, plant in self.plants.items() for port in plant.inputs)
+        links = (self._link(name, port, self._buffers)
+                 for name, plant in self.plants.items() for port in plant.inputs)
         return all(src.dtype == np.float64 for src, _ in links)
 
     def _native_loop(self, records, times) -> NativeLoop | None:
@@ -378,12 +380,13 @@ class Master:
             component = self.wiring.components[name]
             if isinstance(component, Plant):
                 write = component.feedthrough
-                copies = [(component.input_ports[p], src, scale) for p, (src, scale) in links.items()] if write else []
+                copies = [(component.input_ports[p], src, scale)
+                          for p, (src, scale) in links.items()] if write else []
                 actions.append({"kind": "read", "ratio": 1, "copies": copies, "write": write,
                                 "batch": PlantBatch([component], [False])})
                 continue
             outputs = [self._buffers[_End(name, p)] for p in component.outputs]
-            if (component.kernel() is None or any(src.dtype != float64 for src, _ in links.values())
+            if (any(src.dtype != float64 for src, _ in links.values())
                     or any(buf.dtype != float64 for buf in outputs)):
                 actions.append({"kind": "python", "ratio": ratio, "copies": []})
                 continue
@@ -391,14 +394,14 @@ class Master:
             private = iter(dst for dst, _, _ in scaled)
             inputs = [src if scale is None else next(private) for src, scale in links.values()]
             actions.append({"kind": "kernel", "ratio": ratio, "copies": scaled, "block": component,
-                            "ports": inputs + outputs})
+                            "ports": inputs + outputs})  # (NativeLoop runs one without a kernel in Python)
         return NativeLoop(actions, times, self.step, self._block_floats, records, self._step_copies,
                           self._step_batch)
 
-    def _run_native(self, loop: NativeLoop, times, sample, progress, every: int):
+    def _run_native(self, loop: NativeLoop, times, at, sample, progress, every: int):
         """Run the trial in ``loop``, doing in Python what it hands back; (terminated, rows)
         as the Python loop leaves them."""
-        n, last, at = len(times) - 1, len(loop.actions), times.tolist()
+        n, last = len(times) - 1, len(loop.actions)
         chunk = min(every, 5000)  # (back in Python between chunks: progress, and Ctrl-C is seen)
         k, a = 0, 0
         while k <= n:
@@ -418,10 +421,11 @@ class Master:
                 except PlantError as exc:
                     raise CosimulationError(str(exc), name, exc.variable, t) from None
             elif why is Stop.STEP_FAILED:
+                i = loop.failed_plant
                 try:
-                    loop.plants.raise_failure(loop.failed_plant, t)
+                    loop.plants.raise_failure(i, t)
                 except PlantError as exc:
-                    error = _plant_error(list(self.plants)[loop.plants.failed], exc, t)
+                    error = _plant_error(list(self.plants)[i], exc, t)
                     if not isinstance(error, PlantTerminated):
                         raise error from None
                     return self._terminate(error, times, k, sample)
