@@ -239,14 +239,21 @@ def _held(projection, q0, q, qd, kp, kd):
 # The kernels (cosim.kernels) of the blocks above: the arm terms evaluated by the same
 # compiled function on the same buffers, then what each update computes, in its order.
 
+@njit(inline="always")
+def _terms_at(q, q_in, calls):
+    """Evaluate the arm terms at q into their buffer, as ArmModel._at does; 0 if it succeeded
+    (else the kernel hands the sample to update, which raises the error)."""
+    q_in[:] = q
+    return call_compiled(calls)
+
+
 def _gravity(t, k, ports, sizes):
     """GravityCompensation: ports q, u; the terms' q, terms and calls, (fraction)."""
     q, u = port(ports, sizes, 0), port(ports, sizes, 1)
     q_in, terms, calls = port(ports, sizes, 2), port(ports, sizes, 3), port(ports, sizes, 4)
     fraction = port(ports, sizes, 5)
-    q_in[:] = q
-    if call_compiled(calls):
-        return 1  # (update raises the error)
+    if _terms_at(q, q_in, calls):
+        return 1
     for i in range(u.size):
         u[i] = fraction[0] * terms[i]
     return 0
@@ -261,8 +268,7 @@ def _resistance(t, k, ports, sizes):
     q_in, terms, calls = port(ports, sizes, 5), port(ports, sizes, 6), port(ports, sizes, 7)
     tau_limit, v_smooth_squared = port(ports, sizes, 8), port(ports, sizes, 9)
     limited = port(ports, sizes, 10)
-    q_in[:] = q
-    if call_compiled(calls):
+    if _terms_at(q, q_in, calls):
         return 1
     n = q.size
     jacobian_t = np.ascontiguousarray(terms[n:4 * n]).reshape((n, 3))
@@ -279,8 +285,7 @@ def _hold(t, k, ports, sizes):
     q, qd, u = port(ports, sizes, 0), port(ports, sizes, 1), port(ports, sizes, 2)
     q_in, terms, calls = port(ports, sizes, 3), port(ports, sizes, 4), port(ports, sizes, 5)
     q0, gains = port(ports, sizes, 6), port(ports, sizes, 7)
-    q_in[:] = q
-    if call_compiled(calls):
+    if _terms_at(q, q_in, calls):
         return 1
     n = q.size
     projection = np.ascontiguousarray(terms[4 * n:]).reshape((n, n))
