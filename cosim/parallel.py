@@ -15,14 +15,23 @@ run early and returns what it finished (a worker takes no further task, and igno
 further signal while it hands its result over). The parent collects those results and
 returns them; tasks that never started give None. An exception in a worker is raised in
 the parent after every worker has stopped; a worker that dies without a result is a
-RuntimeError.
+:class:`WorkerDied` (a RuntimeError). With ``keep_going=True`` neither is raised: the
+failed task's slot holds the exception and the other tasks run on.
+
+A worker dies with its parent (Linux: the parent-death signal; elsewhere it sees its pipe
+close): a parent killed with SIGKILL leaves no worker behind holding the caller's terminal
+or pipes. Each worker closes the parent's ends of the pipes it inherited, its own and the
+earlier workers', so that the parent's death reads as the end of its pipe.
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import multiprocessing
 import os
 import signal
+import sys
 from collections import deque
 from multiprocessing.connection import Connection, wait
 from typing import Callable
@@ -31,9 +40,29 @@ from threadpoolctl import threadpool_limits
 
 from .interrupt import deferred
 
-__all__ = ["run_parallel"]
+__all__ = ["run_parallel", "WorkerDied"]
 
 _MISSING = object()  # (a task that never ran, or whose worker died)
+_PR_SET_PDEATHSIG = 1
+
+
+class WorkerDied(RuntimeError):
+    """A worker process ended without handing its task's result over (killed, crashed)."""
+
+
+def _die_with(parent_pid: int) -> None:
+    """SIGKILL this process when its parent dies (Linux), and at once if it already has."""
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+
+def _exit_description(code: int | None) -> str:
+    if code is not None and code < 0:
+        return f"killed by {signal.Signals(-code).name}"
+    return f"exit code {code}"
 
 
 def _interrupt_once(signum, frame):
@@ -42,7 +71,10 @@ def _interrupt_once(signum, frame):
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
-def _worker(function, parent: Connection) -> None:
+def _worker(function, parent: Connection, inherited: list[Connection], parent_pid: int) -> None:
+    _die_with(parent_pid)
+    for connection in inherited:
+        connection.close()
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, _interrupt_once)
     # The processes are the parallelism: BLAS threads on top of them would compete for the
@@ -57,7 +89,7 @@ def _worker(function, parent: Connection) -> None:
                 return  # interrupted outside the function's own handling: nothing to hand over
             except BaseException as exc:  # noqa: BLE001 - handed to the parent to raise
                 parent.send(("error", index, exc))
-                return
+                continue  # (the parent answers with the next task, or None to stop)
             parent.send(("result", index, value))
             if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
                 return  # interrupted during the task: take no further one
@@ -73,21 +105,29 @@ def _hand_next(connection: Connection, todo: deque) -> None:
 
 
 def run_parallel(function: Callable, tasks: list[tuple], workers: int,
-                 on_progress: Callable[[int, object], None] | None = None) -> tuple[list, bool]:
+                 on_progress: Callable[[int, object], None] | None = None,
+                 keep_going: bool = False) -> tuple[list, bool]:
     """``function(*task, report)`` for every task in ``workers`` processes: (results in task
-    order, None where a task did not run; whether the run was interrupted)."""
+    order, None where a task did not run; whether the run was interrupted). ``keep_going``:
+    a task that raised, or whose worker died (:class:`WorkerDied`), has its exception as its
+    result instead of it being raised."""
     context = multiprocessing.get_context("fork")
     todo = deque(enumerate(tasks))
     processes, connections = [], []
+    running_task: dict[Connection, int] = {}
     for _ in range(max(1, min(workers, len(tasks)))):
         ours, theirs = context.Pipe()
-        process = context.Process(target=_worker, args=(function, theirs), daemon=True)
+        process = context.Process(target=_worker, args=(function, theirs, [ours, *connections], os.getpid()),
+                                  daemon=True)
         process.start()
         theirs.close()  # (so that the worker's death reads as the end of the pipe)
         processes.append(process)
         connections.append(ours)
+        if todo:
+            running_task[ours] = todo[0][0]
         _hand_next(ours, todo)
     values, error, running = [_MISSING] * len(tasks), None, list(connections)
+    process_of = dict(zip(connections, processes))
     with deferred(raise_after=False) as received:  # signals are noted here, not raised
         forwarded = False
         while running:
@@ -102,21 +142,34 @@ def run_parallel(function: Callable, tasks: list[tuple], workers: int,
                     kind, index, payload = connection.recv()
                 except (EOFError, OSError):  # the worker has ended (or died mid-message)
                     running.remove(connection)
+                    index = running_task.pop(connection, None)
+                    if keep_going and index is not None and values[index] is _MISSING and not received:
+                        process = process_of[connection]
+                        process.join()
+                        values[index] = WorkerDied(f"the worker process running task {index + 1} died "
+                                                   f"({_exit_description(process.exitcode)})")
                     continue
                 if kind == "progress" and on_progress is not None:
                     on_progress(index, payload)
-                elif kind == "result":
-                    values[index] = payload
+                elif kind in ("result", "error"):
+                    if kind == "result" or keep_going:
+                        values[index] = payload
+                    else:  # raised once every worker has stopped; no task is started after it
+                        error = error or payload
+                        todo.clear()
+                    running_task.pop(connection, None)
+                    if todo:
+                        running_task[connection] = todo[0][0]
                     _hand_next(connection, todo)
-                elif kind == "error" and error is None:
-                    error = payload
         interrupted = bool(received)
     for process, connection in zip(processes, connections):
         process.join()
         connection.close()
     if error is not None:
         raise error
+    if keep_going and not interrupted:
+        values = [WorkerDied("not run: every worker process had died") if v is _MISSING else v for v in values]
     if not interrupted and any(v is _MISSING for v in values):
         codes = ", ".join(str(p.exitcode) for p in processes)
-        raise RuntimeError(f"a worker process ended without handing its result over (exit codes {codes})")
+        raise WorkerDied(f"a worker process ended without handing its result over (exit codes {codes})")
     return [None if v is _MISSING else v for v in values], interrupted

@@ -173,6 +173,12 @@ class ExoNilc(Command):
                 print("  final RMS NILC / ILC: " + "  ".join(f"{r:.2f}" for r in s["final_rms_ratio_nilc_over_ilc"]))
             trips = {k: sum(e["controller"] == k for e in s["limit_events"]) for k in s["controllers"]}
             print("  limit-switch trips: " + ", ".join(f"{k} {n}" for k, n in trips.items()))
+        if summary.get("failures"):
+            from studies.exo_nilc import describe_failures
+
+            print(f"\nerror: {describe_failures(summary['failures'])}\nthe finished iterations are in "
+                  f"{args.out / 'summary.json'} (its \"failures\" say which)", file=sys.stderr)
+            return 1
         if summary.get("interrupted"):
             print(f"\ninterrupted: the finished iterations are in {args.out / 'summary.json'} "
                   "(marked \"interrupted\": true)", file=sys.stderr)

@@ -16,6 +16,7 @@ differentiator) and drives the arm through a safety supervisor (torque limits, l
 from __future__ import annotations
 
 import json
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -218,20 +219,29 @@ def run_controllers(config: StudyConfig, kinds: list[str], progress=None) -> dic
             supervisors[kind], q_d = rig.safety, rig.q_d
             masters.append(Master(rig.wiring, config.step, record=["arm.q", "safety.u"], progress=False,
                                   keep_trials=False))
-        if len(masters) > 1 and not all(m.runs_natively for m in masters):
-            run_trial = Lockstep(masters).run_trial
-        else:  # (one after the other in the native loop costs less than the lockstep in Python)
-            run_trial = lambda d: [m.run_trial(d) for m in masters]
+        lockstep = Lockstep(masters) if len(masters) > 1 and not all(m.runs_natively for m in masters) else None
+        active = dict(zip(kinds, masters))
         for iteration in range(1, config.iterations + 1):
-            results = run_trial(config.duration)
-            for kind, result in zip(kinds, results):
-                _learn(config, controllers[kind], result, iteration)
+            results = _trial(config, active, lockstep, runs, iteration)
+            if lockstep is not None and len(results) < len(active):  # one failed: the others alone
+                lockstep = None
+                results = _trial(config, {k: active[k] for k in results}, None, runs, iteration)
+            for kind in [k for k in active if k not in results]:
+                del active[kind]
+            for kind, result in list(results.items()):
+                try:
+                    _learn(config, controllers[kind], result, iteration)
+                except CosimulationError as exc:
+                    _failed(runs[kind], iteration, exc)
+                    del results[kind], active[kind]
             with deferred():  # an iteration is recorded whole or not at all
-                for kind, result in zip(kinds, results):
+                for kind, result in results.items():
                     _record(runs[kind], config, supervisors[kind], q_d, result, iteration)
             if progress:
-                for kind in kinds:
+                for kind in results:
                     progress(kind, iteration)
+            if not active:
+                break
     except KeyboardInterrupt:
         for run in runs.values():
             run["interrupted"] = True
@@ -241,6 +251,31 @@ def run_controllers(config: StudyConfig, kinds: list[str], progress=None) -> dic
     for kind, out in runs.items():
         _finish(config, kind, controllers[kind], out)
     return runs
+
+
+def _trial(config: StudyConfig, active: dict, lockstep, runs: dict, iteration: int) -> dict:
+    """One trial of each active law: {kind: result} of those that finished. A law whose
+    trial failed is marked so in its run (``runs[kind]["failed"]``) and left out."""
+    if lockstep is not None:
+        try:
+            return dict(zip(active, lockstep.run_trial(config.duration)))
+        except CosimulationError as exc:
+            kind = list(active)[exc.instance] if getattr(exc, "instance", None) is not None else None
+            for failed in ([kind] if kind else active):
+                _failed(runs[failed], iteration, exc)
+            return {k: None for k in active if k != kind} if kind else {}
+    results = {}
+    for kind, master in active.items():
+        try:
+            results[kind] = master.run_trial(config.duration)
+        except CosimulationError as exc:
+            _failed(runs[kind], iteration, exc)
+    return results
+
+
+def _failed(run: dict, iteration: int, exc: CosimulationError) -> None:
+    run["failed"] = {"iteration": iteration, "time_s": exc.time, "component": exc.component,
+                     "variable": exc.variable, "message": str(exc)}
 
 
 def _learn(config: StudyConfig, controller, result, iteration: int) -> None:
@@ -300,10 +335,12 @@ def _summary(config: StudyConfig, runs: dict, wall_time: float) -> dict:
         "config": asdict(config),
         "controllers": {k: {key: r[key] for key in ("rms_error", "max_error", "monotonic",
                                                     "saturated_samples", "predicted_error_norm",
-                                                    "cosimulated_error_norm") if key in r}
+                                                    "cosimulated_error_norm", "failed") if key in r}
                         for k, r in runs.items()},
         "limit_events": [{"controller": k, **e} for k, r in runs.items() for e in r["limit_events"]],
         "interrupted": any(r["interrupted"] for r in runs.values()),
+        "failures": [{"controller": k, "start": config.start, **r["failed"]} for k, r in runs.items()
+                     if "failed" in r],
     }
     if all(k in runs and runs[k]["rms_error"] for k in ("nilc", "ilc")):
         nilc, ilc = (np.array(runs[k]["rms_error"][-1]) for k in ("nilc", "ilc"))
@@ -344,31 +381,43 @@ def main(config: StudyConfig, starts: list[str], out_dir: str | Path, workers: i
     out_dir = Path(out_dir)
     total = len(starts) * len(config.controllers) * config.iterations
     finished = {}  # start -> (config, runs, summary)
+    lost = []  # the starts (or laws) that failed before any iteration finished
     wall = time.perf_counter()
     configs = [replace(config, start=start) for start in starts]
     with tqdm(total=total, unit="trial", desc="study A", disable=None) as bar:
-        def progress(kind, iteration):
+        def progress(start, kind, iteration):
             bar.set_postfix_str(f"{kind} iteration {iteration}", refresh=False)
             bar.update(1)
+            if bar.disable:  # (no terminal: a line a trial, for logs and for whoever waits on it)
+                print(f"study A: {start} start, {kind} iteration {iteration} of {config.iterations} "
+                      "finished", file=sys.stderr, flush=True)
 
         if workers > 1 and len(starts) > 1:  # the starts in processes of their own
             timed, _ = run_parallel(_timed_study, [(cfg,) for cfg in configs], workers,
-                                    lambda index, event: progress(*event))
+                                    lambda index, event: progress(starts[index], *event), keep_going=True)
         else:
             timed = []
             for cfg in configs:
-                timed.append(_timed_study(cfg, lambda event: progress(*event)))
+                timed.append(_timed_study(cfg, lambda event: progress(cfg.start, *event)))
                 if any(r["interrupted"] for r in timed[-1][0].values()):
                     break
-        for cfg, (runs, seconds) in ((c, t) for c, t in zip(configs, timed) if t is not None):
+        for cfg, outcome in zip(configs, timed):
+            if isinstance(outcome, BaseException):  # the start's worker died, or set-up failed
+                lost.append({"start": cfg.start, "message": f"{type(outcome).__name__}: {outcome}"})
+                continue
+            runs, seconds = outcome if outcome is not None else ({}, 0.0)
             if any(r["rms_error"] for r in runs.values()):
                 finished[cfg.start] = (cfg, runs, _summary(cfg, runs, seconds))
+            lost += [{"start": cfg.start, "controller": k, **r["failed"]} for k, r in runs.items()
+                     if "failed" in r and not r["rms_error"]]
     if not finished:
+        if lost:
+            raise StudyFailed(lost, None)
         raise KeyboardInterrupt("no iteration had finished")
     with deferred(raise_after=False) as stopped:  # traces and summary belong together
         for cfg, runs, s in finished.values():
             s["traces"] = _save_traces(runs, out_dir, cfg)
-        summary = _combined(finished, starts, time.perf_counter() - wall)
+        summary = _combined(finished, starts, time.perf_counter() - wall, {f["start"] for f in lost})
     try:
         if stopped:
             raise KeyboardInterrupt
@@ -378,15 +427,37 @@ def main(config: StudyConfig, starts: list[str], out_dir: str | Path, workers: i
         summary["interrupted"] = True
         summary["figures_incomplete"] = True
     summary = summary_with_schema(summary)  # (after the figures: a start's summary names them)
+    failures = lost + [f for _, _, s in finished.values() for f in s["failures"] if f not in lost]
+    if failures:
+        summary["failures"] = failures
     with deferred(raise_after=False):  # everything is finished: written whatever arrives
         write_atomic(out_dir / "summary.json", json.dumps(summary, indent=1))
     return summary
 
 
-def _combined(finished: dict, starts: list[str], wall_time: float) -> dict:
+def describe_failures(failures: list[dict]) -> str:
+    """One line per failed law or start."""
+    return "\n".join(f"{f.get('controller', 'every law')} from the {f['start']} start"
+                     + (f" failed in iteration {f['iteration']}" if "iteration" in f else " failed")
+                     + f": {f['message']}" for f in failures)
+
+
+class StudyFailed(CosimulationError):
+    """Every law failed before any iteration finished (nothing is written)."""
+
+    def __init__(self, failures: list[dict], written: Path | None = None):
+        self.failures = failures
+        super().__init__(describe_failures(failures) + "\nno iteration had finished: nothing was written", "")
+
+    def __reduce__(self):
+        return type(self), (self.failures,)
+
+
+def _combined(finished: dict, starts: list[str], wall_time: float, failed: set[str]) -> dict:
     """The one start's summary, or {"starts": {...}} for several."""
     summaries = {start: s for start, (_, _, s) in finished.items()}
     if len(starts) == 1:
         return summaries[starts[0]]
+    missing = set(starts) - set(summaries) - failed
     return {"starts": summaries, "wall_time_s": wall_time,
-            "interrupted": len(summaries) < len(starts) or any(s["interrupted"] for s in summaries.values())}
+            "interrupted": bool(missing) or any(s["interrupted"] for s in summaries.values())}

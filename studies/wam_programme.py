@@ -211,14 +211,16 @@ def _timed(function, *args) -> dict:
 
 
 def _connect(scheduler: str | None, workers: int):
-    """A Dask client to ``scheduler``, or to a new local cluster (returned too, to close)."""
+    """A Dask client to ``scheduler``, or to a new local cluster (returned too, to close).
+    The local cluster (scheduler, workers, dashboard) listens on loopback only: its dashboard
+    has no login."""
     from dask.distributed import Client, LocalCluster
 
     cluster = None if scheduler else LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                  dashboard_address=":0")
+                                                  host="127.0.0.1", dashboard_address="127.0.0.1:0")
     try:
         return Client(scheduler or cluster), cluster
-    except OSError as exc:  # distributed raises OSError on a connect time-out
+    except (OSError, ValueError, TypeError) as exc:  # a time-out; an address it cannot parse
         if cluster is not None:
             cluster.close()
         raise ConnectionError(f"no Dask scheduler answered at {scheduler}: {exc}; start one with "

@@ -53,9 +53,13 @@ def console(tmp_path_factory):
     assert process.wait(30) == 0
 
 
-def api(url, path, body=None):
+def api(url, path, body=None, headers=None):
+    """A request to the console's API as its own pages make it (JSON body, same origin)."""
     data = None if body is None else (body if isinstance(body, bytes) else json.dumps(body).encode())
-    request = urllib.request.Request(url + "api/" + path, data=data, method="GET" if body is None else "POST")
+    base, _, query = url.partition("?")
+    headers = {"Content-Type": "application/json", **(headers or {})}
+    request = urllib.request.Request(base + "api/" + path + (("&" if "?" in path else "?") + query if query else ""),
+                                     data=data, method="GET" if body is None else "POST", headers=headers)
     try:
         with urllib.request.urlopen(request) as reply:
             return reply.status, json.loads(reply.read())
@@ -202,6 +206,78 @@ def test_bad_requests_are_refused_and_change_nothing(console):
     after = api(url, "status")[1]
     assert {k: after[k] for k in ("state", "patient", "samples", "resistance_changes")} == \
         {k: before[k] for k in ("state", "patient", "samples", "resistance_changes")}
+
+
+def test_requests_from_another_site_or_host_are_refused(console):
+    """CSRF and DNS rebinding, by plain HTTP: a text/plain or form POST from another origin,
+    a POST without a JSON body, a foreign Host: 403, and nothing starts."""
+    url, _ = console
+    port = url.rstrip("/").rsplit(":", 1)[1]
+    start = json.dumps({"patient": "R1", "controller": "constant", "cycles": 1}).encode()
+    for headers in ({"Origin": "https://evil.example", "Content-Type": "text/plain"},
+                    {"Origin": "https://evil.example"},
+                    {"Content-Type": "text/plain"},
+                    {"Content-Type": "application/x-www-form-urlencoded"},
+                    {"Host": f"evil.example:{port}"}):
+        status, reply = api(url, "start", start, headers)
+        assert status == 403 and reply["error"].startswith("refused"), (headers, reply)
+    for path in ("status", "traces", "replay/summary.json"):
+        status, reply = api(url, path, headers={"Host": f"evil.example:{port}"})
+        assert status == 403 and "Host" in reply["error"], (path, reply)
+    page = urllib.request.Request(url, headers={"Host": f"evil.example:{port}"})
+    with pytest.raises(urllib.error.HTTPError) as refused:
+        urllib.request.urlopen(page)
+    assert refused.value.code == 403
+    assert api(url, "status")[1]["state"] == "idle"
+
+
+def test_a_foreign_page_in_the_browser_cannot_start_a_section(console, browser, tmp_path):
+    """The CSRF attempt as a browser makes it: a page of another origin posts text/plain
+    (a "simple" request, sent without asking first) to the console's API."""
+    import http.server
+
+    url, _ = console
+    (tmp_path / "index.html").write_text("<html><body>evil</body></html>")
+    handler = lambda *a: http.server.SimpleHTTPRequestHandler(*a, directory=str(tmp_path))
+    evil = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=evil.serve_forever, daemon=True).start()
+    try:
+        page = browser.new_page()
+        page.goto(f"http://127.0.0.1:{evil.server_port}/index.html")
+        sent = page.evaluate("""async (api) => {
+            await fetch(api + "api/start", {method: "POST", mode: "no-cors",
+                headers: {"Content-Type": "text/plain"},
+                body: JSON.stringify({patient: "R1", controller: "constant", cycles: 1})});
+            return true; }""", url)
+        assert sent
+        page.close()
+    finally:
+        evil.shutdown()
+    assert api(url, "status")[1]["state"] == "idle"
+
+
+def test_beyond_loopback_the_console_needs_its_token(tmp_path):
+    """Bound to every interface: the URL carries a token; without it every request is 403,
+    with it (query or the cookie the first page sets) the console answers."""
+    process = subprocess.Popen([sys.executable, "-m", "cosim", "console", "--host", "0.0.0.0", "--port", "0",
+                                "--out", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                               text=True, cwd=ROOT)
+    try:
+        match = re.search(r"http://0\.0\.0\.0:(\d+)/\?token=([\w-]+)", process.stdout.readline())
+        assert match
+        port, token = match.groups()
+        local = f"http://127.0.0.1:{port}/"
+        assert api(local, "status")[0] == 403
+        assert api(local + "?token=wrong", "status")[0] == 403
+        assert api(local + f"?token={token}", "status")[0] == 200
+        with pytest.raises(urllib.error.HTTPError) as refused:
+            urllib.request.urlopen(local)
+        assert refused.value.code == 403
+        with urllib.request.urlopen(local + f"?token={token}") as reply:
+            assert reply.status == 200 and f"rehab_console_token={token}" in reply.headers["Set-Cookie"]
+    finally:
+        process.terminate()
+        process.wait(30)
 
 
 def test_replay_paths_stay_under_their_directory(tmp_path):

@@ -5,7 +5,6 @@ import json
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -151,7 +150,10 @@ def test_study_a_in_two_processes_stops_cleanly_on_sigterm(tmp_path):
     out = tmp_path / "study"
     process = subprocess.Popen([sys.executable, "-m", "cosim", "study", "exo-nilc", "--iterations", "400",
                                 "--duration", "2", "--out", str(out)], stderr=subprocess.PIPE, text=True)
-    time.sleep(8.0)  # start-up and some iterations (400 take about a minute)
+    seen = [process.stderr.readline() for _ in range(4)]  # both starts under way: an iteration each
+    while not all(any(f"{start} start" in line for line in seen) for start in ("aligned", "paper")):
+        seen.append(process.stderr.readline())
+        assert seen[-1], seen
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate(timeout=120)
     assert process.returncode == 130, err

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from cosim.parallel import run_parallel
+from cosim.parallel import WorkerDied, run_parallel
 
 
 def square(x, report):
@@ -44,7 +44,7 @@ def test_a_worker_that_dies_without_a_result_is_an_error():
 
 CRASH_WHILE_ANOTHER_RUNS = """
 import os, time
-from cosim.parallel import run_parallel
+from cosim.parallel import WorkerDied, run_parallel
 
 def task(x, report):
     if x == 0:
@@ -67,3 +67,62 @@ def test_a_worker_killed_mid_write_does_not_hang_the_others():
     result = subprocess.run([sys.executable, "-c", CRASH_WHILE_ANOTHER_RUNS], capture_output=True,
                             text=True, timeout=120)
     assert "without handing its result over (exit codes 3, 0)" in result.stdout, result.stderr
+
+
+def test_keep_going_returns_each_failure_in_its_slot_and_runs_the_rest():
+    values, interrupted = run_parallel(crash_on_two, [(1,), (2,), (3,), (4,)], 2, keep_going=True)
+    assert not interrupted and [values[0], values[2], values[3]] == [1, 3, 4]
+    assert isinstance(values[1], WorkerDied) and "task 2" in str(values[1]) and "exit code 3" in str(values[1])
+    values, _ = run_parallel(refuse, [(1,), (2,)], 1, keep_going=True)
+    assert [str(v) for v in values] == ["cannot take 1", "cannot take 2"]
+
+
+def segfault(x, report):
+    if x == 1:
+        import ctypes
+        ctypes.string_at(0)  # a crash in native code
+    return x
+
+
+def test_a_worker_killed_by_a_signal_is_named_with_it():
+    values, _ = run_parallel(segfault, [(1,), (2,)], 2, keep_going=True)
+    assert values[1] == 2 and "killed by SIGSEGV" in str(values[0])
+
+
+ORPHANED = """
+import os, sys, time
+from cosim.parallel import WorkerDied, run_parallel
+
+def task(x, report):
+    print(os.getpid(), flush=True)
+    time.sleep(600)
+
+run_parallel(task, [(0,), (1,)], 2)
+"""
+
+
+def test_workers_die_with_their_parent():
+    """SIGKILL of the parent (nothing it could catch): both workers are gone within 5 s."""
+    import signal
+    import time
+
+    parent = subprocess.Popen([sys.executable, "-c", ORPHANED], stdout=subprocess.PIPE, text=True)
+    workers = [int(parent.stdout.readline()) for _ in range(2)]
+    parent.kill()
+    parent.wait(30)
+    deadline = time.monotonic() + 5
+    while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    alive = [pid for pid in workers if _alive(pid)]
+    for pid in alive:
+        os.kill(pid, signal.SIGKILL)
+    assert not alive
+
+
+def _alive(pid: int) -> bool:
+    """Running (not a zombie: an orphan's zombie is reaped by init)."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False

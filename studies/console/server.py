@@ -14,12 +14,22 @@ changes nothing):
 
 BokehJS is served by the server itself from the installed bokeh package: nothing is fetched
 from the internet. Binds to 127.0.0.1 unless told otherwise.
+
+Every request, page or API, passes :class:`Guard`: on loopback the ``Host`` header must name
+the console's own address (a page of another site that rebinds its name to 127.0.0.1 is
+refused); bound beyond loopback, a token is required (printed in the URL, as Jupyter does;
+kept in a same-site cookie after the first page). A state-changing request (POST) must come
+from the console's own origin (``Origin``, when the browser sends one) with a JSON body
+(``Content-Type: application/json``): a form or ``text/plain`` post from another page is
+refused with 403 before it is read.
 """
 
 from __future__ import annotations
 
+import hmac
 import json
 import mimetypes
+import secrets
 import signal
 import socket
 import sys
@@ -27,17 +37,69 @@ from pathlib import Path
 
 from bokeh.application import Application
 from bokeh.application.handlers.function import FunctionHandler
+from bokeh.server.auth_provider import AuthProvider
 from bokeh.server.server import Server
-from tornado.web import RequestHandler
+from tornado.web import HTTPError, RequestHandler
 
 from .pages import live_page, replay_page
 from .session import ConsoleError, Session
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-__all__ = ["serve", "make_server", "resolve_under"]
+__all__ = ["serve", "make_server", "resolve_under", "Guard"]
 
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
+TOKEN_COOKIE = "rehab_console_token"
+
+
+class Guard(AuthProvider):
+    """Who may use the console: a request whose ``Host`` is the console's own address (on
+    loopback) or that carries the token (beyond loopback); see the module's docstring."""
+
+    def __init__(self, hosts: set[str] | None, token: str | None):
+        self.hosts, self.token = hosts, token
+        super().__init__()
+
+    def refusal(self, handler: RequestHandler) -> str | None:
+        """Why ``handler``'s request is refused, or None."""
+        request = handler.request
+        host = request.headers.get("Host", "").lower()
+        if self.hosts is not None and host not in self.hosts:
+            return f"refused: Host {host!r} is not this console's address"
+        if self.token is not None:
+            given = handler.get_argument("token", None) or handler.get_cookie(TOKEN_COOKIE) or \
+                request.headers.get("X-Console-Token", "")
+            if not hmac.compare_digest(given.encode(), self.token.encode()):
+                return "refused: this console needs its token (open the URL it printed, with ?token=...)"
+            if handler.get_argument("token", None) and hasattr(handler, "set_cookie"):
+                handler.set_cookie(TOKEN_COOKIE, self.token, httponly=True, samesite="Strict")
+        if request.method not in ("GET", "HEAD", "OPTIONS"):
+            origin = request.headers.get("Origin")
+            if origin is not None and origin.lower() != f"{request.protocol}://{host}":
+                return f"refused: a request from another site ({origin})"
+            kind = request.headers.get("Content-Type", "").split(";")[0].strip().lower()
+            if kind != "application/json":
+                return f"refused: the body must be sent as application/json, not {kind or 'nothing'!r}"
+        return None
+
+    @property
+    def get_user(self):
+        return lambda handler: None if self.refusal(handler) else "therapist"
+
+    @property
+    def login_url(self) -> str:
+        return "/refused"
+
+    @property
+    def login_handler(self):
+        guard = self
+
+        class Refused(RequestHandler):
+            def get(self):
+                self.set_status(403)
+                self.finish(guard.refusal(self) or "refused")
+
+        return Refused
 
 
 def resolve_under(root: Path, relative: str) -> Path:
@@ -53,8 +115,15 @@ def resolve_under(root: Path, relative: str) -> Path:
 
 
 class _Api(RequestHandler):
-    def initialize(self, session: Session, replay_root: Path):
-        self.session, self.replay_root = session, replay_root
+    def initialize(self, session: Session, replay_root: Path, guard: Guard):
+        self.session, self.replay_root, self.guard = session, replay_root, guard
+
+    def prepare(self):
+        refusal = self.guard.refusal(self)
+        if refusal:
+            self.set_status(403)
+            self.set_header("Content-Type", "application/json")
+            self.finish(json.dumps({"error": refusal}))
 
     def _reply(self, call):
         try:
@@ -132,29 +201,39 @@ def free_port(host: str) -> int:
 
 def make_server(session: Session, host: str = "127.0.0.1", port: int = 0,
                 replay_dir: Path | None = None) -> tuple[Server, str]:
-    """The Bokeh server (not started) and its URL."""
+    """The Bokeh server (not started) and its URL (with the token, beyond loopback)."""
     port = port or free_port(host)
     root = Path(replay_dir or session.out_dir)
     apps = {"/": Application(FunctionHandler(live_page(session))),
             "/replay": Application(FunctionHandler(replay_page(root)))}
-    origins = [f"{host}:{port}"] + ([f"localhost:{port}", f"127.0.0.1:{port}"] if host in LOOPBACK else [])
-    server = Server(apps, address=host, port=port, allow_websocket_origin=origins,
-                    extra_patterns=[(r"/api/(.*)", _Api, {"session": session, "replay_root": root})])
-    return server, f"http://{'[' + host + ']' if ':' in host else host}:{port}/"
+    address = f"{'[' + host + ']' if ':' in host else host}:{port}"
+    if host in LOOPBACK:
+        origins = [address, f"localhost:{port}", f"127.0.0.1:{port}"]
+        guard = Guard({o.lower() for o in origins} | {f"[::1]:{port}"}, None)
+        origins = [o for o in origins if not o.startswith("[")]  # (Bokeh takes no IPv6 here)
+    else:  # reached by names we cannot know: the token (a same-site cookie) guards the pages
+        origins, guard = ["*"], Guard(None, secrets.token_urlsafe(24))
+    server = Server(apps, address=host, port=port, allow_websocket_origin=origins, auth_provider=guard,
+                    extra_patterns=[(r"/api/(.*)", _Api, {"session": session, "replay_root": root,
+                                                          "guard": guard})])
+    token = f"?token={guard.token}" if guard.token else ""
+    return server, f"http://{address}/{token}"
 
 
 def serve(host: str, port: int, out_dir: Path, replay_dir: Path | None, realtime: float) -> int:
     """Run until interrupted; stopping stops a running section (finished ones stay saved)."""
     if host not in LOOPBACK:
-        print(f"warning: serving on {host}: anyone who can reach this address can start and "
-              "stop sections; the console has no login", file=sys.stderr)
+        print(f"warning: serving on {host}: anyone who can reach this address and has the URL's "
+              "token can start and stop sections; the connection is not encrypted", file=sys.stderr)
     session = Session(out_dir, realtime)
     # The section's thread shares the interpreter with the pages: let it take the GIL back
     # within 1 ms of waking (default 5 ms), so that serving pages delays it less.
     sys.setswitchinterval(1e-3)
     server, url = make_server(session, host, port, replay_dir)
     server.start()
-    print(f"rehab-cosim console at {url} (replay: {url}replay); Ctrl-C stops", flush=True)
+    base, _, token = url.partition("?")
+    replay = f"{base}replay" + (f"?{token}" if token else "")
+    print(f"rehab-cosim console at {url} (replay: {replay}); Ctrl-C stops", flush=True)
     # Ctrl-C and SIGTERM stop the loop between its callbacks: raised as KeyboardInterrupt
     # inside one (a page's periodic update), the interrupt could be caught there and lost.
     loop = server.io_loop.asyncio_loop

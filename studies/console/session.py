@@ -46,6 +46,21 @@ resistance, held)."""
 SIGNALS = {"p": 3, "v": 3, "cue": 3, "f_cmd": 1, "F": 3, "b_e": 1, "k_e": 1}
 
 
+def claim_section_directory(out_dir: Path) -> Path:
+    """A new ``out_dir/section_NNN``, one past the highest there, created here (``mkdir``
+    fails if it exists: another console on the same ``out_dir`` took it, so take the next)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    numbers = [int(p.name[8:]) for p in out_dir.glob("section_*") if p.name[8:].isdigit()]
+    number = max(numbers, default=0) + 1
+    while True:
+        directory = out_dir / f"section_{number:03d}"
+        try:
+            directory.mkdir()
+            return directory
+        except FileExistsError:
+            number += 1
+
+
 class ConsoleError(ValueError):
     """A request the console refuses, with the reason (nothing was changed)."""
 
@@ -249,7 +264,7 @@ class Session:
                              "force_N": r["mean_resistance_N"]})
 
     def _save(self, result, started: float) -> str:
-        directory = self.out_dir / f"section_{len(list(self.out_dir.glob('section_*'))) + 1:03d}"
+        directory = claim_section_directory(self.out_dir)
         summary = {"config": asdict(self.config), "controller": self.controller,
                    "started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(started)),
                    "reaches": self.reaches, "resistance_changes": self.changes,
@@ -257,7 +272,6 @@ class Session:
                    "trigger_events": self.trigger.events if self.trigger else [],
                    "realtime": result.metadata.get("realtime")}
         traces = {"time": result.time, **{k: result[k] for k in result.signals}}
-        directory.mkdir(parents=True, exist_ok=True)
         write_npz(directory / "traces.npz", traces)
         write_atomic(directory / "summary.json", json.dumps(summary, indent=1, default=float))
         self.sections_saved.append(directory.name)
