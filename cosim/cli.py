@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from itertools import groupby
 from pathlib import Path
 
 from . import __version__
-from .arguments import finite_float, positive_float
+from .arguments import finite_float, output_directory, output_file, positive_float
 from .atomic import ResultFileError
 from .block_fmu import BlockExportError
 from .causalize import ExplicitODE, causalize
@@ -68,13 +69,27 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, SSPError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except (ModelicaError, ExportError, PlantError, WiringError, CosimulationError, FileNotFoundError,
-            ConnectionError, ResultFileError, BlockExportError) as exc:
+    except (ModelicaError, ExportError, PlantError, WiringError, CosimulationError, ConnectionError,
+            ResultFileError, BlockExportError) as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:  # the machine's refusal (a full disk, a permission): named with its file
+        print(f"error: {_os_error(exc)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("interrupted before anything had finished: no results were written", file=sys.stderr)
         return 130
+
+
+def _os_error(exc: OSError) -> str:
+    """An OSError as a sentence: what failed, on which file; a full disk said plainly."""
+    import errno
+
+    where = f" ({exc.filename})" if exc.filename else ""
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return (f"no space left on the device{where}: that file was not written; files written "
+                "before it are complete (each is written whole or not at all)")
+    return f"{exc.strerror or exc}{where}"
 
 
 def _add_command(subparsers, command: Command, named: set[str]) -> None:
@@ -116,7 +131,7 @@ def _parser(named: set[str]) -> argparse.ArgumentParser:
                            help=f"class names (default: {' '.join(DEFAULT_MODELS)})")
     build_cmd.add_argument("--fmi", type=int, choices=(2, 3), action="append",
                            help="FMI version; repeat for both (default: 2 and 3)")
-    build_cmd.add_argument("--out", type=Path, default=None,
+    build_cmd.add_argument("--out", type=output_directory, default=None,
                            help="output directory; FMUs go to OUT/fmi2, OUT/fmi3 (default: the "
                                 f"per-user cache, {cache_dir() / 'fmu'}/<content hash>)")
     build_cmd.add_argument("--source", type=Path, default=None,
@@ -152,7 +167,7 @@ def _parser(named: set[str]) -> argparse.ArgumentParser:
     sim.add_argument("--input", type=Path, default=None, help="input CSV")
     sim.add_argument("--input-hold", action="store_true",
                      help="hold every input between CSV rows instead of interpolating")
-    sim.add_argument("--output", type=Path, default=None, help="output CSV (default: <fmu name>_out.csv)")
+    sim.add_argument("--output", type=output_file, default=None, help="output CSV (default: <fmu name>_out.csv)")
     sim.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      help="set a parameter or start value before initialisation (repeatable)")
     sim.add_argument("--algorithm", choices=list(ALGORITHMS), default=None,
@@ -172,12 +187,30 @@ def _parser(named: set[str]) -> argparse.ArgumentParser:
     return parser
 
 
+CLASS_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
+MAX_CLASS_NAME = 1000
+
+
+def _class_name(text: str) -> str:
+    """A Modelica class name from the command line (UsageError for a path or anything but a
+    plain dotted identifier: the exporter puts the name into C, XML and file names)."""
+    if len(text) > MAX_CLASS_NAME:
+        raise UsageError(f"the class name is {len(text)} characters long; at most {MAX_CLASS_NAME}")
+    if "/" in text or "\\" in text or Path(text).exists():
+        raise UsageError(f"{text!r} is a path, not a class name: give the class, and its file or "
+                         "package directory with --source (an FMU file must end in .fmu)")
+    if not CLASS_NAME.fullmatch(text):
+        raise UsageError(f"{text!r} is not a class name rehab-cosim can build: a dotted identifier "
+                         "such as RehabLib.ExoPatient (no quoted names)")
+    return text
+
+
 def _inspect(args) -> int:
     if args.model.endswith(".fmu"):
         summary = fmu_summary(args.model)
         print(json.dumps(summary, indent=2, default=str) if args.json else format_fmu_summary(summary))
         return 0
-    ode = causalize(load(args.source or library_path(), args.model))
+    ode = causalize(load(args.source or library_path(), _class_name(args.model)))
     summary = model_summary(ode)
     print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
     return 0
@@ -232,7 +265,7 @@ def _simulate_ssp(args) -> int:
 
 
 def _build(args) -> int:
-    for model in args.models or DEFAULT_MODELS:
+    for model in [_class_name(m) for m in args.models] or DEFAULT_MODELS:
         for version in sorted(set(args.fmi or (2, 3))):
             interfaces = ("cs", "me") if args.interface == "both" else (args.interface,)
             result = build(model, version, args.out, args.source, args.force, interfaces)

@@ -20,8 +20,8 @@ from fmpy import read_model_description
 from .atomic import write_atomic
 from .blocks import Table
 from .errors import UsageError
-from .master import Master, Wiring
-from .plant import Plant, PlantError, PortMap
+from .master import MAX_TRIAL_STEPS, Master, Wiring
+from .plant import Plant, PlantError, PortMap, archive_problem
 from .port_types import VALUE_TYPES, dtype_of, from_text, kind_of, to_text
 
 __all__ = ["fmu_summary", "format_fmu_summary", "start_values", "joint_limits", "SimulationSettings",
@@ -180,6 +180,9 @@ def read_description(path: str | Path):
         raise UsageError(f"{path}: no such file")
     if not zipfile.is_zipfile(path):
         raise UsageError(f"{path}: not an FMU (not a zip archive)")
+    problem = archive_problem(path)
+    if problem:
+        raise UsageError(f"{path}: {problem}")
     with zipfile.ZipFile(path) as archive:
         if "modelDescription.xml" not in archive.namelist():
             raise UsageError(f"{path}: not an FMU (no modelDescription.xml in the archive)")
@@ -254,7 +257,11 @@ def run_interval(wiring: Wiring, start: float, stop: float, step: float, record:
                  algorithm: str = "gauss-seidel"):
     """One run of ``wiring`` from ``start`` to ``stop`` (a whole number of ``step``s),
     recording ``record``; the plants are closed after it."""
-    steps = round((stop - start) / step)
+    steps = (stop - start) / step
+    if not steps <= MAX_TRIAL_STEPS:
+        raise UsageError(f"the interval {start:g}..{stop:g} s in steps of {step:g} s would take {steps:.3g} "
+                         f"steps; at most {MAX_TRIAL_STEPS:.0e} are run (a larger --step or a shorter interval)")
+    steps = round(steps)
     if steps < 1 or abs(steps * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
         raise UsageError(f"the interval {start}..{stop} is not a whole number of steps of {step}")
     master = Master(wiring, step, record=record, start_time=start, algorithm=algorithm)

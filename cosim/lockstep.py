@@ -32,7 +32,7 @@ import numpy as np
 
 from .blocks import BatchedBlock
 from .fmi_batch import PlantBatch, batchable
-from .master import (CosimulationError, Master, WiringError, _carry, _check_finite, _check_returned, _End,
+from .master import (CosimulationError, Master, WiringError, _carry, trial_steps, _check_finite, _check_returned, _End,
                      _batched_step, _float_ports, _read_only, _reraise_interrupt, _step_plant, _store, _sum)
 from .plant import PlantError, PlantTerminated
 from .port_types import canonical_type, empty
@@ -131,9 +131,7 @@ class Lockstep:
         results (in the masters' order). ``progress(t)`` as for :meth:`Master.run_trial`."""
         first = self.masters[0]
         h, t0 = first.step, first.start_time
-        steps = int(round(duration / h))
-        if steps < 1 or abs(steps * h - duration) > 1e-9 * max(1.0, duration):
-            raise WiringError(f"duration {duration} is not a positive multiple of the step {h}")
+        steps = trial_steps(duration, h)
         if not self._opened:
             self._open()
         wall = clock.perf_counter()

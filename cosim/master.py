@@ -68,6 +68,25 @@ class WiringError(ValueError):
     """The wiring is inconsistent: unknown port, size mismatch, unconnected input, loop."""
 
 
+MAX_TRIAL_STEPS = 10 ** 8
+"""The most steps a trial may take (a recorded float signal of that length is 800 MB)."""
+
+
+def trial_steps(duration: float, step: float) -> int:
+    """The number of steps of a trial: WiringError unless ``duration`` is a positive whole
+    multiple of ``step`` of at most :data:`MAX_TRIAL_STEPS`."""
+    if not (math.isfinite(duration) and math.isfinite(step) and step > 0):
+        raise WiringError(f"duration {duration} and step {step} must be finite, the step positive")
+    steps = duration / step
+    if steps > MAX_TRIAL_STEPS:
+        raise WiringError(f"a trial of {duration:g} s in steps of {step:g} s would take {steps:.3g} steps; "
+                          f"at most {MAX_TRIAL_STEPS:.0e} are run (a shorter trial or a larger step)")
+    n = int(round(steps))
+    if n < 1 or abs(n * step - duration) > 1e-9 * max(1.0, duration):
+        raise WiringError(f"duration {duration} is not a positive multiple of the step {step}")
+    return n
+
+
 class CosimulationError(RuntimeError):
     """A trial stopped: names the component, the variable and the simulation time.
 
@@ -270,9 +289,7 @@ class Master:
         the simulated time. A plant that asks to terminate ends the trial early: the result
         stops at its last successful time and ``metadata["terminated"]`` says which plant,
         when and why."""
-        n = int(round(duration / self.step))
-        if n < 1 or abs(n * self.step - duration) > 1e-9 * max(1.0, duration):
-            raise WiringError(f"duration {duration} is not a positive multiple of the step {self.step}")
+        n = trial_steps(duration, self.step)
         if not self._opened:
             self.open()
         wall = clock.perf_counter()

@@ -141,6 +141,28 @@ def _modelica_files(source: Path) -> list[Path]:
     return [source]
 
 
+MAX_NESTING = 200
+"""The deepest nesting of brackets the front end takes (pymoca's parser recurses per level:
+5,000 levels took 17 s to fail, 50,000 two and a half minutes)."""
+_NESTING_TOKENS = re.compile(r'"(?:\\.|[^"\\])*"|//[^\n]*|/\*.*?\*/|[(\[{]|[)\]}]', re.S)
+
+
+def _check_nesting(path: Path, text: str) -> None:
+    """ModelicaError, in one pass over the text, where brackets (outside strings and comments)
+    nest deeper than :data:`MAX_NESTING`."""
+    depth = 0
+    for token in _NESTING_TOKENS.finditer(text):
+        c = token.group()
+        if c in "([{":
+            depth += 1
+            if depth > MAX_NESTING:
+                line = text.count("\n", 0, token.start()) + 1
+                raise ModelicaError(f"{path}:{line}: brackets nested more than {MAX_NESTING} deep; "
+                                    "the front end takes at most that (split the expression)")
+        elif c in ")]}":
+            depth -= 1
+
+
 def _parse(files: list[Path]):
     from pymoca import parser
 
@@ -150,6 +172,7 @@ def _parse(files: list[Path]):
             text = path.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
             raise ModelicaError(f"{path}: cannot read the file as UTF-8 text: {exc}") from None
+        _check_nesting(path, text)
         try:
             parsed = parser.parse(text)
         except parser.ModelicaSyntaxError as exc:

@@ -70,6 +70,24 @@ class PlantError(RuntimeError):
         return type(self), (str(self), self.plant, self.variable, self.time, self.status)
 
 
+def archive_problem(path: str | Path) -> str | None:
+    """What makes the archive at ``path`` unsafe or unusable, or None: not a zip archive, an
+    entry that would unpack outside its folder (an absolute path, ``..``, a drive or a
+    backslash), an entry whose data fails its CRC check (a damaged download)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            for name in archive.namelist():
+                parts = name.replace("\\", "/").split("/")
+                if name.startswith(("/", "\\")) or ".." in parts or "\\" in name or ":" in parts[0]:
+                    return f"its entry {name!r} would be unpacked outside the FMU's folder"
+            damaged = archive.testzip()
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, NotImplementedError) as exc:
+        return f"not a readable zip archive ({exc})"
+    if damaged is not None:
+        return f"the archive is damaged: its entry {damaged!r} fails its CRC check"
+    return None
+
+
 class PlantTerminated(PlantError):
     """The FMU asked to end the simulation (FMI 3 ``terminateSimulation``, FMI 2 Discard with
     ``fmi2Terminated``); ``time`` is its last successful time."""
@@ -159,6 +177,9 @@ class Plant:
         if not self.path.exists():
             raise PlantError(f"FMU {self.path} not found")
         self.name = name or self.path.stem
+        problem = archive_problem(self.path)
+        if problem:
+            raise PlantError(f"plant {self.name!r}: {self.path}: {problem}", self.name)
         self.tolerance, self.max_step = tolerance, max_step
         if ports is None:
             toml = self.path.with_suffix(".toml")
@@ -225,9 +246,15 @@ class Plant:
             names = archive.namelist()
         if f"binaries/{folder}/{identifier}{fmpy.sharedLibraryExtension}" in names:
             return
-        offered = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") > 1})
+        wanted = f"binaries/{folder}/{identifier}{fmpy.sharedLibraryExtension}"
         sources = " (it ships C sources; rehab-cosim does not compile FMUs it imports)" \
             if any(n.startswith("sources/") for n in names) else ""
+        here = [n.split("/")[-1] for n in names if n.startswith(f"binaries/{folder}/") and not n.endswith("/")]
+        if here:
+            raise PlantError(f"plant {self.name!r}: {self.path.name} has no {wanted} (model identifier "
+                             f"{identifier!r}); its binaries/{folder} folder holds: {', '.join(here)}{sources}",
+                             self.name)
+        offered = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") > 1})
         raise PlantError(f"plant {self.name!r}: {self.path.name} has no binary for this platform "
                          f"({folder}); it has binaries for: {', '.join(offered) or 'none'}{sources}",
                          self.name)
@@ -299,8 +326,13 @@ class Plant:
         self._unzip_dir = self._extract()
         cls = {("cs", 2): FMU2Slave, ("cs", 3): FMU3Slave,
                ("me", 2): FMU2Model, ("me", 3): FMU3Model}[self.interface, self.version]
-        self._fmu = cls(guid=self.md.guid, unzipDirectory=self._unzip_dir,
-                        modelIdentifier=self._kind.modelIdentifier, instanceName=self.name)
+        try:
+            self._fmu = cls(guid=self.md.guid, unzipDirectory=self._unzip_dir,
+                            modelIdentifier=self._kind.modelIdentifier, instanceName=self.name)
+        except Exception as exc:  # fmpy raises Exception for a binary the loader refuses
+            self.close()
+            raise PlantError(f"plant {self.name!r}: cannot load the binary of {self.path.name}: {exc}",
+                             self.name) from None
 
         def remember(message: bytes) -> None:
             self.log.append(message.decode(errors="replace"))

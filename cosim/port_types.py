@@ -41,6 +41,23 @@ _CANONICAL = {"float": "Float64", "int": "Int64", "bool": "Boolean", "string": "
               "binary": "Binary"}
 
 
+_INT_RANGE = {"Int8": 8, "Int16": 16, "Int32": 32, "Int64": 64, "Integer": 32, "Enumeration": 32}
+_UINT_BITS = {"UInt8": 8, "UInt16": 16, "UInt32": 32, "UInt64": 64}
+
+
+def _in_range(fmi_type: str, value: int) -> int:
+    """``value`` if the FMI integer type holds it (an FMI 2 Integer or Enumeration is a C
+    int), else ValueError: a value out of range would wrap around silently in the FMU."""
+    if fmi_type in _UINT_BITS:
+        low, high = 0, 2 ** _UINT_BITS[fmi_type] - 1
+    else:
+        bits = _INT_RANGE.get(fmi_type, 64)
+        low, high = -2 ** (bits - 1), 2 ** (bits - 1) - 1
+    if not low <= value <= high:
+        raise ValueError(f"{value} is out of the range of {fmi_type} ({low} .. {high})")
+    return value
+
+
 def kind_of(fmi_type: str) -> str:
     """The port kind of an FMI variable type (every integer type and Enumeration: int), or of
     a kind."""
@@ -90,7 +107,7 @@ def to_fmi(fmi_type: str, values) -> list:
     for v in values:
         if isinstance(v, (float, np.floating)) and not float(v).is_integer():
             raise ValueError(f"{v!r} is not an integer")
-        out.append(int(v))
+        out.append(_in_range(fmi_type, int(v)))
     return out
 
 
@@ -113,7 +130,7 @@ def from_text(fmi_type: str, text: str):
             raise ValueError(f"{text!r} is not finite")
         return value
     if kind == "int":
-        return int(text)
+        return _in_range(fmi_type, int(text))
     if kind == "bool":
         return _boolean(text)
     return text if kind == "string" else bytes.fromhex(text)

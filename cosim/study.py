@@ -40,6 +40,8 @@ from __future__ import annotations
 import argparse
 from importlib.metadata import entry_points
 
+from .errors import UsageError
+
 __all__ = ["Command", "registered", "GROUPS"]
 
 GROUPS = {"study": "rehab_cosim.studies", "command": "rehab_cosim.commands"}
@@ -58,7 +60,8 @@ class Command:
         """Declare the options (their defaults from the config class)."""
 
     def config_from_args(self, args: argparse.Namespace):
-        """The typed config of a run from the parsed options."""
+        """The typed config of a run from the parsed options. A ValueError here (a config
+        class refusing a value) is the user's input: the CLI prints it, exit status 2."""
         return None
 
     def run(self, config, args: argparse.Namespace) -> dict:
@@ -70,7 +73,13 @@ class Command:
         return 0
 
     def main(self, args: argparse.Namespace) -> int:
-        return self.print_summary(self.run(self.config_from_args(args), args), args)
+        try:
+            config = self.config_from_args(args)
+        except UsageError:
+            raise
+        except ValueError as exc:
+            raise UsageError(f"{self.name}: {exc}") from None
+        return self.print_summary(self.run(config, args), args)
 
 
 def registered(kind: str) -> list[Command]:

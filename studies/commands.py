@@ -5,11 +5,13 @@ themselves are imported when a command runs, so ``rehab-cosim --help`` stays qui
 from __future__ import annotations
 
 import json
+import math
 import sys
 from dataclasses import MISSING, fields, replace
 from pathlib import Path
 
-from cosim.arguments import finite_float, positive_float, positive_int
+from cosim.arguments import (finite_float, non_negative_float, output_directory, output_file, positive_float,
+                             positive_int)
 from cosim.atomic import write_atomic
 from cosim.errors import UsageError
 from cosim.study import Command
@@ -39,6 +41,8 @@ def _gains(text: str) -> list[float]:
         raise UsageError(f"gains must be comma-separated numbers, not {text!r}") from None
     if len(values) != 5:
         raise UsageError(f"need 5 gains, got {len(values)} in {text!r}")
+    if not all(math.isfinite(v) for v in values):
+        raise UsageError(f"gains must be finite numbers, not {text!r}")
     return values
 
 
@@ -52,7 +56,7 @@ def _programme_options(parser, patients: str, weeks: int, out: str) -> None:
     parser.add_argument("--workers", type=positive_int, default=2, metavar="N", help="local cluster workers (default 2)")
     parser.add_argument("--calibration", type=Path, default=None, metavar="FILE",
                         help="patients' calibration (default: the shipped one; see calibrate)")
-    parser.add_argument("--out", type=Path, default=Path(out), help="output directory")
+    parser.add_argument("--out", type=output_directory, default=Path(out), help="output directory")
 
 
 def _keeping_sections(out: Path, run):
@@ -94,7 +98,7 @@ def _readings(args):
 
 
 def _export_option(parser, what: str) -> None:
-    parser.add_argument("--export-ssp", type=Path, default=None, metavar="FILE.ssp",
+    parser.add_argument("--export-ssp", type=output_file, default=None, metavar="FILE.ssp",
                         help=f"write {what} as an SSP archive that other masters run (the Python "
                              "blocks as FMUs; docs/ssp.md), then stop")
 
@@ -123,7 +127,7 @@ class ExoNilc(Command):
                             help=f"trial length in s (default {d['duration']:g})")
         parser.add_argument("--spasm", choices=["slow", "sudden", "none"], default=d["spasm"],
                             help="spasm onset: slow (sigma 0.1/s, the paper's), sudden (50/s), none")
-        parser.add_argument("--drive-inertia", type=finite_float, default=d["drive_inertia"],
+        parser.add_argument("--drive-inertia", type=non_negative_float, default=d["drive_inertia"],
                             help=f"reflected drive inertia per joint, kg m2 (default {d['drive_inertia']:g}; "
                                  "see docs/study_a.md)")
         parser.add_argument("--q-filter", type=positive_float, default=d["q_filter_hz"], metavar="HZ",
@@ -137,7 +141,7 @@ class ExoNilc(Command):
         parser.add_argument("--workers", type=positive_int, default=2, metavar="N",
                             help="processes for the starts (default 2; each start's laws are "
                                  "stepped together in one)")
-        parser.add_argument("--out", type=Path, default=Path("out/exo-nilc"), help="output directory")
+        parser.add_argument("--out", type=output_directory, default=Path("out/exo-nilc"), help="output directory")
         _export_option(parser, "the first trial's closed loop (NILC; the aligned start unless "
                                "--start paper)")
 
@@ -201,14 +205,14 @@ class WamSection(Command):
         d = _defaults(SectionConfig)
         parser.add_argument("--patient", choices=["R1", "R2", "R3", "R4"], default=d["patient"],
                             help=f"virtual patient (Table 2; default {d['patient']})")
-        parser.add_argument("--resistance", type=finite_float, default=d["resistance"], metavar="N",
+        parser.add_argument("--resistance", type=non_negative_float, default=d["resistance"], metavar="N",
                             help="constant resistance in N (default 60%% of the patient's strength)")
         parser.add_argument("--gravity", choices=["full", "zero", "both"], default=d["gravity"],
                             help=f"gravity compensation of the WAM (default {d['gravity']}); both runs "
                                  "one section each and compares the estimated impedance (SPEC Fig. 7)")
         parser.add_argument("--cycles", type=positive_int, default=d["cycles"],
                             help=f"repetition cycles (default {d['cycles']})")
-        parser.add_argument("--perturbation", type=finite_float, default=d["perturbation"], metavar="N",
+        parser.add_argument("--perturbation", type=non_negative_float, default=d["perturbation"], metavar="N",
                             help="RMS of a 2-8 Hz multisine force that excites the limb for the impedance "
                                  f"estimator (default {d['perturbation']:g}, as the paper; 4 N makes the "
                                  "damping identifiable)")
@@ -216,7 +220,7 @@ class WamSection(Command):
                             help="estimate the impedance by instrumental variables with the perturbation "
                                  "as the instrument (needs --perturbation; removes the closed-loop bias "
                                  "of least squares, docs/study_b.md)")
-        parser.add_argument("--out", type=Path, default=Path("out/wam-section"), help="output directory")
+        parser.add_argument("--out", type=output_directory, default=Path("out/wam-section"), help="output directory")
         _export_option(parser, "the section's closed loop (full gravity compensation unless "
                                "--gravity zero)")
 
@@ -365,7 +369,7 @@ class Calibrate(Command):
 
     def add_arguments(self, parser):
         parser.add_argument("--patients", default="R1,R2,R3,R4", help="comma-separated (default all)")
-        parser.add_argument("--out", type=Path, default=Path("out/calibration/wam_patients.json"),
+        parser.add_argument("--out", type=output_file, default=Path("out/calibration/wam_patients.json"),
                             help="calibration file to write (default out/calibration/wam_patients.json); "
                                  "patients not refitted keep their entries")
 
@@ -404,18 +408,20 @@ class CheckGains(Command):
         for name in ("alpha", "beta", "delta"):
             parser.add_argument(f"--{name}", type=finite_float, default=d[name],
                                 help=f"saturation parameter (default {d[name]:g})")
-        parser.add_argument("--drive-inertia", type=finite_float, default=d["drive_inertia"],
+        parser.add_argument("--drive-inertia", type=non_negative_float, default=d["drive_inertia"],
                             help=f"kg m2 per joint (default {d['drive_inertia']:g})")
-        parser.add_argument("--out", type=Path, default=None, help="write the result as JSON here")
+        parser.add_argument("--out", type=output_file, default=None, help="write the result as JSON here")
 
     def config_from_args(self, args):
-        return _gains(args.kp), _gains(args.ki), _gains(args.kd)
-
-    def run(self, gains, args):
         from controllers import Saturation
+
+        return (_gains(args.kp), _gains(args.ki), _gains(args.kd)), Saturation(args.alpha, args.beta, args.delta)
+
+    def run(self, config, args):
         from studies.theorem1 import check_exoskeleton
 
-        return check_exoskeleton(*gains, Saturation(args.alpha, args.beta, args.delta), args.drive_inertia)
+        gains, saturation = config
+        return check_exoskeleton(*gains, saturation, args.drive_inertia)
 
     def print_summary(self, result, args):
         b = result["bounds"]
@@ -456,7 +462,7 @@ class Report(Command):
         parser.add_argument("--study", choices=["exo-nilc"], default="exo-nilc")
         parser.add_argument("--study-dir", type=Path, default=Path("out/exo-nilc"),
                             help="a study run to compare with (default out/exo-nilc; co-simulated if absent)")
-        parser.add_argument("--out", type=Path, default=Path("out/convergence"), help="output directory")
+        parser.add_argument("--out", type=output_directory, default=Path("out/convergence"), help="output directory")
 
     def config_from_args(self, args):
         if args.config is not None:
@@ -510,7 +516,7 @@ class Console(Command):
     def add_arguments(self, parser):
         parser.add_argument("--port", type=int, default=5006, help="port (0: a free one; default 5006)")
         parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-        parser.add_argument("--out", type=Path, default=Path("out/console"),
+        parser.add_argument("--out", type=output_directory, default=Path("out/console"),
                             help="where finished sections are saved (default out/console)")
         parser.add_argument("--replay", type=Path, default=None, metavar="DIR",
                             help="results to show at /replay (default: --out)")

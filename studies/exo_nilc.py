@@ -16,6 +16,7 @@ differentiator) and drives the arm through a safety supervisor (torque limits, l
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -32,7 +33,7 @@ from cosim.fmu_tools import joint_limits, start_values
 from cosim.interrupt import deferred
 from cosim.lockstep import Lockstep
 from cosim.parallel import run_parallel
-from cosim.master import CosimulationError, Master, Wiring
+from cosim.master import CosimulationError, Master, Wiring, trial_steps
 from cosim.plant import Plant, PortMap
 
 from .exo_nilc_result import summary_with_schema, write_traces
@@ -75,6 +76,21 @@ class StudyConfig:
     norm_optimal_s: list = field(default_factory=lambda: [1e-4, 2e-4, 3e-4, 3e-4, 3e-4])
     """Norm-optimal input-change weight S per joint (Q = 1 per joint; rad and N m): smaller
     learns faster and trusts the model more (docs/study_a.md)."""
+
+    def __post_init__(self):
+        """Refuse what cannot run, before anything is built (ValueError naming the field)."""
+        trial_steps(self.duration, self.step)  # (a WiringError, a ValueError, for the rest)
+        if self.iterations < 1:
+            raise ValueError(f"iterations must be >= 1, not {self.iterations}")
+        for name in ("drive_inertia", "u_max", "cutoff_hz", "omega"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= (0 if name == "drive_inertia" else 1e-300)):
+                raise ValueError(f"{name.replace('_', '-')} must be a finite number "
+                                 f"{'>= 0' if name == 'drive_inertia' else '> 0'}, not {value}")
+        nyquist = 0.5 / self.step
+        if self.q_filter_hz is not None and not 0 < self.q_filter_hz < nyquist:
+            raise ValueError(f"the Q-filter cut-off (--q-filter) must lie between 0 and {nyquist:g} Hz "
+                             f"(half the sampling rate), not {self.q_filter_hz:g}")
 
 
 def desired_trajectory(t, omega: float = 1.0):

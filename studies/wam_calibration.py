@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
-from cosim.atomic import read_json, write_atomic
+from cosim.atomic import ResultFileError, read_json, write_atomic
 from cosim.paths import package_path
 
 from .wam_assessment import assess_movement
@@ -125,8 +125,15 @@ def load_calibration(name: str, path: str | Path | None = None):
     path = Path(path) if path is not None else CALIBRATION
     if not path.exists():
         raise FileNotFoundError(f"{path} is missing: run `rehab-cosim calibrate --out {path}` first")
-    data = read_json(path)["patients"]
+    data = read_json(path)
+    if not isinstance(data, dict) or not isinstance(data.get("patients"), dict):
+        raise ResultFileError(f"{path}: not a calibration file (no \"patients\"; `rehab-cosim calibrate` "
+                              "writes one)")
+    data = data["patients"]
     if name not in data:
-        raise KeyError(f"patient {name!r} is not calibrated in {path} (have {', '.join(data)})")
+        raise ResultFileError(f"patient {name!r} is not calibrated in {path} (have {', '.join(data) or 'none'})")
     entry = data[name]
-    return replace(PATIENTS[name], **entry["pre"]), Adaptation(**entry["adaptation"])
+    try:
+        return replace(PATIENTS[name], **entry["pre"]), Adaptation(**entry["adaptation"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ResultFileError(f"{path}: patient {name!r}'s calibration is malformed ({exc})") from None

@@ -212,6 +212,7 @@ def test_requests_from_another_site_or_host_are_refused(console):
     """CSRF and DNS rebinding, by plain HTTP: a text/plain or form POST from another origin,
     a POST without a JSON body, a foreign Host: 403, and nothing starts."""
     url, _ = console
+    before = api(url, "status")[1]["state"]
     port = url.rstrip("/").rsplit(":", 1)[1]
     start = json.dumps({"patient": "R1", "controller": "constant", "cycles": 1}).encode()
     for headers in ({"Origin": "https://evil.example", "Content-Type": "text/plain"},
@@ -228,15 +229,15 @@ def test_requests_from_another_site_or_host_are_refused(console):
     with pytest.raises(urllib.error.HTTPError) as refused:
         urllib.request.urlopen(page)
     assert refused.value.code == 403
-    assert api(url, "status")[1]["state"] == "idle"
+    assert api(url, "status")[1]["state"] == before
 
 
-def test_a_foreign_page_in_the_browser_cannot_start_a_section(console, browser, tmp_path):
+def test_a_foreign_page_in_the_browser_cannot_start_a_section(browser, tmp_path):
     """The CSRF attempt as a browser makes it: a page of another origin posts text/plain
-    (a "simple" request, sent without asking first) to the console's API."""
+    (a "simple" request, sent without asking first) to an idle console's API."""
     import http.server
 
-    url, _ = console
+    process, url = start_console("--out", str(tmp_path / "out"))
     (tmp_path / "index.html").write_text("<html><body>evil</body></html>")
     handler = lambda *a: http.server.SimpleHTTPRequestHandler(*a, directory=str(tmp_path))
     evil = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
@@ -251,9 +252,11 @@ def test_a_foreign_page_in_the_browser_cannot_start_a_section(console, browser, 
             return true; }""", url)
         assert sent
         page.close()
+        assert api(url, "status")[1]["state"] == "idle"
     finally:
         evil.shutdown()
-    assert api(url, "status")[1]["state"] == "idle"
+        process.terminate()
+        process.wait(30)
 
 
 def test_beyond_loopback_the_console_needs_its_token(tmp_path):

@@ -26,6 +26,7 @@ refused with 403 before it is read.
 
 from __future__ import annotations
 
+import errno
 import hmac
 import json
 import mimetypes
@@ -40,6 +41,8 @@ from bokeh.application.handlers.function import FunctionHandler
 from bokeh.server.auth_provider import AuthProvider
 from bokeh.server.server import Server
 from tornado.web import HTTPError, RequestHandler
+
+from cosim.errors import UsageError
 
 from .pages import live_page, replay_page
 from .session import ConsoleError, Session
@@ -229,7 +232,15 @@ def serve(host: str, port: int, out_dir: Path, replay_dir: Path | None, realtime
     # The section's thread shares the interpreter with the pages: let it take the GIL back
     # within 1 ms of waking (default 5 ms), so that serving pages delays it less.
     sys.setswitchinterval(1e-3)
-    server, url = make_server(session, host, port, replay_dir)
+    try:
+        server, url = make_server(session, host, port, replay_dir)
+    except socket.gaierror as exc:
+        raise UsageError(f"--host {host}: not an address of this machine ({exc.strerror})") from None
+    except OSError as exc:
+        if exc.errno == errno.EADDRINUSE:
+            raise UsageError(f"port {port} on {host} is in use (another console?); choose another "
+                             "with --port, or --port 0 for a free one") from None
+        raise UsageError(f"cannot serve on {host}:{port}: {exc.strerror}") from None
     server.start()
     base, _, token = url.partition("?")
     replay = f"{base}replay" + (f"?{token}" if token else "")
