@@ -164,6 +164,11 @@ def _parser(named: set[str]) -> argparse.ArgumentParser:
     sim.add_argument("--interface", choices=["auto", "cs", "me"], default="auto",
                      help="FMI interface: cs (Co-Simulation), me (Model Exchange), auto (CS if "
                           "the FMU offers it, else ME; the default)")
+    sim.add_argument("--isolate", action="store_true",
+                     help="run the FMU in a process of its own: a crash or a hang in it is reported "
+                          "(with the time) instead of ending this process (each step costs more)")
+    sim.add_argument("--step-timeout", type=positive_float, default=None, metavar="S",
+                     help="with --isolate: the longest an FMI call may take (default 60 s)")
     sim.add_argument("--input", type=Path, default=None, help="input CSV")
     sim.add_argument("--input-hold", action="store_true",
                      help="hold every input between CSV rows instead of interpolating")
@@ -196,7 +201,7 @@ def _class_name(text: str) -> str:
     plain dotted identifier: the exporter puts the name into C, XML and file names)."""
     if len(text) > MAX_CLASS_NAME:
         raise UsageError(f"the class name is {len(text)} characters long; at most {MAX_CLASS_NAME}")
-    if "/" in text or "\\" in text or Path(text).exists():
+    if text.endswith((".mo", "/")) or Path(text).exists():
         raise UsageError(f"{text!r} is a path, not a class name: give the class, and its file or "
                          "package directory with --source (an FMU file must end in .fmu)")
     if not CLASS_NAME.fullmatch(text):
@@ -227,8 +232,11 @@ def _simulate(args) -> int:
         if not sep:
             raise UsageError(f"--set {item!r}: expected NAME=VALUE")
         values[name.strip()] = value  # converted by the variable's type (integers exactly)
+    if args.step_timeout is not None and not args.isolate:
+        raise UsageError("--step-timeout applies with --isolate")
+    timeout = (args.step_timeout or 60.0) if args.isolate else None
     settings = SimulationSettings(args.start_time, args.stop_time, args.step, args.tolerance,
-                                  values, args.input, args.input_hold, args.interface)
+                                  values, args.input, args.input_hold, args.interface, timeout)
     out = _output(args)
     return _written(out, simulate(args.fmu, settings))
 
@@ -256,7 +264,8 @@ def _simulate_ssp(args) -> int:
     from .ssp import simulate as simulate_ssp
 
     given = [o for o, v in (("--input", args.input), ("--set", args.set), ("--tolerance", args.tolerance),
-                            ("--interface", args.interface != "auto"), ("--input-hold", args.input_hold)) if v]
+                            ("--interface", args.interface != "auto"), ("--input-hold", args.input_hold),
+                            ("--isolate", args.isolate)) if v]
     if given:
         raise UsageError(f"{', '.join(given)}: for a single FMU; an SSP system takes its parameters "
                          "from its parameter bindings")

@@ -21,6 +21,7 @@ from .atomic import write_atomic
 from .blocks import Table
 from .errors import UsageError
 from .master import MAX_TRIAL_STEPS, Master, Wiring
+from .isolated_plant import IsolatedPlant
 from .plant import Plant, PlantError, PortMap, archive_problem
 from .port_types import VALUE_TYPES, dtype_of, from_text, kind_of, to_text
 
@@ -172,6 +173,9 @@ class SimulationSettings:
     """Hold every input between CSV rows (default: continuous inputs linear, discrete held)."""
     interface: str = "auto"
     """"cs", "me" or "auto" (Co-Simulation if the FMU offers it, else Model Exchange)."""
+    step_timeout: float | None = None
+    """Run the FMU in a process of its own, each FMI call within this many seconds
+    (cosim.isolated_plant); None: in this process."""
 
 
 def read_description(path: str | Path):
@@ -232,7 +236,11 @@ def simulate(path: str | Path, settings: SimulationSettings) -> SimulationResult
                     parameters=dict(settings.values), feedthrough=True)
     wiring = Wiring()
     try:
-        plant = Plant(path, ports, tolerance=settings.tolerance, interface=settings.interface)
+        if settings.step_timeout is None:
+            plant = Plant(path, ports, tolerance=settings.tolerance, interface=settings.interface)
+        else:
+            plant = IsolatedPlant(path, ports, tolerance=settings.tolerance, interface=settings.interface,
+                                  step_timeout=settings.step_timeout)
     except PlantError as exc:
         if exc.variable in settings.values:  # a misspelt --set name: the user's input
             raise UsageError(str(exc)) from None

@@ -141,7 +141,7 @@ def _modelica_files(source: Path) -> list[Path]:
     return [source]
 
 
-MAX_NESTING = 200
+MAX_NESTING = 100
 """The deepest nesting of brackets the front end takes (pymoca's parser recurses per level:
 5,000 levels took 17 s to fail, 50,000 two and a half minutes)."""
 _NESTING_TOKENS = re.compile(r'"(?:\\.|[^"\\])*"|//[^\n]*|/\*.*?\*/|[(\[{]|[)\]}]', re.S)

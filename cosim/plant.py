@@ -28,6 +28,7 @@ from __future__ import annotations
 import ctypes
 import difflib
 import math
+import os
 import re
 import shutil
 import tomllib
@@ -40,6 +41,8 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 
+from .fmi_log import formatting_logger
+from .fmi_log import release as release_logger
 from .model_exchange import MEIntegrator, METerminated
 from .port_types import VALUE_TYPES, empty, to_fmi
 
@@ -170,7 +173,8 @@ class Plant:
         """``tolerance``: the FMU's (CS) or CVODE's (ME; default the FMU's default experiment
         tolerance, else 1e-5) relative tolerance;
         ``max_step``: CVODE's largest internal step for an ME plant (default: a fiftieth of
-        the trial, as FMPy does)."""
+        the trial, as FMPy does). An untrusted FMU: :class:`cosim.isolated_plant.IsolatedPlant`
+        runs it in a process of its own."""
         self.path = Path(fmu)
         self.max_extract_bytes = max_extract_bytes
         self.start_time = 0.0  # set by the master before open()
@@ -326,10 +330,12 @@ class Plant:
         self._unzip_dir = self._extract()
         cls = {("cs", 2): FMU2Slave, ("cs", 3): FMU3Slave,
                ("me", 2): FMU2Model, ("me", 3): FMU3Model}[self.interface, self.version]
+        cwd = os.getcwd()
         try:
             self._fmu = cls(guid=self.md.guid, unzipDirectory=self._unzip_dir,
                             modelIdentifier=self._kind.modelIdentifier, instanceName=self.name)
-        except Exception as exc:  # fmpy raises Exception for a binary the loader refuses
+        except Exception as exc:  # fmpy raises Exception for a binary the loader refuses ...
+            os.chdir(cwd)  # ... and leaves the process in the binary's folder, deleted next
             self.close()
             raise PlantError(f"plant {self.name!r}: cannot load the binary of {self.path.name}: {exc}",
                              self.name) from None
@@ -339,7 +345,14 @@ class Plant:
 
         if self.version == 2:
             callbacks = fmi2CallbackFunctions()
-            callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: remember(msg))
+            log = self.log  # (not self: the logger's registry must not keep the plant alive)
+            formatting = formatting_logger(lambda message: log.append(message.decode(errors="replace")))
+            if formatting is not None:  # the messages' printf arguments filled in (cosim.fmi_log)
+                address, self._log_environment = formatting
+                callbacks.logger = ctypes.cast(address, fmi2CallbackLoggerTYPE)
+                callbacks.componentEnvironment = self._log_environment
+            else:
+                callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: remember(msg))
             callbacks.allocateMemory = defaultCallbacks.allocateMemory
             callbacks.freeMemory = defaultCallbacks.freeMemory
             self._callbacks = callbacks
@@ -562,6 +575,9 @@ class Plant:
         if getattr(self, "_unzip_dir", None):
             shutil.rmtree(self._unzip_dir, ignore_errors=True)
             self._unzip_dir = None
+        if getattr(self, "_log_environment", None):
+            release_logger(self._log_environment)
+            self._log_environment = None
 
     def __del__(self):
         self.close()

@@ -193,6 +193,8 @@ def test_bad_requests_are_refused_and_change_nothing(console):
            ("start", {"patient": "R1", "controller": "constant", "speed": 2}, "unknown field"),
            ("start", b"{not json", "not JSON"),
            ("start", b"[1, 2]", "must be a JSON object"),
+           ("start", b"[" * 100_000 + b"]" * 100_000, "nests too deeply"),
+           ("start", {"patient": "R1", "controller": "fixed", "resistance": 10 ** 400}, "far above"),
            ("resistance", {"value": 5}, "no section is running"),
            ("resistance", {}, "needs value"),
            ("pause", {}, "cannot pause")]

@@ -131,12 +131,12 @@ def test_bad_options_and_csv_files_are_named(fmus, tmp_path, capsys):
     for option, value, message in (("--step", "0", "--step: must be a positive number, not '0'"),
                                    ("--step", "nan", "--step: must be a finite number"),
                                    ("--stop-time", "inf", "--stop-time: must be a finite number"),
-                                   ("--tolerance", "-1", "--tolerance: must be a positive number")):
+                                   ("--tolerance", "-1", "--tolerance: must be a positive number"),
+                                   ("--output", str(tmp_path), "is a directory; give a file name"),
+                                   ("--output", fmu + "/x.csv", "is a file, not a directory")):
         with pytest.raises(SystemExit) as exit_:
             main(["simulate", fmu, option, value])
         assert exit_.value.code == 2 and message in capsys.readouterr().err
-    assert main(["simulate", fmu, "--output", str(tmp_path)]) == 2
-    assert "is a directory" in one_line_error(capsys)
     assert main(["simulate", fmu, "--start-time", "2", "--stop-time", "1"]) == 2
     assert "the stop time 1.0 must be after the start time 2.0" in one_line_error(capsys)
     csvs = {"latin1.csv": ("time,tau[1]\n0,1\n".encode() + b"\xe9\n", "not a UTF-8 text file"),

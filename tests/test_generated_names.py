@@ -28,8 +28,8 @@ end {INJECTION};
 """)
     with pytest.raises(ExportError, match="cannot export class .*plain identifiers"):
         build(f"{INJECTION}.M", 2, tmp_path / "out", source=source)
-    assert main(["build", f"{INJECTION}.M", "--source", str(source), "--out", str(tmp_path / "out")]) == 1
-    assert "cannot export class" in capsys.readouterr().err
+    assert main(["build", f"{INJECTION}.M", "--source", str(source), "--out", str(tmp_path / "out")]) == 2
+    assert "is not a class name rehab-cosim can build" in capsys.readouterr().err  # (refused as typed)
     assert not list((tmp_path / "out").rglob("*.fmu"))
 
 

@@ -146,6 +146,8 @@ class _Api(RequestHandler):
             data = json.loads(self.request.body or b"{}")
         except ValueError as exc:
             raise ConsoleError(f"the request body is not JSON: {exc}") from None
+        except RecursionError:
+            raise ConsoleError("the request body nests too deeply to be a request") from None
         if not isinstance(data, dict):
             raise ConsoleError("the request body must be a JSON object")
         return data

@@ -183,8 +183,11 @@ class Session:
 
     def _checked(self, value, patient: str) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConsoleError(f"the resistance must be a number of newtons, not {value!r}")
-        value = float(value)
+            raise ConsoleError(f"the resistance must be a number of newtons, not {str(value)[:40]!r}")
+        try:
+            value = float(value)
+        except OverflowError:  # (a JSON integer of hundreds of digits)
+            raise ConsoleError("the resistance is far above what the WAM can render") from None
         if not math.isfinite(value):
             raise ConsoleError(f"the resistance must be finite, not {value}")
         if value < 0:
