@@ -10,7 +10,7 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["ResultFileError", "read_json", "write_atomic", "write_npz"]
+__all__ = ["ResultFileError", "read_json", "write_atomic", "write_npz", "pid_running"]
 
 
 class ResultFileError(ValueError):
@@ -66,11 +66,12 @@ def _umask() -> int:
 def _remove_orphans(path: Path) -> None:
     for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
         pid = tmp.name[len(path.name) + 2:].split(".")[0]
-        if pid.isdigit() and not _running(int(pid)):
+        if pid.isdigit() and not pid_running(int(pid)):
             tmp.unlink(missing_ok=True)
 
 
-def _running(pid: int) -> bool:
+def pid_running(pid: int) -> bool:
+    """Is process ``pid`` running (or a zombie not yet reaped)?"""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:

@@ -31,6 +31,7 @@ import math
 import os
 import re
 import shutil
+import tempfile
 import tomllib
 import zipfile
 from collections import deque
@@ -41,6 +42,7 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 
+from .atomic import pid_running
 from .fmi_log import formatting_logger
 from .fmi_log import release as release_logger
 from .model_exchange import MEIntegrator, METerminated
@@ -71,6 +73,18 @@ class PlantError(RuntimeError):
 
     def __reduce__(self):  # (to cross from a worker process)
         return type(self), (str(self), self.plant, self.variable, self.time, self.status)
+
+
+EXTRACT_PREFIX = "rehab-cosim-fmu-"
+"""Unpacked FMUs go to TMPDIR/rehab-cosim-fmu-PID-XXXX, removed when the plant closes; those
+of a process that died without closing (killed, crashed) are removed by the next one."""
+
+
+def _remove_orphaned_extractions() -> None:
+    for folder in Path(tempfile.gettempdir()).glob(f"{EXTRACT_PREFIX}*-*"):
+        pid = folder.name[len(EXTRACT_PREFIX):].split("-")[0]
+        if pid.isdigit() and not pid_running(int(pid)):
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 def archive_problem(path: str | Path) -> str | None:
@@ -377,7 +391,13 @@ class Plant:
             raise PlantError(f"plant {self.name!r}: {self.path.name} unpacks to {total} bytes, "
                              f"more than the limit of {self.max_extract_bytes} (max_extract_bytes)",
                              self.name)
-        return extract(str(self.path))
+        _remove_orphaned_extractions()
+        folder = tempfile.mkdtemp(prefix=f"{EXTRACT_PREFIX}{os.getpid()}-")
+        try:
+            return extract(str(self.path), unzipdir=folder)
+        except BaseException:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise
 
     def _initialize(self) -> None:
         fmu = self._fmu

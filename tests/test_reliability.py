@@ -160,3 +160,85 @@ def test_the_cli_probe_in_processes_of_their_own(tmp_path):
     done = subprocess.run([sys.executable, str(Path(probe_cli.__file__))], capture_output=True, text=True,
                           timeout=1200)
     assert done.returncode == 0, done.stdout[-4000:]
+
+
+def test_fmi2_log_messages_have_their_arguments_filled_in():
+    """The FMU logs "... value reference %u." with the reference as a printf argument: the
+    plant's error shows the number, not the format."""
+    plant = Plant(DAHLQUIST, PortMap(outputs={"x": ["x"]}, start={"der(x)": 1.0}))
+    try:
+        with pytest.raises(PlantError, match=r"Set Float64 is not allowed for value reference 2\.$"):
+            plant.open()
+    finally:
+        plant.close()
+
+
+def test_unpacked_fmus_of_a_dead_process_are_removed(tmp_path):
+    """A process killed while its plant was open leaves TMPDIR/rehab-cosim-fmu-PID-*; the
+    next plant to open removes it (and its own folder when it closes)."""
+    import subprocess
+    import tempfile
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    orphan = Path(tempfile.gettempdir()) / f"rehab-cosim-fmu-{dead.pid}-test"
+    (orphan / "binaries").mkdir(parents=True)
+    ours = Path(tempfile.gettempdir()) / f"rehab-cosim-fmu-{os.getpid()}-test"
+    ours.mkdir(exist_ok=True)
+    plant = Plant(DAHLQUIST, PortMap(outputs={"x": ["x"]}))
+    plant.open()
+    folder = Path(plant._unzip_dir)
+    assert not orphan.exists() and ours.exists() and folder.name.startswith(f"rehab-cosim-fmu-{os.getpid()}-")
+    plant.close()
+    assert not folder.exists()
+    ours.rmdir()
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A 64 KiB tmpfs (root only: skipped where it cannot be mounted)."""
+    import subprocess
+
+    mount = tmp_path / "disk"
+    mount.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mount)],
+                                           capture_output=True).returncode != 0:
+        pytest.skip("needs to mount a tmpfs (root)")
+    yield mount
+    subprocess.run(["umount", str(mount)], check=True)
+
+
+def test_a_full_disk_is_named_and_leaves_no_partial_file(tiny_disk, capsys):
+    """simulate's CSV (about 110 KiB) on a 64 KiB disk: exit 1, "no space left", and neither
+    the CSV nor a temporary file is left there."""
+    from cosim.cli import main
+
+    out = tiny_disk / "out.csv"
+    assert main(["simulate", str(DAHLQUIST), "--stop-time", "20", "--step", "0.005", "--output", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "no space left on the device" in err and "Traceback" not in err, err
+    assert list(tiny_disk.iterdir()) == []
+
+
+INTERRUPT_WHILE_IMPORTING = """
+import os, signal, sys
+
+class InterruptAt:
+    def find_spec(self, name, path=None, target=None):
+        if name == "cosim.cli":
+            os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C while the command line is being imported
+        return None
+
+sys.meta_path.insert(0, InterruptAt())
+from cosim.__main__ import run
+sys.exit(run())
+"""
+
+
+def test_ctrl_c_while_the_command_starts_up_is_not_a_traceback():
+    import subprocess
+
+    done = subprocess.run([sys.executable, "-c", INTERRUPT_WHILE_IMPORTING, "--help"], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 130 and "Traceback" not in done.stderr, done.stderr
+    assert "interrupted before anything had finished" in done.stderr

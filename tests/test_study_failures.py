@@ -8,6 +8,7 @@ import os
 import signal
 
 import numpy as np
+import pytest
 
 import studies.exo_nilc as exo_nilc
 from controllers import NILC
@@ -84,3 +85,31 @@ def test_when_nothing_finished_the_error_says_so(fmus, tmp_path, monkeypatch, ca
     err = capsys.readouterr().err
     assert code == 1 and "nothing was written" in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_kill_9_of_study_a_leaves_no_worker_behind(fmus, tmp_path):
+    """SIGKILL of the command while both starts run in their workers: within 5 s no process
+    of it is left (they kept the caller's pipes open, so a script waiting on it hung)."""
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    process = subprocess.Popen([sys.executable, "-m", "cosim", "study", "exo-nilc", "--iterations", "400",
+                                "--duration", "2", "--out", str(tmp_path / "out")], stderr=subprocess.PIPE,
+                               text=True)
+    seen = []
+    while not all(any(f"{start} start" in line for line in seen) for start in ("aligned", "paper")):
+        seen.append(process.stderr.readline())
+        assert seen[-1], seen  # (both starts under way: each worker has finished an iteration)
+    workers = psutil.Process(process.pid).children(recursive=True)
+    assert len(workers) >= 2
+    process.kill()
+    process.wait(30)
+    gone, alive = psutil.wait_procs(workers, timeout=5)
+    for left in alive:
+        left.kill()
+    assert not alive
+    assert process.stderr.read() is not None  # (EOF: nobody holds the pipe any more)
