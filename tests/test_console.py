@@ -85,6 +85,7 @@ def browser():
 
 def open_page(browser, url):
     page = browser.new_page(viewport={"width": 1600, "height": 900})
+    page.set_default_timeout(120_000)  # (a loaded machine: the page gets a frame seconds apart)
     page.goto(url)
     page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0 && "
                            "Bokeh.documents[0].get_model_by_name('traces') != null", timeout=60000)
@@ -107,7 +108,7 @@ def test_a_live_section_from_the_page(console, browser, tmp_path):
     page.locator("select").nth(0).select_option("R1")
     page.get_by_role("button", name="Start").click()
     wait_for(lambda: api(url, "status")[1]["state"] == "running", 180, "the section to run")
-    wait_for(lambda: points(page) > 0, 10, "the first points")
+    wait_for(lambda: points(page) > 0, 60, "the first points")
     before = points(page)
     time.sleep(2.0)
     assert points(page) > before  # the plots grow as the section runs
@@ -116,7 +117,7 @@ def test_a_live_section_from_the_page(console, browser, tmp_path):
     # command (the Therapist block's output) follows within 0.1 s of simulated time.
     page.locator("input").first.fill("8.5")
     page.get_by_role("button", name="Set resistance").click()
-    wait_for(lambda: api(url, "status")[1]["resistance_changes"], 5, "the change")
+    wait_for(lambda: api(url, "status")[1]["resistance_changes"], 60, "the change")
     change = api(url, "status")[1]["resistance_changes"][-1]
     assert change["value_N"] == 8.5
     time.sleep(0.5)
@@ -129,32 +130,33 @@ def test_a_live_section_from_the_page(console, browser, tmp_path):
     # Refused on the page with the reason; nothing changes.
     page.locator("input").first.fill("-3")
     page.get_by_role("button", name="Set resistance").click()
-    page.get_by_text("Refused: the resistance cannot be negative").wait_for(timeout=5000)
+    page.get_by_text("Refused: the resistance cannot be negative").wait_for()
     for text, reason in (("lots", "must be a number of newtons"), ("1e9", "above what the WAM can render")):
         page.locator("input").first.fill(text)
         page.get_by_role("button", name="Set resistance").click()
-        page.get_by_text("Refused: ").filter(has_text=reason).wait_for(timeout=5000)
+        page.get_by_text("Refused: ").filter(has_text=reason).wait_for()
     assert api(url, "status")[1]["therapist_resistance_N"] == 8.5
     time.sleep(1.0)  # the change in the plots
     shot(page, "console_live.png", tmp_path)
 
     # A second page sees the same run.
     other = open_page(browser, url)
-    wait_for(lambda: points(other) > 0, 10, "the second page's points")
+    wait_for(lambda: points(other) > 0, 60, "the second page's points")
     status_text = other.evaluate("() => Bokeh.documents[0].get_model_by_name('status').text")
     assert "<b>running</b>" in status_text and "therapist's 8.5 N" in status_text
 
     page.get_by_role("button", name="Pause").click()
-    wait_for(lambda: api(url, "status")[1]["state"] == "paused", 5, "the pause")
-    time.sleep(0.5)  # what was simulated before the pause reaches the page
+    wait_for(lambda: api(url, "status")[1]["state"] == "paused", 60, "the pause")
+    seen = [points(page)]  # what was simulated before the pause reaches the page: then no more
+    wait_for(lambda: seen.append(points(page)) or seen[-3:] == [seen[-1]] * 3, 60, "the page to catch up")
     paused = points(page), api(url, "status")[1]["samples"]
     time.sleep(1.5)
     assert (points(page), api(url, "status")[1]["samples"]) == paused  # no growth while paused
     other.close()  # closing a tab does not stop the run
     page.get_by_role("button", name="Resume").click()
-    wait_for(lambda: api(url, "status")[1]["samples"] > paused[1], 5, "the run to go on")
+    wait_for(lambda: api(url, "status")[1]["samples"] > paused[1], 60, "the run to go on")
     page.get_by_role("button", name="Stop").click()
-    wait_for(lambda: api(url, "status")[1]["state"] == "stopped", 10, "the stop")
+    wait_for(lambda: api(url, "status")[1]["state"] == "stopped", 60, "the stop")
     assert not list(out.glob("section_*"))  # an unfinished section is not saved
     page.close()
 

@@ -113,3 +113,31 @@ def test_kill_9_of_study_a_leaves_no_worker_behind(fmus, tmp_path):
         left.kill()
     assert not alive
     assert process.stderr.read() is not None  # (EOF: nobody holds the pipe any more)
+
+
+def test_a_law_failing_in_lockstep_leaves_the_other_law_as_it_would_run(fmus, tmp_path, monkeypatch):
+    """The laws stepped together (cosim.lockstep, as where the native loop is not available):
+    NILC's plant fails in iteration 3; the PID-type law goes on alone from that iteration and
+    ends with exactly the errors of a run in which nothing failed."""
+    from cosim.lockstep import Lockstep
+
+    monkeypatch.setattr(Master, "runs_natively", property(lambda self: False))
+    config = StudyConfig(iterations=4, duration=0.5, fmu_dir=fmu_dir(fmus))
+    clean = exo_nilc.run_controllers(config, ["nilc", "ilc"])
+    original, calls = Lockstep.run_trial, []
+
+    def run_trial(self, duration, *args, **kwargs):
+        calls.append(len(self.masters))
+        if len(calls) == 3:
+            error = CosimulationError("lockstep, instance 0: plant 'arm': do step (fmi2DoStep) returned "
+                                      "error at t = 0.25", "arm", "", 0.25)
+            error.instance = 0
+            raise error
+        return original(self, duration, *args, **kwargs)
+
+    monkeypatch.setattr(Lockstep, "run_trial", run_trial)
+    runs = exo_nilc.run_controllers(config, ["nilc", "ilc"])
+    assert calls == [2, 2, 2]  # (then the PID-type law alone, in its own master)
+    assert len(runs["nilc"]["rms_error"]) == 2 and runs["nilc"]["failed"]["iteration"] == 3
+    assert runs["ilc"]["rms_error"] == clean["ilc"]["rms_error"] and "failed" not in runs["ilc"]
+    assert runs["nilc"]["rms_error"] == clean["nilc"]["rms_error"][:2]
