@@ -31,6 +31,7 @@ import numpy as np
 
 from .plant import Plant, PlantError
 from .port_types import empty
+from .processes import die_with_parent, how_it_ended
 
 __all__ = ["IsolatedPlant"]
 
@@ -153,8 +154,7 @@ class IsolatedPlant(Plant):
     def _died(self, call: str, t: float) -> PlantError:
         process = self._process
         process.join(5.0)
-        code = process.exitcode
-        how = f"killed by {signal.Signals(-code).name}" if code is not None and code < 0 else f"exit code {code}"
+        how = how_it_ended(process.exitcode)
         self.close()
         return PlantError(f"plant {self.name!r}: the FMU's process died in {call} at t = {t:.9g} ({how}); "
                           "the trials finished before it are kept", self.name, "", t, "crashed")
@@ -162,9 +162,7 @@ class IsolatedPlant(Plant):
 
 def _serve(connection, parent_end, parent_pid: int, path: str, settings: dict) -> None:
     """The child: a plain Plant answering the parent's requests until told to close."""
-    from .parallel import _die_with
-
-    _die_with(parent_pid)
+    die_with_parent(parent_pid)
     parent_end.close()
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, signal.SIG_IGN)  # (the parent decides; it kills this process)

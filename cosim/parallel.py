@@ -26,12 +26,9 @@ earlier workers', so that the parent's death reads as the end of its pipe.
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import multiprocessing
 import os
 import signal
-import sys
 from collections import deque
 from multiprocessing.connection import Connection, wait
 from typing import Callable
@@ -39,30 +36,15 @@ from typing import Callable
 from threadpoolctl import threadpool_limits
 
 from .interrupt import deferred
+from .processes import die_with_parent, how_it_ended
 
 __all__ = ["run_parallel", "WorkerDied"]
 
 _MISSING = object()  # (a task that never ran, or whose worker died)
-_PR_SET_PDEATHSIG = 1
 
 
 class WorkerDied(RuntimeError):
     """A worker process ended without handing its task's result over (killed, crashed)."""
-
-
-def _die_with(parent_pid: int) -> None:
-    """SIGKILL this process when its parent dies (Linux), and at once if it already has."""
-    if sys.platform.startswith("linux"):
-        libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-    if os.getppid() != parent_pid:
-        os._exit(1)
-
-
-def _exit_description(code: int | None) -> str:
-    if code is not None and code < 0:
-        return f"killed by {signal.Signals(-code).name}"
-    return f"exit code {code}"
 
 
 def _interrupt_once(signum, frame):
@@ -72,7 +54,7 @@ def _interrupt_once(signum, frame):
 
 
 def _worker(function, parent: Connection, inherited: list[Connection], parent_pid: int) -> None:
-    _die_with(parent_pid)
+    die_with_parent(parent_pid)
     for connection in inherited:
         connection.close()
     for s in (signal.SIGINT, signal.SIGTERM):
@@ -147,7 +129,7 @@ def run_parallel(function: Callable, tasks: list[tuple], workers: int,
                         process = process_of[connection]
                         process.join()
                         values[index] = WorkerDied(f"the worker process running task {index + 1} died "
-                                                   f"({_exit_description(process.exitcode)})")
+                                                   f"({how_it_ended(process.exitcode)})")
                     continue
                 if kind == "progress" and on_progress is not None:
                     on_progress(index, payload)

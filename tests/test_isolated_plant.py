@@ -99,22 +99,26 @@ def test_a_hanging_fmu_is_stopped_by_the_watchdog(tmp_path):
     assert plant._process is None  # (stopped)
 
 
-@pytest.mark.parametrize("fault", ["segfault", "exit"])
-def test_simulate_isolate_reports_the_crash(tmp_path, fault):
+@pytest.mark.parametrize("fault, said", [("segfault", "died in do step at t = 0.5 (killed by SIGSEGV)"),
+                                         ("exit", "died in do step at t = 0.5 (exit code 0)"),
+                                         ("hang", "do step at t = 0.5 did not return within 2 s")])
+def test_simulate_isolate_reports_the_crash(tmp_path, fault, said):
     """In process, ``_exit(0)`` ends simulate with exit 0 and nothing written, a segfault with
-    signal 11 and no message; with --isolate the command says what happened (exit 1)."""
+    signal 11 (the faulthandler says where), a hang never ends; with --isolate the command
+    says what happened (exit 1)."""
     fmu = faulty_fmu(tmp_path, fault)
     out = tmp_path / "out.csv"
-    plain = subprocess.run([sys.executable, "-m", "cosim", "simulate", str(fmu), "--stop-time", "1",
-                            "--output", str(out)], capture_output=True, text=True, timeout=120)
-    assert not out.exists() and plain.returncode in (0, -11)
-    if fault == "segfault":
-        assert "Fatal Python error: Segmentation fault" in plain.stderr  # (faulthandler: where)
+    if fault != "hang":
+        plain = subprocess.run([sys.executable, "-m", "cosim", "simulate", str(fmu), "--stop-time", "1",
+                                "--output", str(out)], capture_output=True, text=True, timeout=120)
+        assert not out.exists() and plain.returncode == {"segfault": -11, "exit": 0}[fault]
+        if fault == "segfault":
+            assert "Fatal Python error: Segmentation fault" in plain.stderr
     isolated = subprocess.run([sys.executable, "-m", "cosim", "simulate", str(fmu), "--stop-time", "1",
-                               "--isolate", "--output", str(out)], capture_output=True, text=True, timeout=120)
+                               "--isolate", "--step-timeout", "2", "--output", str(out)],
+                              capture_output=True, text=True, timeout=120)
     assert isolated.returncode == 1 and "Traceback" not in isolated.stderr, isolated.stderr
-    assert "the FMU's process died in do step at t = 0.5" in isolated.stderr
-    assert not out.exists()
+    assert said in isolated.stderr and not out.exists()
 
 
 def test_an_isolated_plant_with_a_bad_variable_fails_before_it_forks(tmp_path):

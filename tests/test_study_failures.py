@@ -93,7 +93,6 @@ def test_kill_9_of_study_a_leaves_no_worker_behind(fmus, tmp_path):
     of it is left (they kept the caller's pipes open, so a script waiting on it hung)."""
     import subprocess
     import sys
-    import time
 
     import psutil
 

@@ -40,7 +40,7 @@ from bokeh.application import Application
 from bokeh.application.handlers.function import FunctionHandler
 from bokeh.server.auth_provider import AuthProvider
 from bokeh.server.server import Server
-from tornado.web import HTTPError, RequestHandler
+from tornado.web import RequestHandler
 
 from cosim.errors import UsageError
 
