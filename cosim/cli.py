@@ -17,7 +17,7 @@ from .causalize import ExplicitODE, causalize
 from .errors import UsageError
 from .export import DEFAULT_MODELS, ExportError, build
 from .fmu_tools import SimulationSettings, fmu_summary, format_fmu_summary, simulate, write_csv
-from .interrupt import terminate_as_interrupt
+from .interrupt import stoppable_when_stuck, terminate_as_interrupt
 from .master import ALGORITHMS, CosimulationError, WiringError
 from .modelica import ModelicaError, load
 from .paths import cache_dir, library_path
@@ -58,7 +58,7 @@ examples:
 
 def main(argv: list[str] | None = None) -> int:
     try:
-        with terminate_as_interrupt():  # (from the start: loading the study plug-ins takes seconds)
+        with terminate_as_interrupt(), stoppable_when_stuck():  # (from the start: plug-ins load for seconds)
             argv = sys.argv[1:] if argv is None else list(argv)
             parser = _parser(named=set(argv))
             args = parser.parse_args(argv)

@@ -16,7 +16,13 @@ _PR_SET_PDEATHSIG = 1
 
 def die_with_parent(parent_pid: int) -> None:
     """SIGKILL this (forked) process when its parent dies (Linux's parent-death signal), and
-    at once if the parent has died already. Elsewhere a child sees its pipe close instead."""
+    at once if the parent has died already. Elsewhere a child sees its pipe close instead.
+    Also stops writing its signals to the parent's wakeup pipe, inherited with the fork (the
+    parent's stuck-call watcher reads it: cosim.interrupt)."""
+    try:
+        signal.set_wakeup_fd(-1)
+    except ValueError:  # (not the main thread)
+        pass
     if sys.platform.startswith("linux"):
         libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)

@@ -3,10 +3,12 @@ is written and the message says so. An interrupt is injected at a chosen point (
 the signal into KeyboardInterrupt wherever the main thread is); one test sends a real SIGTERM."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -133,3 +135,27 @@ def test_study_a_ctrl_c_while_writing_traces_still_writes_a_complete_summary(fmu
     on_disk = json.loads((tmp_path / "summary.json").read_text())
     assert on_disk["interrupted"] and on_disk["figures_incomplete"] and "figures" not in on_disk
     assert (tmp_path / on_disk["traces"]).exists() and summary["interrupted"] and no_temporaries(tmp_path)
+
+
+def test_sigterm_ends_a_run_stuck_in_a_hanging_fmu(tmp_path):
+    """An FMU whose doStep never returns (Dahlquist with an endless loop planted): Python
+    cannot act on SIGTERM inside that C call; after the grace period the command ends anyway
+    (exit 130, the message), instead of ignoring the signal for ever."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from test_isolated_plant import faulty_fmu
+
+    process = subprocess.Popen([sys.executable, "-m", "cosim", "simulate", str(faulty_fmu(tmp_path, "hang")),
+                                "--stop-time", "1", "--output", str(tmp_path / "out.csv")],
+                               stderr=subprocess.PIPE, text=True)
+    stat = Path(f"/proc/{process.pid}/stat")
+    while process.poll() is None and _cpu_seconds(stat) < 8.0:  # (start-up takes 2-3 s: then spinning in the FMU)
+        time.sleep(0.1)
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 130 and "did not return for 5 s" in err and "Traceback" not in err, err
+    assert not (tmp_path / "out.csv").exists()
+
+
+def _cpu_seconds(stat: Path) -> float:
+    fields = stat.read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
