@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import sys
 from itertools import groupby
@@ -66,6 +67,13 @@ def main(argv: list[str] | None = None) -> int:
                 parser.print_help()
                 return 2
             return args.run(args)
+    except BrokenPipeError as exc:
+        if not _stdout_closed():  # (a connection of the run's, not our reader)
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+        # The reader went away (`rehab-cosim inspect X | head`): end quietly, as cat does.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (no second error at exit)
+        return 141
     except (UsageError, SSPError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -79,6 +87,18 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted before anything had finished: no results were written", file=sys.stderr)
         return 130
+
+
+def _stdout_closed() -> bool:
+    """Has the reader of our standard output gone (a pipe with no reader reports an error)?"""
+    import select
+
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(event & select.POLLERR for _, event in poller.poll(0))
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def _os_error(exc: OSError) -> str:

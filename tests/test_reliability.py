@@ -242,3 +242,15 @@ def test_ctrl_c_while_the_command_starts_up_is_not_a_traceback():
                           text=True, timeout=120)
     assert done.returncode == 130 and "Traceback" not in done.stderr, done.stderr
     assert "interrupted before anything had finished" in done.stderr
+
+
+def test_output_into_a_closed_pipe_is_not_an_error():
+    """`rehab-cosim inspect X --json | head -c 10`: the reader has gone when the command
+    writes; no "Broken pipe" message, no traceback (exit 141, as a program killed by SIGPIPE)."""
+    import subprocess
+
+    process = subprocess.Popen([sys.executable, "-m", "cosim", "inspect", "Exoskeleton5DOF", "--json"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    process.stdout.close()  # (before it writes: start-up takes seconds)
+    err = process.stderr.read().decode()
+    assert process.wait(120) == 141 and err == "", err
