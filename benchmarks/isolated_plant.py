@@ -4,9 +4,9 @@
 
 The exoskeleton FMU (FMI 2.0, Co-Simulation, 5 torque inputs, q and q' out) stepped at 1 ms
 by the master with constant torques: in process (``Plant``, the master's Python loop, as for
-an isolated one), and isolated (``IsolatedPlant``: each read, write and step a
-message over a pipe to the child (reads and steps wait for the answer)). Prints each one's cost per step (the median of the
-repeats) and their ratio.
+an isolated one), and isolated (``IsolatedPlant``: a step, with the inputs and the outputs
+after it, is one round trip over a pipe to the child). Prints each one's cost per step (the
+median of the repeats) and their ratio.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ def main() -> None:
     print(f"in process: {plain * 1e6:8.1f} us per step")
     print(f"isolated:   {isolated * 1e6:8.1f} us per step")
     print(f"ratio isolated / in process: {isolated / plain:.2f} "
-          f"(+{(isolated - plain) * 1e6:.1f} us per step: two round trips and a message between processes)")
+          f"(+{(isolated - plain) * 1e6:.1f} us per step: a round trip between processes)")
 
 
 if __name__ == "__main__":

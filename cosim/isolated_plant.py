@@ -4,9 +4,10 @@
 arguments, same ports; the master runs it as any plant) whose parent side reads the
 model description and keeps the port buffers, as any plant does; a child process (forked
 when the plant opens) loads the FMU's binary into a plain :class:`~cosim.plant.Plant` and
-answers the requests (reset, write inputs, read outputs, step) over a pipe: writing the
-inputs is sent without waiting (an error in it is the answer to the next request), the
-others are answered. The parent waits for each answer with a watchdog:
+answers the requests (reset, read outputs, step) over a pipe. Inputs written go with the
+next request, and a step's answer brings the outputs after it, which the master reads next
+(unless it writes inputs first): a step of a plant without feedthrough is one round trip.
+The parent waits for each answer with a watchdog:
 
 - the FMU crashes (a segfault, ``abort``, ``_exit`` inside an FMI call): the pipe closes and
   the call raises :class:`~cosim.plant.PlantError` naming the call, the time and how the
@@ -48,7 +49,7 @@ class IsolatedPlant(Plant):
             raise PlantError(f"plant {self.name!r}: step_timeout must be positive, not {step_timeout}", self.name)
         self.step_timeout = float(step_timeout)
         self._process = self._connection = None
-        self._events: list = []
+        self._events, self._inputs, self._outputs = [], None, None
 
     # ------------------------------------------------------------------ life cycle
     def open(self) -> None:
@@ -90,22 +91,28 @@ class IsolatedPlant(Plant):
     def reset(self, duration: float | None = None) -> None:
         if self._process is None:
             self.open()
-        self._events = []
+        self._events, self._inputs, self._outputs = [], None, None
         self._ask("reset", 0.0, duration)
 
     # -------------------------------------------------------------------- stepping
     def write_inputs(self, t: float) -> None:
-        """Sent without waiting: an error in it is the answer to the next request."""
+        """Kept here and sent with the next request (a read or a step)."""
         if self.inputs:
-            self._tell("write inputs", t, {p: a.copy() for p, a in self.input_ports.items()})
+            self._inputs = (t, {p: a.copy() for p, a in self.input_ports.items()})
+            self._outputs = None  # (they may depend on the inputs)
 
     def read_outputs(self, t: float) -> None:
-        values = self._ask("read outputs", t)
+        """The outputs the last step sent along, if no input was written since; else asked for."""
+        values, self._outputs = self._outputs or self._ask("read outputs", t, self._take_inputs()), None
         for port, array in self.output_ports.items():
             array[:] = values[port]
 
     def do_step(self, t: float, h: float) -> None:
-        self._events = self._ask("do step", t, h)
+        self._events, self._outputs = self._ask("do step", t, self._take_inputs(), h)
+
+    def _take_inputs(self):
+        inputs, self._inputs = self._inputs, None
+        return inputs
 
     @property
     def events(self) -> list[tuple[float, str]]:
@@ -118,13 +125,6 @@ class IsolatedPlant(Plant):
     @property
     def instance(self):
         return None
-
-    def _tell(self, call: str, t: float, *args) -> None:
-        """Send a request whose answer is not awaited."""
-        try:
-            self._connection.send((call, t, *args))
-        except (OSError, AttributeError):
-            raise self._died(call, t) from None
 
     def _ask(self, call: str, t: float, *args):
         """Send one request, wait for its answer within ``step_timeout``: its value, or the
@@ -167,51 +167,57 @@ def _serve(connection, parent_end, parent_pid: int, path: str, settings: dict) -
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, signal.SIG_IGN)  # (the parent decides; it kills this process)
     faulthandler.enable()  # a crash in the FMU prints its native stack on stderr
-    plant, failed = None, None  # (the error of a request not waited for, answered next)
+    server = _Server(path, settings)
     try:
-        while True:
-            request = connection.recv()
-            call = request[0]
-            if call == "close":
-                return
-            if failed is not None:
-                if call != "write inputs":
-                    connection.send(("error", failed))
-                    failed = None
-                continue
+        while (request := connection.recv())[0] != "close":
             try:
-                if call == "open":
-                    start = settings.pop("start_time")
-                    plant = Plant(path, **settings)
-                    plant.start_time = start
-                    plant.open()
-                    value = None
-                elif call == "reset":
-                    plant.reset(request[2])
-                    value = None
-                elif call == "write inputs":
-                    for port, array in request[2].items():
-                        plant.input_ports[port][:] = array
-                    plant.write_inputs(request[1])
-                    value = None
-                elif call == "read outputs":
-                    plant.read_outputs(request[1])
-                    value = {p: np.array(a) for p, a in plant.output_ports.items()}
-                else:  # do step
-                    plant.do_step(request[1], request[2])
-                    value = plant.events
-                if call != "write inputs":
-                    connection.send(("ok", value))
+                connection.send(("ok", server.answer(*request)))
             except Exception as exc:  # noqa: BLE001 - the parent raises it, named
                 if not isinstance(exc, PlantError):
-                    exc = PlantError(f"plant {settings['name']!r}: {call}: {exc}", settings["name"], "",
-                                     request[1] if len(request) > 1 else None)
-                if call == "write inputs":
-                    failed = exc
-                else:
-                    connection.send(("error", exc))
+                    exc = PlantError(f"plant {settings['name']!r}: {request[0]}: {exc}", settings["name"], "",
+                                     request[1])
+                connection.send(("error", exc))
     except (EOFError, OSError):
         return  # the parent has gone
     finally:
-        if plant is not None:
-            plant.close()
+        server.close()
+
+
+class _Server:
+    """The child's plant and what each request does to it."""
+
+    def __init__(self, path: str, settings: dict):
+        self.path, self.settings, self.plant = path, dict(settings), None
+
+    def answer(self, call: str, t: float, *args):
+        if call == "open":
+            start = self.settings.pop("start_time")
+            self.plant = Plant(self.path, **self.settings)
+            self.plant.start_time = start
+            self.plant.open()
+            return None
+        if call == "reset":
+            self.plant.reset(args[0])
+            return None
+        inputs = args[0]
+        if inputs is not None:  # written before this request: (time, {port: values})
+            for port, values in inputs[1].items():
+                self.plant.input_ports[port][:] = values
+            self.plant.write_inputs(inputs[0])
+        if call == "read outputs":
+            self.plant.read_outputs(t)
+            return self._outputs()
+        self.plant.do_step(t, args[1])
+        try:  # the outputs at t + h, sent along: the master reads them next, unless it writes first
+            self.plant.read_outputs(t + args[1])
+            outputs = self._outputs()
+        except PlantError:
+            outputs = None  # (asked for again, so that the error comes from the read)
+        return self.plant.events, outputs
+
+    def _outputs(self) -> dict:
+        return {port: np.array(values) for port, values in self.plant.output_ports.items()}
+
+    def close(self) -> None:
+        if self.plant is not None:
+            self.plant.close()
