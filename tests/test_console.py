@@ -45,9 +45,10 @@ def start_console(*options) -> tuple[subprocess.Popen, str]:
 
 @pytest.fixture(scope="module")
 def console(tmp_path_factory):
-    """The console as a user runs it; yields (url, out_dir)."""
+    """The console as a user runs it, at half real time (R1's section lasts 130 s: on a loaded
+    machine the live test's steps take a minute or more before it pauses); yields (url, out_dir)."""
     out = tmp_path_factory.mktemp("console")
-    process, url = start_console("--out", str(out))
+    process, url = start_console("--out", str(out), "--realtime", "0.5")
     yield url, out
     process.terminate()
     assert process.wait(30) == 0
@@ -68,9 +69,11 @@ def api(url, path, body=None, headers=None):
 
 
 def wait_for(condition, timeout, what):
+    """Poll ``condition`` until it holds; fail after ``timeout`` s saying ``what`` (a text, or
+    a function giving one then)."""
     start = time.monotonic()
     while not condition():
-        assert time.monotonic() - start < timeout, f"timed out waiting for {what}"
+        assert time.monotonic() - start < timeout, f"timed out waiting for {what() if callable(what) else what}"
         time.sleep(0.2)
 
 
@@ -146,7 +149,8 @@ def test_a_live_section_from_the_page(console, browser, tmp_path):
     assert "<b>running</b>" in status_text and "therapist's 8.5 N" in status_text
 
     page.get_by_role("button", name="Pause").click()
-    wait_for(lambda: api(url, "status")[1]["state"] == "paused", 60, "the pause")
+    wait_for(lambda: api(url, "status")[1]["state"] == "paused", 60,
+             lambda: f"the pause (the console says {api(url, 'status')[1]['message']!r})")
     seen = [points(page)]  # what was simulated before the pause reaches the page: then no more
     wait_for(lambda: seen.append(points(page)) or seen[-3:] == [seen[-1]] * 3, 60, "the page to catch up")
     paused = points(page), api(url, "status")[1]["samples"]
