@@ -19,6 +19,7 @@ from .errors import UsageError
 from .export import DEFAULT_MODELS, ExportError, build
 from .fmu_tools import SimulationSettings, fmu_summary, format_fmu_summary, simulate, write_csv
 from .interrupt import stoppable_when_stuck, terminate_as_interrupt
+from .isolated_plant import DEFAULT_STEP_TIMEOUT
 from .master import ALGORITHMS, CosimulationError, WiringError
 from .modelica import ModelicaError, load
 from .paths import cache_dir, library_path
@@ -188,7 +189,7 @@ def _parser(named: set[str]) -> argparse.ArgumentParser:
                      help="run the FMU in a process of its own: a crash or a hang in it is reported "
                           "(with the time) instead of ending this process (each step costs more)")
     sim.add_argument("--step-timeout", type=positive_float, default=None, metavar="S",
-                     help="with --isolate: the longest an FMI call may take (default 60 s)")
+                     help=f"with --isolate: the longest an FMI call may take (default {DEFAULT_STEP_TIMEOUT:g} s)")
     sim.add_argument("--input", type=Path, default=None, help="input CSV")
     sim.add_argument("--input-hold", action="store_true",
                      help="hold every input between CSV rows instead of interpolating")
@@ -254,7 +255,7 @@ def _simulate(args) -> int:
         values[name.strip()] = value  # converted by the variable's type (integers exactly)
     if args.step_timeout is not None and not args.isolate:
         raise UsageError("--step-timeout applies with --isolate")
-    timeout = (args.step_timeout or 60.0) if args.isolate else None
+    timeout = (args.step_timeout or DEFAULT_STEP_TIMEOUT) if args.isolate else None
     settings = SimulationSettings(args.start_time, args.stop_time, args.step, args.tolerance,
                                   values, args.input, args.input_hold, args.interface, timeout)
     out = _output(args)

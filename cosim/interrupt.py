@@ -115,15 +115,7 @@ def _watch(read_end: int, done: threading.Event, grace: float) -> None:
 
 
 def _position(thread: int):
-    """Where ``thread`` is: its innermost frame (the object itself, so that a new frame
-    cannot take its place) and instruction."""
+    """Where ``thread`` is: its innermost frame and instruction (the frame object itself, held,
+    so that a new frame cannot take its place; frames compare by identity)."""
     frame = sys._current_frames().get(thread)
-    return None if frame is None else _Position(frame, frame.f_lasti)
-
-
-class _Position:
-    def __init__(self, frame, instruction: int):
-        self.frame, self.instruction = frame, instruction
-
-    def __eq__(self, other):
-        return isinstance(other, _Position) and self.frame is other.frame and self.instruction == other.instruction
+    return None if frame is None else (frame, frame.f_lasti)

@@ -17,8 +17,8 @@ The parent waits for each answer with a watchdog:
   them and is killed when the plant closes, or dies with its parent).
 
 The master treats the error like any plant's: the trial fails, the finished trials are
-kept. Each call costs a round trip between processes (measured in
-``benchmarks/isolated_plant.py``); an isolated plant is stepped in Python, never batched.
+kept. The round trips cost (``benchmarks/isolated_plant.py``); an isolated plant is stepped
+in Python, never batched.
 """
 
 from __future__ import annotations
@@ -103,7 +103,8 @@ class IsolatedPlant(Plant):
 
     def read_outputs(self, t: float) -> None:
         """The outputs the last step sent along, if no input was written since; else asked for."""
-        values, self._outputs = self._outputs or self._ask("read outputs", t, self._take_inputs()), None
+        values = self._outputs if self._outputs is not None else self._ask("read outputs", t, self._take_inputs())
+        self._outputs = None
         for port, array in self.output_ports.items():
             array[:] = values[port]
 

@@ -82,11 +82,11 @@ class StudyConfig:
         trial_steps(self.duration, self.step)  # (a WiringError, a ValueError, for the rest)
         if self.iterations < 1:
             raise ValueError(f"iterations must be >= 1, not {self.iterations}")
-        for name in ("drive_inertia", "u_max", "cutoff_hz", "omega"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= (0 if name == "drive_inertia" else 1e-300)):
-                raise ValueError(f"{name.replace('_', '-')} must be a finite number "
-                                 f"{'>= 0' if name == 'drive_inertia' else '> 0'}, not {value}")
+        if not (math.isfinite(self.drive_inertia) and self.drive_inertia >= 0):
+            raise ValueError(f"drive-inertia must be a finite number >= 0, not {self.drive_inertia}")
+        for name in ("u_max", "cutoff_hz", "omega"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"{name.replace('_', '-')} must be a finite number > 0, not {getattr(self, name)}")
         nyquist = 0.5 / self.step
         if self.q_filter_hz is not None and not 0 < self.q_filter_hz < nyquist:
             raise ValueError(f"the Q-filter cut-off (--q-filter) must lie between 0 and {nyquist:g} Hz "
@@ -238,10 +238,9 @@ def run_controllers(config: StudyConfig, kinds: list[str], progress=None) -> dic
         lockstep = Lockstep(masters) if len(masters) > 1 and not all(m.runs_natively for m in masters) else None
         active = dict(zip(kinds, masters))
         for iteration in range(1, config.iterations + 1):
+            if lockstep is not None and len(active) < len(lockstep.masters):
+                lockstep = None  # (a law has failed: the lockstep steps all of them; the others go on alone)
             results = _trial(config, active, lockstep, runs, iteration)
-            if lockstep is not None and len(results) < len(active):  # one failed: the others alone
-                lockstep = None
-                results = _trial(config, {k: active[k] for k in results}, None, runs, iteration)
             for kind in [k for k in active if k not in results]:
                 del active[kind]
             for kind, result in list(results.items()):
@@ -271,15 +270,17 @@ def run_controllers(config: StudyConfig, kinds: list[str], progress=None) -> dic
 
 def _trial(config: StudyConfig, active: dict, lockstep, runs: dict, iteration: int) -> dict:
     """One trial of each active law: {kind: result} of those that finished. A law whose
-    trial failed is marked so in its run (``runs[kind]["failed"]``) and left out."""
+    trial failed is marked so in its run (``runs[kind]["failed"]``) and left out; when one
+    fails in ``lockstep``, the others' trial is run again without it, each alone."""
     if lockstep is not None:
         try:
             return dict(zip(active, lockstep.run_trial(config.duration)))
         except CosimulationError as exc:
-            kind = list(active)[exc.instance] if getattr(exc, "instance", None) is not None else None
-            for failed in ([kind] if kind else active):
-                _failed(runs[failed], iteration, exc)
-            return {k: None for k in active if k != kind} if kind else {}
+            instance = getattr(exc, "instance", None)
+            failed = list(active) if instance is None else [list(active)[instance]]
+            for kind in failed:
+                _failed(runs[kind], iteration, exc)
+            return _trial(config, {k: m for k, m in active.items() if k not in failed}, None, runs, iteration)
     results = {}
     for kind, master in active.items():
         try:
@@ -397,7 +398,7 @@ def main(config: StudyConfig, starts: list[str], out_dir: str | Path, workers: i
     out_dir = Path(out_dir)
     total = len(starts) * len(config.controllers) * config.iterations
     finished = {}  # start -> (config, runs, summary)
-    lost = []  # the starts (or laws) that failed before any iteration finished
+    lost = []  # the failures of the starts of which no iteration finished
     wall = time.perf_counter()
     configs = [replace(config, start=start) for start in starts]
     with tqdm(total=total, unit="trial", desc="study A", disable=None) as bar:
@@ -424,11 +425,12 @@ def main(config: StudyConfig, starts: list[str], out_dir: str | Path, workers: i
             runs, seconds = outcome if outcome is not None else ({}, 0.0)
             if any(r["rms_error"] for r in runs.values()):
                 finished[cfg.start] = (cfg, runs, _summary(cfg, runs, seconds))
-            lost += [{"start": cfg.start, "controller": k, **r["failed"]} for k, r in runs.items()
-                     if "failed" in r and not r["rms_error"]]
+            else:
+                lost += [{"start": cfg.start, "controller": k, **r["failed"]} for k, r in runs.items()
+                         if "failed" in r]
     if not finished:
         if lost:
-            raise StudyFailed(lost, None)
+            raise StudyFailed(lost)
         raise KeyboardInterrupt("no iteration had finished")
     with deferred(raise_after=False) as stopped:  # traces and summary belong together
         for cfg, runs, s in finished.values():
@@ -443,7 +445,7 @@ def main(config: StudyConfig, starts: list[str], out_dir: str | Path, workers: i
         summary["interrupted"] = True
         summary["figures_incomplete"] = True
     summary = summary_with_schema(summary)  # (after the figures: a start's summary names them)
-    failures = lost + [f for _, _, s in finished.values() for f in s["failures"] if f not in lost]
+    failures = lost + [f for _, _, s in finished.values() for f in s["failures"]]
     if failures:
         summary["failures"] = failures
     with deferred(raise_after=False):  # everything is finished: written whatever arrives
@@ -461,7 +463,7 @@ def describe_failures(failures: list[dict]) -> str:
 class StudyFailed(CosimulationError):
     """Every law failed before any iteration finished (nothing is written)."""
 
-    def __init__(self, failures: list[dict], written: Path | None = None):
+    def __init__(self, failures: list[dict]):
         self.failures = failures
         super().__init__(describe_failures(failures) + "\nno iteration had finished: nothing was written", "")
 

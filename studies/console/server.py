@@ -70,11 +70,11 @@ class Guard(AuthProvider):
         if self.hosts is not None and host not in self.hosts:
             return f"refused: Host {host!r} is not this console's address"
         if self.token is not None:
-            given = handler.get_argument("token", None) or handler.get_cookie(TOKEN_COOKIE) or \
-                request.headers.get("X-Console-Token", "")
+            in_url = handler.get_argument("token", None)
+            given = in_url or handler.get_cookie(TOKEN_COOKIE) or request.headers.get("X-Console-Token", "")
             if not hmac.compare_digest(given.encode(), self.token.encode()):
                 return "refused: this console needs its token (open the URL it printed, with ?token=...)"
-            if handler.get_argument("token", None) and hasattr(handler, "set_cookie"):
+            if in_url and hasattr(handler, "set_cookie"):
                 handler.set_cookie(TOKEN_COOKIE, self.token, httponly=True, samesite="Strict")
         if request.method not in ("GET", "HEAD", "OPTIONS"):
             origin = request.headers.get("Origin")
