@@ -26,9 +26,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .paths import cache_dir
+from .paths import cache_dir, package_path
 
-__all__ = ["CompiledFunction", "build_library"]
+__all__ = ["CompiledFunction", "build_library", "native_library"]
 
 FLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off")
 
@@ -121,6 +121,16 @@ def build_library(name: str, code: str, directory: Path, what: str = "") -> Path
             raise RuntimeError(f"{compiler} could not compile {what or name}:\n{result.stderr[-2000:]}")
         os.replace(built, library)  # atomic: a concurrent build leaves the same file
     return library
+
+
+def native_library(name: str) -> ctypes.CDLL | None:
+    """``cosim/native/NAME.c`` compiled once into the per-user cache and loaded, or None
+    without a C compiler."""
+    source = package_path("cosim", "native", f"{name}.c").read_text()
+    try:
+        return ctypes.CDLL(str(build_library(name, source, cache_dir() / "compiled")))
+    except RuntimeError:
+        return None
 
 
 def _compiler_version(compiler: str) -> str:

@@ -20,8 +20,7 @@ from __future__ import annotations
 import ctypes
 import functools
 
-from .compiled import build_library
-from .paths import cache_dir, package_path
+from .compiled import native_library
 from .plant import Plant
 
 __all__ = ["PlantBatch", "batchable"]
@@ -44,10 +43,8 @@ class _PlantCalls(ctypes.Structure):
 @functools.cache
 def _library():
     """The compiled loop, or None without a C compiler."""
-    source = package_path("cosim", "native", "fmi_batch.c").read_text()
-    try:
-        library = ctypes.CDLL(str(build_library("fmi_batch", source, cache_dir() / "compiled")))
-    except RuntimeError:
+    library = native_library("fmi_batch")
+    if library is None:
         return None
     for name, args in (("batch_step", [ctypes.c_double, ctypes.c_double]), ("batch_read", [ctypes.c_int])):
         function = getattr(library, name)

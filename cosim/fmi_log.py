@@ -15,8 +15,7 @@ import functools
 import itertools
 from typing import Callable
 
-from .compiled import build_library
-from .paths import cache_dir, package_path
+from .compiled import native_library
 
 __all__ = ["formatting_logger", "release"]
 
@@ -36,10 +35,8 @@ _sink = _SINK(_deliver)  # (kept alive here: C holds its address)
 
 @functools.cache
 def _library():
-    source = package_path("cosim", "native", "fmi_log.c").read_text()
-    try:
-        library = ctypes.CDLL(str(build_library("fmi_log", source, cache_dir() / "compiled")))
-    except RuntimeError:
+    library = native_library("fmi_log")
+    if library is None:
         return None
     library.rc_set_log_sink.argtypes = [_SINK]
     library.rc_set_log_sink(_sink)
