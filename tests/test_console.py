@@ -113,8 +113,7 @@ def test_a_live_section_from_the_page(console, browser, tmp_path):
     wait_for(lambda: api(url, "status")[1]["state"] == "running", 180, "the section to run")
     wait_for(lambda: points(page) > 0, 60, "the first points")
     before = points(page)
-    time.sleep(2.0)
-    assert points(page) > before  # the plots grow as the section runs
+    wait_for(lambda: points(page) > before, 60, "the plots to grow as the section runs")
 
     # The therapist changes the resistance from the page: the co-simulation's own recorded
     # command (the Therapist block's output) follows within 0.1 s of simulated time.
@@ -123,7 +122,8 @@ def test_a_live_section_from_the_page(console, browser, tmp_path):
     wait_for(lambda: api(url, "status")[1]["resistance_changes"], 60, "the change")
     change = api(url, "status")[1]["resistance_changes"][-1]
     assert change["value_N"] == 8.5
-    time.sleep(0.5)
+    wait_for(lambda: api(url, "traces?since=0")[1]["t"][-1] > change["requested_at_s"] + 0.1, 60,
+             "0.1 s of simulated time after the change")
     traces = api(url, "traces?since=0")[1]
     after = [(t, f[0]) for t, f in zip(traces["t"], traces["f_cmd"]) if t > change["requested_at_s"]]
     first = next(t for t, f in after if f == 8.5)
@@ -139,7 +139,8 @@ def test_a_live_section_from_the_page(console, browser, tmp_path):
         page.get_by_role("button", name="Set resistance").click()
         page.get_by_text("Refused: ").filter(has_text=reason).wait_for()
     assert api(url, "status")[1]["therapist_resistance_N"] == 8.5
-    time.sleep(1.0)  # the change in the plots
+    wait_for(lambda: page.evaluate("() => Bokeh.documents[0].get_model_by_name('traces').data.f_cmd.includes(8.5)"),
+             60, "the change in the plots")
     shot(page, "console_live.png", tmp_path)
 
     # A second page sees the same run.

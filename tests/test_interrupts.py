@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -15,6 +16,7 @@ import pytest
 import studies.exo_nilc as exo_nilc
 from cosim.cli import main
 from cosim.master import Master
+from cosim.plant import EXTRACT_PREFIX
 from studies.exo_nilc import StudyConfig
 
 
@@ -92,7 +94,9 @@ def test_sigterm_stops_simulate_with_nothing_half_written(fmus, tmp_path):
     process = subprocess.Popen([sys.executable, "-m", "cosim", "simulate", str(fmus[("Exoskeleton5DOF", 2)].path),
                                 "--stop-time", "2000", "--step", "0.001", "--output", str(out)],
                                stderr=subprocess.PIPE, text=True)
-    time.sleep(8.0)  # past start-up, inside the run (2,000 s at 1 ms take about a minute)
+    unpacked = Path(tempfile.gettempdir()).glob  # the run has opened its plant: inside the run (about a minute)
+    while process.poll() is None and not list(unpacked(f"{EXTRACT_PREFIX}{process.pid}-*")):
+        time.sleep(0.1)
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate(timeout=60)
     assert process.returncode == 130, err
