@@ -30,6 +30,7 @@ import tempfile
 import zipfile
 from importlib import import_module, resources
 from pathlib import Path
+from xml.etree import ElementTree
 
 import cloudpickle
 
@@ -76,9 +77,33 @@ def export_block(block: Block, name: str, path: str | Path, by_value: tuple[str,
         finally:
             if str(tmp) in sys.path:  # the builder imported the slave from here
                 sys.path.remove(str(tmp))
+        _list_initial_unknowns(built)
         path.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(built), path)
     return path
+
+
+def _list_initial_unknowns(fmu: Path) -> None:
+    """Add the ``ModelStructure/InitialUnknowns`` that pythonfmu leaves out: FMI 2.0 requires
+    every output (all ours are ``initial="calculated"``) to be listed there, and
+    ``fmpy.validate_fmu`` rejects the FMU without it. A block's initial outputs depend on no
+    input (``dependencies=""``)."""
+    with zipfile.ZipFile(fmu) as z:
+        entries = [(info, z.read(info)) for info in z.infolist()]
+    for i, (info, data) in enumerate(entries):
+        if info.filename == "modelDescription.xml":
+            root = ElementTree.fromstring(data)
+            structure = root.find("ModelStructure")
+            outputs = structure.find("Outputs")
+            initial = ElementTree.Element("InitialUnknowns")
+            for unknown in ([] if outputs is None else outputs):
+                ElementTree.SubElement(initial, "Unknown", index=unknown.get("index"), dependencies="")
+            if len(initial):
+                structure.append(initial)  # (after Outputs and Derivatives, as the schema orders them)
+            entries[i] = (info, ElementTree.tostring(root, encoding="UTF-8", xml_declaration=True))
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
+        for info, data in entries:
+            z.writestr(info, data)
 
 
 def _installed(package: str) -> Path:

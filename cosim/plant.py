@@ -48,7 +48,7 @@ from .fmi_log import release as release_logger
 from .model_exchange import MEIntegrator, METerminated
 from .port_types import VALUE_TYPES, empty, to_fmi
 
-__all__ = ["PlantError", "PlantTerminated", "PortMap", "Plant", "expand_names"]
+__all__ = ["PlantError", "PlantTerminated", "PortMap", "Plant", "chosen_interface", "expand_names"]
 
 _RANGE = re.compile(r"^(?P<base>.+)\[(?P<lo>\d+):(?P<hi>\d+)\]$")
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
@@ -177,6 +177,34 @@ class PortMap:
         return cls(**{k: dict(v) for k, v in data.items()}, feedthrough=feedthrough)
 
 
+def chosen_interface(fmu: str | Path, interface: str = "auto") -> str:
+    """"cs" or "me": the interface a :class:`Plant` of ``fmu`` runs for ``interface`` (for
+    "auto": Co-Simulation if the FMU offers it, else Model Exchange)."""
+    path = Path(fmu)
+    try:
+        md = read_model_description(str(path))
+    except Exception as exc:
+        raise PlantError(f"{path} is not a readable FMU: {exc}") from None
+    return _choose_interface(md, interface, path.stem, path)
+
+
+def _choose_interface(md, interface: str, name: str, path: Path) -> str:
+    if interface not in INTERFACES:
+        raise PlantError(f"plant {name!r}: interface must be one of {', '.join(INTERFACES)}, "
+                         f"not {interface!r}", name)
+    offered = [label for label, kind in _INTERFACE_NAMES if getattr(md, kind, None) is not None]
+    has = {"cs": md.coSimulation is not None, "me": md.modelExchange is not None}
+    chosen = interface if interface != "auto" else ("cs" if has["cs"] else "me")
+    if not has[chosen]:
+        wanted = "Co-Simulation" if chosen == "cs" else "Model Exchange"
+        if interface == "auto":
+            wanted = "Co-Simulation or Model Exchange"
+        raise PlantError(f"plant {name!r}: {path.name} offers "
+                         f"{' and '.join(offered) or 'no interface'} but no {wanted}; "
+                         "rehab-cosim runs Co-Simulation and Model Exchange FMUs", name)
+    return chosen
+
+
 class Plant:
     """An FMU driven through its port map. Create, then :meth:`open` (the master does both)."""
 
@@ -214,7 +242,7 @@ class Plant:
         if self.version not in (2, 3):
             raise PlantError(f"plant {self.name!r}: {self.path.name} is an FMI {self.md.fmiVersion} "
                              "FMU; rehab-cosim runs FMI 2.0 and 3.0", self.name)
-        self.interface = self._choose_interface(interface)
+        self.interface = _choose_interface(self.md, interface, self.name, self.path)
         self._kind = self.md.coSimulation if self.interface == "cs" else self.md.modelExchange
         self._check_binary()
         self._vars = {v.name: v for v in self.md.modelVariables}
@@ -236,23 +264,6 @@ class Plant:
         self._me: MEIntegrator | None = None
         self._unzip_dir = None
         self._initial_state = None
-
-    def _choose_interface(self, interface: str) -> str:
-        """"cs" or "me": the one asked for, or for "auto" CS if offered, else ME."""
-        if interface not in INTERFACES:
-            raise PlantError(f"plant {self.name!r}: interface must be one of {', '.join(INTERFACES)}, "
-                             f"not {interface!r}", self.name)
-        offered = [label for label, kind in _INTERFACE_NAMES if getattr(self.md, kind, None) is not None]
-        has = {"cs": self.md.coSimulation is not None, "me": self.md.modelExchange is not None}
-        chosen = interface if interface != "auto" else ("cs" if has["cs"] else "me")
-        if not has[chosen]:
-            wanted = "Co-Simulation" if chosen == "cs" else "Model Exchange"
-            if interface == "auto":
-                wanted = "Co-Simulation or Model Exchange"
-            raise PlantError(f"plant {self.name!r}: {self.path.name} offers "
-                             f"{' and '.join(offered) or 'no interface'} but no {wanted}; "
-                             "rehab-cosim runs Co-Simulation and Model Exchange FMUs", self.name)
-        return chosen
 
     def _check_binary(self) -> None:
         """The archive must hold a binary for this platform (sources are not compiled)."""

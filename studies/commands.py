@@ -104,8 +104,8 @@ def _export_option(parser, what: str) -> None:
 
 
 def _print_export(summary: dict) -> int:
-    print(f"wrote {summary['exported']} (run it with `rehab-cosim simulate "
-          f"{summary['exported']}`, or with any SSP master: docs/ssp.md)")
+    print(f"wrote {summary['exported']}, stepped Jacobi as other masters step it (run it with "
+          f"`rehab-cosim simulate {summary['exported']}`, or with any SSP master: docs/ssp.md)")
     return 0
 
 

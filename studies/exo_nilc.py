@@ -331,13 +331,15 @@ def _finish(config: StudyConfig, kind: str, controller, out: dict) -> None:
 
 
 def export_ssp(config: StudyConfig, path: str | Path, kind: str = "nilc") -> Path:
-    """The closed loop of the first trial (FMUs, blocks, connections, step) as an SSP."""
+    """The closed loop of the first trial (FMUs, blocks, connections, step) as an SSP, stepped
+    Jacobi, as other masters step it (the study itself runs Gauss-Seidel)."""
     from cosim.ssp import save
 
     arm, patient, paths = _plants(config)
     q_min, q_max = joint_limits(start_values(paths["Exoskeleton5DOF"]), N)
     wiring = _wiring(config, learning_law(config, kind), arm, patient, q_min, q_max).wiring
-    return save(wiring, path, config.step, config.duration, name=f"exo_nilc_{kind}_{config.start}")
+    return save(wiring, path, config.step, config.duration, algorithm="jacobi",
+                name=f"exo_nilc_{kind}_{config.start}")
 
 
 def run_study(config: StudyConfig, progress=None) -> dict:

@@ -64,7 +64,7 @@ from cosim.atomic import write_atomic
 from cosim.blocks import PDController, Sum, Table
 from cosim.errors import UsageError
 from cosim.master import Master, Wiring
-from cosim.plant import Plant, PortMap
+from cosim.plant import Plant, PlantError, PortMap, chosen_interface
 
 __all__ = ["ReportConfig", "ReportConfigError", "load_config", "run_report"]
 
@@ -200,11 +200,26 @@ def reference_samples(config: ReportConfig, times: np.ndarray) -> np.ndarray:
     return values
 
 
-def model(config: ReportConfig, fmu: Path) -> control.StateSpace:
-    """The discrete model from the learnt input to the tracked outputs, feedback closed."""
+def interface(config: ReportConfig, fmu: Path) -> str:
+    """The one interface ("cs" or "me") both the linearisation and the co-simulation go
+    through: the TOML's; for "auto", Model Exchange for a model built here (exact Jacobians),
+    else the plant's own choice (CS if offered). A CS FMU's embedded solver and our ME
+    integrator are different discretisations of the model: linearised through one and
+    co-simulated through the other, a linear plant looked as if it departed from its model."""
+    if config.modelica is not None and config.interface == "auto":
+        return "me"
     try:
-        sys = linearize_fmu(fmu, config.inputs, config.outputs + config.rates,
-                            interface=config.interface, step=config.step)
+        return chosen_interface(fmu, config.interface)
+    except PlantError as exc:
+        config.fail(f"[plant] {exc}")
+
+
+def model(config: ReportConfig, fmu: Path) -> control.StateSpace:
+    """The discrete model from the learnt input to the tracked outputs, feedback closed
+    (``config.interface`` resolved by :func:`interface`)."""
+    try:
+        sys = linearize_fmu(fmu, config.inputs, config.outputs + config.rates, interface=config.interface,
+                            step=config.step, samples=config.samples)  # (CS: the trial's Markov parameters)
     except LinearizationError as exc:
         config.fail(f"[plant] {exc}")
     sys = sys if sys.isdtime(strict=True) else discretize(sys, config.step)
@@ -313,6 +328,7 @@ def run_report(config_path: str | Path, out_dir: str | Path) -> dict:
     config = load_config(config_path)
     out_dir = Path(out_dir)
     fmu = plant_fmu(config, out_dir)
+    config.interface = interface(config, fmu)
     G = model(config, fmu)
     chosen = design(config, G)
     times = np.arange(config.samples) * config.step
@@ -328,6 +344,7 @@ def run_report(config_path: str | Path, out_dir: str | Path) -> dict:
     a = chosen.analysis
     summary = {
         "config": str(config.path), "plant": str(fmu.name), "law": config.law,
+        "interface": config.interface,
         "q_filter_hz": getattr(chosen.law, "q_filter_hz", None),
         "lead": chosen.law.design.shift if config.law == "norm-optimal" else chosen.law.lead,
         "model": {"states": G.nstates, "inputs": G.ninputs, "outputs": G.noutputs, "dt": config.step},

@@ -233,12 +233,14 @@ RECORD = ["wam.p", "wam.v", "patient.F", "patient.fatigue", "patient.activation"
 
 
 def export_ssp(config: SectionConfig, path: str | Path) -> Path:
-    """The section's closed loop (WAM, patient, every block; the section's length) as an SSP."""
+    """The section's closed loop (WAM, patient, every block; the section's length) as an SSP,
+    stepped Jacobi, as other masters step it (the section itself runs Gauss-Seidel)."""
     from cosim.ssp import save
 
     rig = _wiring(config, _arm())
     duration = round(config.cycles * rig.setup.cycle / config.step) * config.step
-    return save(rig.wiring, path, config.step, duration, name=f"wam_section_{config.patient}")
+    return save(rig.wiring, path, config.step, duration, algorithm="jacobi",
+                name=f"wam_section_{config.patient}")
 
 
 def simulate_section(config: SectionConfig, arm: ArmModel | None = None, progress=None,

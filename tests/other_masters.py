@@ -8,7 +8,6 @@ runs without rehab-cosim; run as a script so that the import blocker comes first
 
 import importlib.abc
 import json
-import os
 import sys
 import zipfile
 
@@ -66,6 +65,3 @@ if __name__ == "__main__":
     master, ssp, step, stop, component, *names = sys.argv[1:]
     run = {"libcosim": libcosim, "fmpy": fmpy}[master]
     print(json.dumps(run(ssp, float(step), float(stop), component, names)), flush=True)
-    # The rows are out. Skip the interpreter's teardown: libcosim freeing its Python-FMU
-    # instances while Python finalises can abort the process ("corrupted double-linked list").
-    os._exit(0)

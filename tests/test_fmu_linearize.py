@@ -97,3 +97,15 @@ def test_a_co_simulation_only_fmu_from_another_exporter(python_plant):
         linearize_fmu(python_plant, "torque_1", "angle_1", x=[0.0, 0.0], step=1e-3)
     with pytest.raises(LinearizationError, match="has no variable|no variable"):
         linearize_fmu(python_plant, "torque_9", "angle_1", step=1e-3)
+
+
+def test_eras_order_stops_at_the_largest_drop_not_at_an_embedded_solvers_floor():
+    """Hand-made Hankel singular values: two modes above a floor at 1e-5 (an embedded
+    solver's error) give order 2; modes down to 1e-3 then round-off give 3; a drop below
+    tol counts; all above tol keeps all."""
+    from cosim.analysis.impulse_response import numerical_order
+
+    assert numerical_order(np.array([1.0, 0.5, 2e-5, 1.9e-5, 1.2e-5, 1e-6, 1e-7])) == 2
+    assert numerical_order(np.array([1.0, 0.1, 1e-3, 1e-12, 1e-13])) == 3
+    assert numerical_order(np.array([1.0, 1e-2, 1e-4, 1e-7]), tol=1e-5) == 3
+    assert numerical_order(np.array([2.0, 1.0])) == 2 and numerical_order(np.zeros(3)) == 0

@@ -3,6 +3,7 @@ Q-filter in the analysis, and the TOML report on a plant nobody here wrote (pyth
 
 import json
 import shutil
+from pathlib import Path
 
 import control
 import numpy as np
@@ -128,17 +129,55 @@ def report_dir(tmp_path, python_plant):
                                       'law = "inversion"\ngain = 0.5',
                                       'law = "norm-optimal"\nS = 1e-7'])
 def test_the_report_for_a_pythonfmu_plant_predicts_the_cosimulation(report_dir, learning):
-    """A CS-only FMU from another exporter: predicted and co-simulated error norms within 5 %
-    at every iteration (measured ~1e-10: the plant is linear, so the model is exact)."""
+    """A CS-only FMU from another exporter: predicted and co-simulated error norms agree at
+    every iteration (the plant is linear, so the model is exact but for the impulse
+    responses' central differences: measured 1e-10, 7.5e-8 for the inversion)."""
     config = report_dir / "report.toml"
     config.write_text(REPORT_TOML.format(learning=learning))
     summary = run_report(config, report_dir / "out")
     predicted, cosimulated = (np.array(summary[k]) for k in ("predicted_error_norm", "cosimulated_error_norm"))
-    np.testing.assert_allclose(predicted, cosimulated, rtol=0.05)
+    np.testing.assert_allclose(predicted, cosimulated, rtol=1e-6)
     assert cosimulated[-1] < 0.8 * cosimulated[0]
     saved = json.loads((report_dir / "out" / "summary.json").read_text())
     assert saved["cosimulated_error_norm"] == summary["cosimulated_error_norm"]
     assert "<img src='data:image/png;base64," in (report_dir / "out" / "report.html").read_text()
+
+
+MASS_DAMPER = Path(__file__).parent / "data" / "openmodelica" / "Mass_Damper.fmu"
+MASS_DAMPER_TOML = """
+[plant]
+fmu = "Mass_Damper.fmu"
+inputs = ["f"]
+outputs = ["y"]
+{interface}
+[reference]
+sine = {{ amplitude = 0.01, frequency_hz = 1.0, offset = -0.5 }}
+
+[learning]
+law = "p-type"
+gain = 5000.0
+
+[trial]
+duration = 1.0
+step = 1e-3
+iterations = 6
+"""
+
+
+@pytest.mark.parametrize("interface, used", [("", "cs"), ('interface = "me"', "me")])
+def test_the_report_of_an_openmodelica_fmu_linearises_what_it_cosimulates(tmp_path, interface, used):
+    """OpenModelica's linear Mass_Damper offers CS and ME. The report linearised it through
+    ME and co-simulated it through CS (whose embedded solver is another discretisation), and
+    said the plant departs from its linearisation (67.3 against 10.4). Now both go through
+    one interface, named in the summary: measured agreement 4e-4 (CS: ERA at the FMU's 1e-6
+    tolerance) and 1.1e-3 (ME: CVODE at that tolerance)."""
+    shutil.copy(MASS_DAMPER, tmp_path)
+    config = tmp_path / "report.toml"
+    config.write_text(MASS_DAMPER_TOML.format(interface=interface))
+    summary = run_report(config, tmp_path / "out")
+    assert summary["interface"] == used
+    np.testing.assert_allclose(summary["predicted_error_norm"], summary["cosimulated_error_norm"], rtol=1e-2)
+    assert "zero-phase Q-filter" in summary["suggestion"]  # the true reason: it diverges above the band
 
 
 def test_the_report_names_a_failing_band_and_the_fix(report_dir, capsys):

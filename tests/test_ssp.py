@@ -101,6 +101,32 @@ def test_exported_study_a_runs_in_fmpy_without_rehab_cosim(tmp_path):
     assert np.abs(theirs).max() < 2.0  # the loop stays closed: angles of the order of q_d
 
 
+def test_exported_block_fmus_pass_fmpy_validation_and_unpack_readable(tmp_path):
+    """FMPy's validator finds no problem in any of study A's FMUs (before the export listed
+    the InitialUnknowns it rejected every block FMU); unpacked, every file is 0644."""
+    from fmpy.validation import validate_fmu
+
+    wiring, config = _study_a(0.2)
+    path = ssp.save(wiring, tmp_path / "a.ssp", config.step, 0.2)
+    with zipfile.ZipFile(path) as z:
+        assert {(i.external_attr >> 16) & 0o777 for i in z.infolist()} == {0o644}
+        z.extractall(tmp_path / "a")
+    for fmu in sorted((tmp_path / "a" / "resources").glob("*.fmu")):
+        assert validate_fmu(str(fmu)) == [], fmu.name
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("master", ["fmpy", "libcosim"])
+def test_other_masters_exit_cleanly_every_time(tmp_path, master):
+    """20 processes running the exported loop all exit 0: pythonfmu's native library freed
+    its interpreter state twice at exit ("corrupted double-linked list", about one exit in
+    five before the block slave's work-around, docs/ssp.md)."""
+    wiring, config = _study_a(0.05)
+    path = ssp.save(wiring, tmp_path / "a.ssp", config.step, 0.05, algorithm="jacobi")
+    for _ in range(20):
+        assert len(_other_master(master, path, config.step, 0.05, "arm", Q)) == 50
+
+
 def test_export_ssp_option_of_both_studies(tmp_path):
     from cosim.cli import main
 

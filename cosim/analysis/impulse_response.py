@@ -12,7 +12,9 @@ state get/set where the FMU offers it, else by reset and re-initialisation).
 The state-space model is then the Eigensystem Realisation Algorithm's (Ho & Kalman 1966; Juang
 & Pappa 1985): the SVD of the Hankel matrix of the Markov parameters, truncated where its
 singular values fall below ``tol`` times the largest (the numerical order; the differences are
-exact to about 1e-10 relative, so 1e-7 keeps every real mode). The states are the balanced
+exact to about 1e-10 relative, so 1e-7 keeps every real mode), and of those, the ones before
+the largest relative drop (an embedded solver's error leaves a floor at about its tolerance:
+:func:`numerical_order`). The states are the balanced
 ones of that realisation, not the model's own: compare two such models by their Markov
 parameters or frequency responses, or by a similarity transform.
 
@@ -27,7 +29,7 @@ import numpy as np
 
 from ..plant import Plant, PlantError, PortMap
 
-__all__ = ["impulse_responses", "era", "linearize_cs"]
+__all__ = ["impulse_responses", "era", "numerical_order", "linearize_cs"]
 
 FD_STEP = 1e-6
 """Relative size of the input pulses: h = FD_STEP (1 + |u|)."""
@@ -87,8 +89,8 @@ def _run(plant: Plant, first: np.ndarray, rest: np.ndarray, step: float, samples
 
 def era(h: np.ndarray, dt: float, order: int | None = None, tol: float = 1e-7) -> control.StateSpace:
     """A minimal discrete-time realisation of Markov parameters ``h`` (samples, p, m) by the
-    Eigensystem Realisation Algorithm; ``order`` None: the number of Hankel singular values
-    above ``tol`` times the largest. The singular values are on ``.hankel_singular_values``."""
+    Eigensystem Realisation Algorithm; ``order`` None: :func:`numerical_order` at ``tol``.
+    The singular values are on ``.hankel_singular_values``."""
     h = np.asarray(h, float)
     n, p, m = h.shape
     rows = (n - 1) // 2
@@ -98,7 +100,7 @@ def era(h: np.ndarray, dt: float, order: int | None = None, tol: float = 1e-7) -
     H1 = np.block([[h[2 + i + j] for j in range(rows)] for i in range(rows)])
     U, s, Vt = np.linalg.svd(H0)
     if order is None:
-        order = int(np.sum(s > tol * s[0])) if s.size and s[0] > 0 else 0
+        order = numerical_order(s, tol)
     if order == 0:
         sys = control.ss([], [], [], h[0], dt)
     else:
@@ -110,10 +112,27 @@ def era(h: np.ndarray, dt: float, order: int | None = None, tol: float = 1e-7) -
     return sys
 
 
+def numerical_order(s: np.ndarray, tol: float = 1e-7) -> int:
+    """The order the Hankel singular values ``s`` (descending) show: of those above ``tol``
+    times the largest, the ones before the largest relative drop (the next below ``tol``
+    counts as the last drop). An exactly sampled model drops to round-off (~1e-10) after its
+    modes; an FMU whose embedded solver controls its error leaves a slowly falling floor at
+    about its tolerance instead (OpenModelica's CS Mass_Damper: 1, 0.997, then 2e-5, 1.9e-5,
+    ... 385 values above 1e-7), which is error, not modes."""
+    s = np.asarray(s, float)
+    if not s.size or not s[0] > 0:
+        return 0
+    above = int(np.sum(s > tol * s[0]))
+    if above == len(s):
+        return above
+    drops = s[:above] / np.maximum(s[1:above + 1], 1e-300 * s[0])
+    return int(np.argmax(drops)) + 1
+
+
 def linearize_cs(fmu, inputs: list[str], outputs: list[str], step: float, samples: int = 200,
                  u=None, t: float = 0.0, order: int | None = None) -> control.StateSpace:
     """The CS FMU's sampled linear model at ``step``: impulse responses over ``samples`` steps,
-    realised by ERA (its order: ``order``, or the numerical one)."""
+    realised by ERA (its order: ``order``, or :func:`numerical_order`)."""
     if not step or step <= 0:
         raise PlantError("a Co-Simulation FMU is linearised at a communication step: give step > 0")
     h = impulse_responses(fmu, inputs, outputs, step, samples, u, t)

@@ -11,9 +11,13 @@ first step are the block's initial outputs; ``doStep(t, h)`` samples the block a
 ``t + h`` when that is a multiple of its sample time, with the inputs set before the step.
 """
 
+import atexit
+import ctypes
 import json
 import os
 import pickle
+import sys
+import threading
 
 import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
@@ -49,6 +53,7 @@ class RehabCosimBlock(Fmi2Slave):
                         name, causality=causality, variability=Fmi2Variability.discrete,
                         getter=self._getter(values, i, _PYTHON[kind]), setter=self._setter(values, i)))
         self._initial_outputs()  # (the master resets the block before its first step)
+        _release_python_state_at_exit(self.resources, self.spec["model_identifier"])
 
     @staticmethod
     def _getter(values, i, python_type):
@@ -80,3 +85,28 @@ class RehabCosimBlock(Fmi2Slave):
         for port, values in self.outputs.items():
             values[:] = outputs[port]
         return True
+
+
+def _release_python_state_at_exit(resources, identifier):
+    """Work around a use-after-free in pythonfmu 0.7's native library at process exit.
+
+    The library keeps its interpreter state in a static ``std::shared_ptr``. At ``exit()``
+    the C++ runtime destroys that object first; then the library's ELF destructor assigns
+    ``nullptr`` to it, releasing the freed control block a second time: "corrupted
+    double-linked list" at exit in FMPy and libcosim (valgrind: invalid read in
+    ``finalizePythonInterpreter``). Calling that function ourselves while Python shuts down
+    leaves the pointer empty, and both later steps do nothing. Only when Python is the host
+    (its shutdown runs on the process's main thread); in a C host pythonfmu shuts Python
+    down itself from inside that destructor."""
+    binary = os.path.join(os.path.dirname(resources), "binaries", "linux64", identifier + ".so")
+    if not sys.platform.startswith("linux") or not os.path.exists(binary):
+        return
+    try:
+        library = ctypes.CDLL(binary, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)  # the loaded copy
+        release = library.finalizePythonInterpreter
+    except (OSError, AttributeError):
+        return  # not pythonfmu's library as we know it
+    done = globals().setdefault("_RELEASED_AT_EXIT", set())  # (this file runs once per instance)
+    if binary not in done:
+        done.add(binary)
+        atexit.register(lambda: threading.get_native_id() == os.getpid() and release())

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import io
 import json
+import stat
 import tempfile
+import time
 import zipfile
 from pathlib import Path
 
@@ -172,8 +174,12 @@ def _units(wiring: Wiring):
 
 
 def _zip(files: dict[str, bytes]) -> bytes:
+    """The archive of ``files``, each a regular file of mode 0644 when unpacked (``writestr``
+    with a bare name would make them 0600, unreadable to other users)."""
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as z:
         for name, data in files.items():
-            z.writestr(name, data)
+            info = zipfile.ZipInfo(name, date_time=time.localtime()[:6])
+            info.external_attr = (stat.S_IFREG | 0o644) << 16
+            z.writestr(info, data, compress_type=zipfile.ZIP_DEFLATED)
     return buffer.getvalue()
