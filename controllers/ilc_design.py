@@ -11,7 +11,7 @@ frequency: at most 1 means no frequency of the error grows under that model erro
 of exactly 1 is a frequency the law does not learn at, e.g. where the model rolls off).
 
 - :func:`lead_design`: P-type with a non-causal lead of any length (default the relative
-  degree r, gain 1 / h_r: the first sample's error is learnt in one trial);
+  degree r; default gain :func:`default_gain`, from the frequency-domain condition);
 - :func:`inversion_design`: L = gain (z^r P)^-1, the model's inverse (minimum-phase models
   only: an unstable inverse is refused with the zeros that make it so);
 - :func:`q_filter_design`: the same law with a zero-phase Q-filter whose cut-off is the
@@ -25,14 +25,15 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+from scipy.optimize import minimize_scalar
 
 from cosim.analysis import norm_optimal as nopt
-from cosim.analysis.ilc import ILCAnalysis, analyze_law, markov, relative_degree, shifted
+from cosim.analysis.ilc import ILCAnalysis, analyze_law, frequency_response, markov, relative_degree, shifted
 
 from .learning import LearningFeedforward
 from .norm_optimal import NormOptimalFeedforward
 
-__all__ = ["Design", "lead_design", "inversion_design", "q_filter_design", "norm_optimal"]
+__all__ = ["Design", "lead_design", "default_gain", "inversion_design", "q_filter_design", "norm_optimal"]
 
 
 @dataclass
@@ -65,14 +66,50 @@ def lead_design(P, horizon: int, gain=None, lead: int | None = None,
     """P-type ILC u_{k+1} = Q (u_k + gain e_k(t + lead)); square P."""
     P = _as_ss(P)
     lead = relative_degree(P) if lead is None else int(lead)
-    if gain is None:
-        first = markov(P, lead + 1)[lead]
-        if abs(np.linalg.det(np.atleast_2d(first))) < 1e-300:
-            raise ValueError(f"the model's Markov parameter at the lead ({lead}) is singular: "
-                             "give the gain")
-        gain = np.linalg.inv(np.atleast_2d(first))
+    gain = default_gain(P, lead) if gain is None else gain
     law = LearningFeedforward(gain, P.dt, horizon, lead, q_filter_hz)
     return _analysed(P, law, delta)
+
+
+SAFE_GROWTH = 1.01
+"""The most a default P-type gain lets any frequency of the error grow per trial."""
+
+
+def default_gain(P, lead: int, points: int = 4000) -> np.ndarray:
+    """The P-type gain when none is given: gamma h_r^-1 (h_r: the Markov parameter at the
+    lead), gamma from the frequency-domain condition on M = h_r^-1 z^lead P:
+
+    - gamma = 1 (the first sample's error learnt in one trial) if sigma_max(I - M) < 1 at
+      every frequency: the law converges monotonically;
+    - else the largest gamma, at most the one that learns the static error in one trial,
+      for which no frequency grows by more than ``SAFE_GROWTH`` per trial
+      (sup sigma_max(I - gamma M) is convex in gamma and 1 at gamma = 0: a bisection).
+      h_r^-1 alone is 2e6 on a stiff mass-spring-damper sampled at 1 ms, and the error then
+      grows by orders of magnitude a trial; a Q-filter (``q_filter_design``) cuts the band
+      that fails, after which a larger gain can be given."""
+    first = np.atleast_2d(markov(P, lead + 1)[lead])
+    if abs(np.linalg.det(first)) < 1e-300:
+        raise ValueError(f"the model's Markov parameter at the lead ({lead}) is singular: give the gain")
+    inverse = np.linalg.inv(first)
+    f = np.linspace(0.0, 0.5 / P.dt, points)
+    M = np.einsum("ij,fjk->fik", inverse, frequency_response(shifted(P, lead), f))
+    eye = np.eye(M.shape[1])
+
+    def worst(gamma):
+        factors = np.linalg.svd(eye - gamma * M, compute_uv=False)[:, 0]
+        return float(np.max(np.where(np.isfinite(factors), factors, np.inf)))
+
+    if worst(1.0) < 1.0:
+        return inverse
+    dc = M[0].real
+    static = 1.0 / np.max(np.abs(np.linalg.eigvals(dc))) if np.isfinite(dc).all() and dc.any() else 1.0
+    low, high = 0.0, min(1.0, static)
+    if worst(high) <= SAFE_GROWTH:
+        return high * inverse
+    for _ in range(60):
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if worst(mid) <= SAFE_GROWTH else (low, mid)
+    return low * inverse
 
 
 def inversion_design(P, horizon: int, gain: float = 1.0, q_filter_hz: float | None = None,

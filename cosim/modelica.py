@@ -16,7 +16,6 @@ Example
 
 from __future__ import annotations
 
-import difflib
 import itertools
 import re
 from dataclasses import dataclass, field
@@ -25,6 +24,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .errors import close_matches
 from .paths import library_path
 
 __all__ = ["ModelicaError", "Variable", "Parameter", "DAE", "load", "library_path"]
@@ -252,7 +252,7 @@ def _resolve_class(tree, class_name: str, source: Path) -> str:
 
 
 def _unknown(name: str, known: list[str], what: str, where: str) -> str:
-    close = difflib.get_close_matches(name, known, n=3, cutoff=0.5)
+    close = close_matches(name, known, n=3, cutoff=0.5)
     hint = f"; did you mean {', '.join(close)}?" if close else ""
     return f"{where}: unknown {what} {name!r}{hint}"
 

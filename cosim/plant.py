@@ -26,7 +26,6 @@ initialisation (or calls reset and initialises again when the FMU cannot save it
 from __future__ import annotations
 
 import ctypes
-import difflib
 import math
 import os
 import re
@@ -42,6 +41,7 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 
+from .errors import close_matches
 from .atomic import pid_running
 from .fmi_log import formatting_logger
 from .fmi_log import release as release_logger
@@ -291,7 +291,7 @@ class Plant:
     # --------------------------------------------------------------- port resolution
     def _variable(self, name: str):
         if name not in self._vars:
-            close = difflib.get_close_matches(name, list(self._vars), n=5, cutoff=0.6)
+            close = close_matches(name, self._vars)
             hint = f"; close matches: {', '.join(close)}" if close else ""
             raise PlantError(f"plant {self.name!r}: {self.path.name} has no variable {name!r}{hint}",
                              self.name, name)

@@ -30,7 +30,7 @@ The file (paths relative to it; docs/ilc.md has a full example)::
 
     [learning]
     law = "p-type"               # p-type | inversion | norm-optimal
-    gain = 20.0                  # p-type: default 1 / (first Markov parameter at the lead)
+    gain = 20.0                  # p-type: default from the frequency condition (controllers.ilc_design.default_gain)
     lead = 1                     # p-type: default the relative degree
     q_filter_hz = 5.0            # p-type, inversion: zero-phase Q, or "auto" (from the analysis)
     S = 1e-6                     # norm-optimal: weights Q, S, R
@@ -222,6 +222,7 @@ def model(config: ReportConfig, fmu: Path) -> control.StateSpace:
                             step=config.step, samples=config.samples)  # (CS: the trial's Markov parameters)
     except LinearizationError as exc:
         config.fail(f"[plant] {exc}")
+    identified = sys
     sys = sys if sys.isdtime(strict=True) else discretize(sys, config.step)
     if config.feedthrough is None and not np.any(sys.D):
         config.feedthrough = False  # the outputs do not depend on the inputs at the same instant
@@ -232,7 +233,9 @@ def model(config: ReportConfig, fmu: Path) -> control.StateSpace:
         if len(config.inputs) != n:
             config.fail("[feedback] needs as many plant inputs as outputs")
         sys = control.feedback(sys, control.ss([], [], [], K, config.step))
-    return control.ss(sys.A, sys.B, sys.C[:n], sys.D[:n], config.step)
+    model = control.ss(sys.A, sys.B, sys.C[:n], sys.D[:n], config.step)
+    model.markov_error = getattr(identified, "markov_error", 0.0)  # (identified through CS)
+    return model
 
 
 def design(config: ReportConfig, G: control.StateSpace):

@@ -95,6 +95,35 @@ def test_a_lead_of_any_length_and_the_default_p_type_gain():
     assert norm_optimal(PLANT, 500, S=1e-6).robust <= 1.0 + 1e-9
 
 
+def test_the_default_p_type_gain_is_safe_on_a_stiff_plant():
+    """A stiff mass-spring-damper (m = 1, d = 10, k = 1e4) sampled at 1 ms: 1 / h_1 (about
+    2e6) makes the error grow at most frequencies. The default gain lets no frequency grow by
+    more than 1 % a trial (the largest that does: just above the resonance, where the lag
+    passes 90 degrees) and learns the low ones, checked on python-control's own frequency
+    response; by hand its static factor is 1 - gain / k."""
+    from controllers.ilc_design import default_gain
+
+    P = control.c2d(control.tf([1.0], [1.0, 10.0, 1e4]), DT)
+    h1 = markov(P, 2)[1, 0, 0]
+    f = np.linspace(0.0, 500.0, 20001)
+    z = np.exp(2j * np.pi * f * DT)
+    zP = z * np.asarray(P(z)).ravel()
+    assert np.mean(np.abs(1 - zP / h1) >= 1.0) > 0.9
+    gain = default_gain(P, 1)[0, 0]
+    factor = np.abs(1 - gain * zP)
+    assert 1.0095 <= factor.max() <= 1.0101
+    assert factor[0] == pytest.approx(1 - gain / 1e4, abs=1e-9) and factor[f <= 5.0].max() < 1.0
+    assert lead_design(control.tf([1.0], [1.0] + [0.0] * 5, DT), 50).law.operators.L.D[0, 0] == 1.0
+
+
+def test_a_model_whose_markov_parameters_overflow_says_so():
+    """A linearisation at Coulomb friction's kink (a huge A entry) gave "the first 1000
+    Markov parameters are all zero": overflow is now named, with the spectral radius."""
+    P = control.ss([[1e200]], [[1.0]], [[1.0]], [[0.0]], DT)
+    with pytest.raises(ValueError, match=r"overflow \(h_3 is not finite\).*spectral radius is 1e\+200"):
+        lead_design(P, 100)
+
+
 REPORT_TOML = """
 [plant]
 fmu = "DecoupledArm.fmu"

@@ -35,6 +35,7 @@ import control
 import numpy as np
 from fmpy import read_model_description
 
+from ..errors import close_matches
 from ..plant import Plant, PlantError, PortMap, expand_names
 from .impulse_response import linearize_cs
 
@@ -94,7 +95,9 @@ def _linearize_cs(fmu, inputs, outputs, t, x, u, step, samples) -> control.State
         sys = linearize_cs(path, inputs, outputs, step, samples, u, t)
     except PlantError as exc:
         raise LinearizationError(str(exc)) from None
+    identified = sys
     sys = control.ss(sys.A, sys.B, sys.C, sys.D, step, inputs=inputs, outputs=outputs)
+    sys.markov_error = identified.markov_error
     sys.linearization = {"method": "impulse responses (central differences) + ERA",
                          "step": FD_STEP, "t": float(t), "samples": samples}
     return sys
@@ -120,7 +123,9 @@ def fmu_jacobians(fmu: str | Path, inputs, outputs, t: float = 0.0, x=None, u=No
     by_name = {v.name: v for v in md.modelVariables}
     for name in [*inputs, *outputs]:
         if name not in by_name:
-            raise LinearizationError(f"{path.name} has no variable {name!r}")
+            close = close_matches(name, by_name)
+            hint = f"; close matches: {', '.join(close)}" if close else ""
+            raise LinearizationError(f"{path.name} has no variable {name!r}{hint}")
     states = [d.variable.derivative for d in md.derivatives]
     provided = _provides_directional_derivatives(path, md)
     if method == "directional" and not provided:

@@ -47,7 +47,7 @@ from scipy.optimize import minimize_scalar
 from scipy.signal import butter, fftconvolve, filtfilt
 from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs, eigsh
 
-__all__ = ["ILCAnalysis", "analyze", "analyze_law", "markov", "relative_degree", "shifted", "q_filter"]
+__all__ = ["ILCAnalysis", "analyze", "analyze_law", "frequency_response", "markov", "relative_degree", "shifted", "q_filter"]
 
 
 def _as_ss(sys) -> control.StateSpace:
@@ -73,6 +73,15 @@ def _evaluate(sys, z: np.ndarray) -> np.ndarray:
     return out[..., 0] if scalar else out
 
 
+def frequency_response(sys, f_hz) -> np.ndarray:
+    """``sys(e^{j 2 pi f dt})`` of a discrete-time system at the frequencies ``f_hz``, shape
+    (len(f_hz), outputs, inputs)."""
+    sys = _as_ss(sys)
+    z = np.exp(2j * np.pi * np.asarray(f_hz, float) * sys.dt)
+    resp = np.asarray(_evaluate(sys, z))
+    return np.moveaxis(resp.reshape(sys.noutputs, sys.ninputs, len(z)), -1, 0)
+
+
 def markov(sys, n: int) -> np.ndarray:
     """The first ``n`` Markov parameters h_0 = D, h_k = C A^(k-1) B, shape (n, outputs, inputs)."""
     sys = _as_ss(sys)
@@ -93,23 +102,36 @@ def markov(sys, n: int) -> np.ndarray:
 
 def relative_degree(sys, limit: int = 1000, tol: float = 1e-14) -> int:
     """The index of the first Markov parameter that is not zero (below ``tol`` times the
-    largest of the next 50 counts as round-off), searched up to ``limit``."""
+    largest of the next 50 counts as round-off, and so does one within ``sys.markov_error``,
+    the error bound an identified model carries: :func:`cosim.analysis.impulse_response.era`),
+    searched up to ``limit``. Markov parameters that overflow are an error saying so."""
     h = markov(sys, limit)
     magnitude = np.abs(h).reshape(limit, -1).max(axis=1)
+    finite = np.isfinite(magnitude)
+    if not finite.all():
+        first = int(np.argmin(finite))
+        radius = float(np.max(np.abs(np.linalg.eigvals(np.asarray(_as_ss(sys).A, float)))))
+        raise ValueError(f"the model's Markov parameters overflow (h_{first} is not finite): its "
+                         f"spectral radius is {radius:.3g} per step. A linearisation at a "
+                         "discontinuity (Coulomb friction at zero velocity, a steep tanh) does "
+                         "this: linearise away from it, or smooth the model there")
+    noise = float(getattr(sys, "markov_error", 0.0))
     for k in range(limit):
-        if magnitude[k] > tol * max(magnitude[k:k + 50].max(), 1e-300):
+        if magnitude[k] > max(tol * max(magnitude[k:k + 50].max(), 1e-300), noise):
             return k
     raise ValueError(f"the system's first {limit} Markov parameters are all zero")
 
 
 def shifted(sys, r: int) -> control.StateSpace:
-    """z^r P as a proper system (requires h_0 .. h_{r-1} = 0)."""
+    """z^r P as a proper system (requires h_0 .. h_{r-1} = 0, to round-off or within the
+    identified model's ``markov_error``; those are dropped)."""
+    noise = float(getattr(sys, "markov_error", 0.0))
     sys = _as_ss(sys)
     if r == 0:
         return sys
     A, B, C = sys.A, sys.B, sys.C
     h = markov(sys, r)
-    if np.abs(h).max() > 1e-12 * max(np.abs(markov(sys, r + 1)).max(), 1e-300):
+    if np.abs(h).max() > max(1e-12 * max(np.abs(markov(sys, r + 1)).max(), 1e-300), noise):
         raise ValueError(f"cannot shift by {r}: the system's relative degree is lower")
     Ar = np.linalg.matrix_power(A, r)
     return control.ss(A, B, C @ Ar, C @ np.linalg.matrix_power(A, r - 1) @ B, sys.dt)
@@ -139,6 +161,8 @@ class ILCAnalysis:
     failing_band_hz: list = field(default_factory=list)
     q_cutoff_hz: float | None = None
     """A Q-filter cut-off (2nd-order Butterworth, zero phase) that brings freq_sup below 1."""
+    filtered: bool = False
+    """A Q-filter is part of the law: it converges to a limit that is not zero error."""
     _T: np.ndarray = field(default=None, repr=False)
     _model: dict = field(default=None, repr=False)
     """Markov parameters of z^shift P, L and Q (or Q's coefficients if zero phase), and
@@ -147,6 +171,10 @@ class ILCAnalysis:
 
     @property
     def verdict(self) -> str:
+        if self.monotonic and self.filtered:
+            return ("converges monotonically to the Q-filter's limit (every iteration brings the "
+                    "learnt input closer to it; the error norm itself can level off, or rise a "
+                    "little, above zero)")
         if self.monotonic:
             return "converges monotonically (every iteration reduces the error norm)"
         if self.asymptotic:
@@ -390,7 +418,7 @@ def analyze(P, L, Q=None, horizon: int = 1000, shift: int | None = None,
     sup = _peak(T, dt, f, gain, scale)
     failing = gain >= 1.0
     result = ILCAnalysis(rho, sigma, sup, rho < 1.0, sigma < 1.0, horizon, r, dt, f, gain,
-                         response, _bands(f, failing), None, h, model)
+                         response, _bands(f, failing), None, Q is not None, h, model)
     if sup >= 1.0:
         result.q_cutoff_hz = _restoring_cutoff(gain, f, dt)
     return result
@@ -446,7 +474,9 @@ def _restoring_cutoff(gain: np.ndarray, f: np.ndarray, dt: float) -> float | Non
     None when the law fails at zero frequency, where a low-pass Q passes everything."""
     if gain[0] >= 1.0:
         return None
-    fc = float(f[np.argmax(gain >= 1.0)])
+    failing = gain >= 1.0
+    # (none on the grid: the refined peak lies between two of its points, next to the largest)
+    fc = float(f[np.argmax(failing) if failing.any() else np.argmax(gain)])
     for _ in range(40):
         b, a = butter(2, min(fc, 0.49 / dt), fs=1.0 / dt)
         z = np.exp(1j * 2 * np.pi * f * dt)

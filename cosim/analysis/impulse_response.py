@@ -40,8 +40,7 @@ def impulse_responses(fmu, inputs: list[str], outputs: list[str], step: float, s
     """Markov parameters h_0 .. h_samples, shape (samples + 1, outputs, inputs), of the CS FMU
     sampled at ``step`` from its initial state with inputs held at ``u`` (default: their
     start values)."""
-    plant = Plant(fmu, PortMap(inputs={"u": inputs}, outputs={"y": outputs}), name="linearize",
-                  interface="cs")
+    plant = Plant(fmu, PortMap(inputs={"u": inputs}, outputs={"y": outputs}), interface="cs")
     plant.start_time = float(t)
     plant.open()
     try:
@@ -90,7 +89,8 @@ def _run(plant: Plant, first: np.ndarray, rest: np.ndarray, step: float, samples
 def era(h: np.ndarray, dt: float, order: int | None = None, tol: float = 1e-7) -> control.StateSpace:
     """A minimal discrete-time realisation of Markov parameters ``h`` (samples, p, m) by the
     Eigensystem Realisation Algorithm; ``order`` None: :func:`numerical_order` at ``tol``.
-    The singular values are on ``.hankel_singular_values``."""
+    The singular values are on ``.hankel_singular_values``; the first one dropped, which
+    bounds the error of the realisation's Markov parameters, on ``.markov_error``."""
     h = np.asarray(h, float)
     n, p, m = h.shape
     rows = (n - 1) // 2
@@ -109,6 +109,7 @@ def era(h: np.ndarray, dt: float, order: int | None = None, tol: float = 1e-7) -
         A = (U[:, :order] / root).T @ H1 @ (Vt[:order].T / root)
         sys = control.ss(A, Vr[:m].T, Ur[:p], h[0], dt)
     sys.hankel_singular_values = s
+    sys.markov_error = float(s[order]) if order < len(s) else 0.0  # bounds |h_k - realised h_k|
     return sys
 
 
