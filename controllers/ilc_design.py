@@ -25,7 +25,6 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from cosim.analysis import norm_optimal as nopt
 from cosim.analysis.ilc import ILCAnalysis, analyze_law, frequency_response, markov, relative_degree, shifted

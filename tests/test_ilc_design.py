@@ -27,7 +27,7 @@ def lifted(sys, n):
 
 def run_law_on_model(law, P, e1, trials):
     """The block's own learn() between trials, the plant as its lifted matrix (shift aligned)."""
-    n, s = law.horizon, law.lead
+    n = law.horizon
     Ps = lifted(P, n)
     e, u, norms = e1.copy(), np.zeros((n, 1)), [np.linalg.norm(e1)]
     for _ in range(trials - 1):
