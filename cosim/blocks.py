@@ -68,7 +68,12 @@ class Block:
         return {name: types.get(name, "float") for name in ports}
 
     def reset(self) -> None:
-        """Prepare for a new trial (clear per-trial state; learning blocks keep what they learnt)."""
+        """Prepare for a new trial (clear per-trial state; learning blocks keep what they
+        learnt). Called before every trial, the first one too."""
+
+    def end_trial(self, trial: int) -> None:
+        """Called after trial number ``trial`` (0, 1, ...) has ended, also one that ended
+        early, with the block as the trial left it: where a learning block learns."""
 
     def update(self, t: float, inputs: Mapping[str, np.ndarray]) -> Mapping[str, np.ndarray]:
         """Outputs at sample time ``t`` from the inputs at ``t`` (if feedthrough) and the state."""

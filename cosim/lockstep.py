@@ -173,6 +173,8 @@ class Lockstep:
         results = []
         for i, m in enumerate(self.masters):
             result = TrialResult(times, records[i], {"trial": m._trials_run, **meta})
+            for block in m.blocks.values():
+                block.end_trial(m._trials_run)
             m._trials_run += 1
             if m.keep_trials:
                 m.results.trials.append(result)

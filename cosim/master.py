@@ -330,6 +330,8 @@ class Master:
         if events:
             meta["events"] = events  # ME plants' time, state, step and input events
         result = TrialResult(times[:rows], {spec: r[:rows] for spec, r in records.items()}, meta)
+        for block in self.blocks.values():
+            block.end_trial(self._trials_run)
         self._trials_run += 1
         if self.keep_trials:
             self.results.trials.append(result)

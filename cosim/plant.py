@@ -2,7 +2,8 @@
 
 A :class:`PortMap` names which FMU variables form each port (``u`` = ``u[1]..u[5]``) and
 optional parameter and start-value overrides. It is written in Python or as a TOML file
-next to the FMU (``MyArm.fmu`` + ``MyArm.toml``)::
+next to the FMU (``MyArm.fmu`` + ``MyArm.toml``); without either, :meth:`PortMap.default`
+makes a port of each input and output variable (and of each FMI 2 array ``x[1]..x[n]``)::
 
     [inputs]
     u = "u[1:5]"                 # shorthand for u[1], ..., u[5]
@@ -161,6 +162,15 @@ class PortMap:
         self.outputs = {k: expand_names(v) for k, v in self.outputs.items()}
 
     @classmethod
+    def default(cls, md) -> "PortMap":
+        """One port per input and per output variable of the model description ``md``, named
+        as the variable; the elements ``x[1]``, ``x[2]``, ... of an FMI 2 array (structured
+        names, every index from 1 to n once) form one vector port ``x``, in index order. An
+        element of a variable of another type than its array's others stays a port of its own."""
+        return cls(**{direction: _default_ports([v for v in md.modelVariables if v.causality == causality])
+                      for direction, causality in (("inputs", "input"), ("outputs", "output"))})
+
+    @classmethod
     def from_toml(cls, path: str | Path) -> "PortMap":
         path = Path(path)
         try:
@@ -175,6 +185,28 @@ class PortMap:
         if feedthrough is not None and not isinstance(feedthrough, bool):
             raise PlantError(f"{path}: feedthrough must be true or false")
         return cls(**{k: dict(v) for k, v in data.items()}, feedthrough=feedthrough)
+
+
+_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>[1-9][0-9]*)\]$")
+
+
+def _default_ports(variables) -> dict[str, list[str]]:
+    arrays: dict[str, dict[int, object]] = {}
+    for v in variables:
+        match = _ELEMENT.match(v.name)
+        if match:
+            arrays.setdefault(match["base"], {})[int(match["index"])] = v
+    ports = {}
+    for v in variables:
+        match = _ELEMENT.match(v.name)
+        elements = arrays.get(match["base"]) if match else None
+        whole = (elements is not None and sorted(elements) == list(range(1, len(elements) + 1))
+                 and len({e.type for e in elements.values()}) == 1 and match["base"] not in ports)
+        if whole:
+            ports[match["base"]] = [elements[i].name for i in range(1, len(elements) + 1)]
+        elif not (elements is not None and match["base"] in ports):
+            ports[v.name] = [v.name]
+    return ports
 
 
 def chosen_interface(fmu: str | Path, interface: str = "auto") -> str:
@@ -211,9 +243,13 @@ class Plant:
     def __init__(self, fmu: str | Path, ports: PortMap | str | Path | None = None,
                  name: str | None = None, tolerance: float | None = None,
                  max_extract_bytes: int = MAX_EXTRACT_BYTES, interface: str = "auto",
-                 max_step: float | None = None):
-        """``tolerance``: the FMU's (CS) or CVODE's (ME; default the FMU's default experiment
+                 max_step: float | None = None, feedthrough: bool | None = None):
+        """``ports``: a :class:`PortMap` or its TOML file; default the TOML beside the FMU,
+        else :meth:`PortMap.default` (a port per input and output variable).
+        ``tolerance``: the FMU's (CS) or CVODE's (ME; default the FMU's default experiment
         tolerance, else 1e-5) relative tolerance;
+        ``feedthrough``: whether the outputs depend on the inputs at the same instant, over
+        the port map's and the FMU's ModelStructure's word (pythonfmu's FMUs say they do);
         ``max_step``: CVODE's largest internal step for an ME plant (default: a fiftieth of
         the trial, as FMPy does). An untrusted FMU: :class:`cosim.isolated_plant.IsolatedPlant`
         runs it in a process of its own."""
@@ -227,17 +263,14 @@ class Plant:
         if problem:
             raise PlantError(f"plant {self.name!r}: {self.path}: {problem}", self.name)
         self.tolerance, self.max_step = tolerance, max_step
-        if ports is None:
-            toml = self.path.with_suffix(".toml")
-            if not toml.exists():
-                raise PlantError(f"plant {self.name!r}: no port map given and no {toml.name} "
-                                 "next to the FMU")
-            ports = toml
-        self.ports = ports if isinstance(ports, PortMap) else PortMap.from_toml(ports)
         try:
             self.md = read_model_description(str(self.path))
         except Exception as exc:
             raise PlantError(f"plant {self.name!r}: {self.path} is not a readable FMU: {exc}") from None
+        if ports is None:
+            toml = self.path.with_suffix(".toml")
+            ports = toml if toml.exists() else PortMap.default(self.md)
+        self.ports = ports if isinstance(ports, PortMap) else PortMap.from_toml(ports)
         self.version = int(self.md.fmiVersion[0])
         if self.version not in (2, 3):
             raise PlantError(f"plant {self.name!r}: {self.path.name} is an FMI {self.md.fmiVersion} "
@@ -257,8 +290,8 @@ class Plant:
         self._discrete_inputs = any(self._vars[n].variability != "continuous"
                                     for port in self._in.values() for n in port.names)
         self._out_names = [n for port in self._out.values() for n in port.names]
-        self.feedthrough = (self.ports.feedthrough if self.ports.feedthrough is not None
-                            else self._has_feedthrough())
+        said = self.ports.feedthrough if feedthrough is None else feedthrough
+        self.feedthrough = said if said is not None else self._has_feedthrough()
         self.log: deque[str] = deque(maxlen=50)
         self._fmu = None
         self._me: MEIntegrator | None = None

@@ -107,13 +107,27 @@ def test_foreign_plant_runs_under_the_same_wiring(python_plant):
     np.testing.assert_array_equal(first["plant.q"], second["plant.q"])
 
 
+def test_an_fmu_without_a_port_map_gets_a_port_per_variable(python_plant, fmus, tmp_path):
+    """No port map and no TOML beside the FMU: a port per input and output variable, and one
+    vector port for the elements x[1]..x[n] of an FMI 2 array, in index order."""
+    copy = tmp_path / "Other.fmu"
+    copy.write_bytes(python_plant.read_bytes())
+    plant = Plant(copy)
+    assert plant.inputs == {f"torque_{i}": 1 for i in range(1, 6)}
+    assert set(plant.outputs) == {f"{kind}_{i}" for kind in ("angle", "rate") for i in range(1, 6)}
+    arm = tmp_path / "Arm.fmu"
+    arm.write_bytes(fmus[("Exoskeleton5DOF", 2)].path.read_bytes())
+    plant = Plant(arm)
+    assert plant.inputs == {"u": 5, "tau_ext": 5} and plant.outputs["q"] == 5
+    assert plant.ports.inputs["u"] == [f"u[{i}]" for i in range(1, 6)]
+    assert Plant(arm, feedthrough=True).feedthrough and not Plant(arm, feedthrough=False).feedthrough
+
+
 def test_port_map_errors_list_close_matches(python_plant, tmp_path):
     with pytest.raises(PlantError, match=r"has no variable 'angle_6'; close matches: angle_5, .*angle_1"):
         Plant(python_plant, PortMap(inputs={"u": ["torque_1"]}, outputs={"q": ["angle_6"]}))
-    with pytest.raises(PlantError, match=r"no port map given and no Other.toml"):
-        copy = tmp_path / "Other.fmu"
-        copy.write_bytes(python_plant.read_bytes())
-        Plant(copy)
+    with pytest.raises(PlantError, match=r"has no variable 'Angle_1'; close matches: angle_1"):
+        Plant(python_plant, PortMap(inputs={"u": ["torque_1"]}, outputs={"q": ["Angle_1"]}))
     bad = tmp_path / "bad.toml"
     bad.write_text("[inputs]\nu = 'torque_1'\n[outptus]\n")
     with pytest.raises(PlantError, match=r"unknown port map section\(s\) \['outptus'\]"):
@@ -483,3 +497,42 @@ def test_a_paused_then_stopped_pacer_ends_the_trial_where_it_is():
     stopped = result.metadata["stopped"]
     assert 0 < stopped < 5.0 and len(result.time) == round(stopped / 0.01)
     np.testing.assert_allclose(result["copy.y"][:, 0], result.time)
+
+
+class _TrialWatcher(Block):
+    """Notes each reset and end_trial, and the last input it saw."""
+
+    def __init__(self, h):
+        super().__init__(inputs={"x": 1}, outputs={}, sample_time=h)
+        self.calls, self.last = [], None
+
+    def reset(self):
+        self.calls.append("reset")
+
+    def update(self, t, inputs):
+        self.last = float(inputs["x"][0])
+        return {}
+
+    def end_trial(self, trial):
+        self.calls.append((trial, self.last))
+
+
+def test_blocks_hear_of_each_trials_end_with_its_index(python_plant):
+    """reset() before every trial (the first too), end_trial(k) after trial k with the
+    block as the trial left it; the native loop calls it as the Python one does."""
+    h = 1e-3
+    for native in (True, False):
+        w = Wiring()
+        w.add("plant", Plant(python_plant, PortMap(inputs={"u": ["torque_1"]}, outputs={"q": ["angle_1"]}),
+                             feedthrough=False))
+        w.add("one", Constant([1.0], h))
+        w.add("watch", _TrialWatcher(h))
+        w.connect("one.y", "plant.u")
+        w.connect("plant.q", "watch.x")
+        master = Master(w, h, native=native, progress=False)
+        for _ in range(3):
+            master.run_trial(0.1)
+        master.close()
+        calls = w.components["watch"].calls
+        assert calls[::2] == ["reset"] * 3 and [c[0] for c in calls[1::2]] == [0, 1, 2]
+        assert all(c[1] > 0 for c in calls[1::2])  # the trial's last sample, before the next reset
