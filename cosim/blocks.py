@@ -25,6 +25,7 @@ array([2., 2., 2.])
 
 from __future__ import annotations
 
+import operator
 from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
@@ -46,18 +47,26 @@ class Block:
                  output_types: Mapping[str, str] | None = None):
         if not sample_time > 0:
             raise ValueError(f"{type(self).__name__}: sample time must be positive, not {sample_time}")
-        for kind, ports in (("input", inputs), ("output", outputs)):
-            for name, size in ports.items():
-                if not (isinstance(size, int) and size > 0):
-                    raise ValueError(f"{type(self).__name__}: {kind} port {name!r} needs a positive "
-                                     f"integer size, not {size!r}")
-        self.inputs = dict(inputs)
-        self.outputs = dict(outputs)
+        self.inputs = self._sizes(inputs, "input")
+        self.outputs = self._sizes(outputs, "output")
         self.input_types = self._types(inputs, input_types or {}, "input")
         self.output_types = self._types(outputs, output_types or {}, "output")
         self.sample_time = float(sample_time)
         self.feedthrough = feedthrough
         """True if the outputs at a sample depend on the inputs at that same sample."""
+
+    def _sizes(self, ports, kind) -> dict[str, int]:
+        """Port sizes as ints: any integer (numpy's too), not a bool, a float or zero."""
+        sizes = {}
+        for name, size in ports.items():
+            try:
+                sizes[name] = operator.index(size)
+            except TypeError:
+                sizes[name] = 0
+            if isinstance(size, (bool, np.bool_)) or sizes[name] <= 0:
+                raise ValueError(f"{type(self).__name__}: {kind} port {name!r} needs a positive "
+                                 f"integer size, not {size!r}")
+        return sizes
 
     def _types(self, ports, types, direction) -> dict[str, str]:
         for name, spec in types.items():

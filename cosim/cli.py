@@ -181,7 +181,9 @@ def _parser(named: set[str]) -> argparse.ArgumentParser:
     sim.add_argument("--stop-time", type=finite_float, default=None, help="default: the FMU's default experiment, else start + 1")
     sim.add_argument("--step", type=positive_float, default=None, help="communication step (default: the FMU's, else 1/500 of the run)")
     sim.add_argument("--tolerance", type=positive_float, default=None,
-                     help="relative tolerance: passed to a CS FMU, CVODE's for ME (default 1e-5)")
+                     help="relative tolerance: passed to a CS FMU (default: none passed, the FMU's "
+                          "own), CVODE's for ME (default: the FMU's default experiment tolerance, "
+                          "else 1e-5)")
     sim.add_argument("--interface", choices=["auto", "cs", "me"], default="auto",
                      help="FMI interface: cs (Co-Simulation), me (Model Exchange), auto (CS if "
                           "the FMU offers it, else ME; the default)")

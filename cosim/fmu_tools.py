@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import io
+import re
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,10 +49,18 @@ def fmu_summary(path: str | Path) -> dict:
         "defaultExperiment": {k: getattr(de, k) for k in ("startTime", "stopTime", "tolerance", "stepSize")}
         if de else {},
         "variables": [{"name": v.name, "valueReference": v.valueReference, "type": v.type,
+                       "dimensions": _dimensions(v),
                        "causality": v.causality, "variability": v.variability,
                        "initial": v.initial, "start": v.start, "unit": v.unit or "",
                        "description": v.description or ""} for v in md.modelVariables],
     }
+
+
+def _dimensions(v) -> list:
+    """An FMI 3 array's dimensions: each a size, or the name of the structural parameter
+    that sets it (with its start value as the size); [] for a scalar."""
+    return [int(d.start) if d.start is not None else
+            f"{d.variable.name}={d.variable.start}" for d in getattr(v, "dimensions", [])]
 
 
 def start_values(path: str | Path) -> dict[str, float]:
@@ -85,11 +94,17 @@ def format_fmu_summary(s: dict) -> str:
         if not rows:
             continue
         lines += ["", f"{causality} ({len(rows)})"]
-        for v in rows:
+        kinds = [v["type"] + ("[" + ", ".join(map(str, v["dimensions"])) + "]" if v.get("dimensions") else "")
+                 for v in rows]
+        width = max(8, *map(len, kinds))
+        for v, kind in zip(rows, kinds):
             start = "" if v["start"] is None else str(v["start"])
-            lines.append(f"  {v['name']:<28} {v['type']:<8} {v['variability']:<11} "
+            lines.append(f"  {v['name']:<28} {kind:<{width}} {v['variability']:<11} "
                          f"{start:<14} {v['unit']:<10} {v['description']}".rstrip())
     return "\n".join(lines)
+
+
+_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>[1-9][0-9]*)\]$")
 
 
 def read_csv_cells(path: str | Path) -> tuple[list[str], np.ndarray, list[list[str]]]:
@@ -148,17 +163,46 @@ def parse_column(path, name: str, cells: list[str], fmi_type: str) -> np.ndarray
 
 def write_csv(path: str | Path, names: list[str], time: np.ndarray, columns: list[np.ndarray],
               types: list[str] | None = None) -> None:
-    """Cross-check CSV: quoted header, ``time`` first, one column per variable (rows x count;
-    an array's elements space-separated); values written by their FMI type; atomically."""
+    """Cross-check CSV: quoted header, ``time`` first, one column per scalar variable and per
+    element of an array variable (``y[1]``, ``y[2]``, ..., as FMPy writes them); values
+    written by their FMI type; atomically."""
     types = types or ["Float64"] * len(names)
-    text = io.StringIO(newline="")
-    text.write(",".join(f'"{n}"' for n in ["time", *names]) + "\n")
-    writer = csv.writer(text, quoting=csv.QUOTE_MINIMAL)
     columns = [np.asarray(c).reshape(len(time), -1) for c in columns]
+    header = [f"{n}[{i + 1}]" if c.shape[1] > 1 else n
+              for n, c in zip(names, columns) for i in range(c.shape[1])]
+    types = [ty for ty, c in zip(types, columns) for _ in range(c.shape[1])]
+    table = np.column_stack(columns) if columns else np.empty((len(time), 0))
+    text = io.StringIO(newline="")
+    text.write(",".join(f'"{n}"' for n in ["time", *header]) + "\n")
+    writer = csv.writer(text, quoting=csv.QUOTE_MINIMAL)
     for k, t in enumerate(time):
-        writer.writerow([repr(float(t)), *[" ".join(to_text(ty, v) for v in c[k])
-                                          for ty, c in zip(types, columns)]])
+        writer.writerow([repr(float(t)), *[to_text(ty, v) for ty, v in zip(types, table[k])]])
     write_atomic(path, text.getvalue())
+
+
+def join_element_columns(names: list[str], cells: list[list[str]], variables) -> tuple[list[str], list[list[str]]]:
+    """The columns ``x[1]``, ``x[2]``, ... of an array variable ``x`` (one that ``variables``,
+    a name -> variable mapping, holds while it holds no ``x[1]``) joined into one column ``x``
+    whose cells list the elements space-separated, in index order."""
+    groups: dict[str, list[tuple[int, int]]] = {}
+    for k, name in enumerate(names):
+        match = _ELEMENT.match(name)
+        if match and name not in variables and match["base"] in variables:
+            groups.setdefault(match["base"], []).append((int(match["index"]), k))
+    out_names, out_cells, done = [], [], set()
+    for k, name in enumerate(names):
+        match = _ELEMENT.match(name)
+        base = match["base"] if match else None
+        if base in groups:
+            if base not in done:
+                done.add(base)
+                order = [j for _, j in sorted(groups[base])]
+                out_names.append(base)
+                out_cells.append([" ".join(cells[j][r] for j in order) for r in range(len(cells[k]))])
+        else:
+            out_names.append(name)
+            out_cells.append(cells[k])
+    return out_names, out_cells
 
 
 @dataclass
@@ -226,6 +270,7 @@ def simulate(path: str | Path, settings: SimulationSettings) -> SimulationResult
     outputs = [v for v in md.modelVariables if v.causality == "output" and v.type in VALUE_TYPES]
     by_name = {v.name: v for v in md.modelVariables}
     names, times, cells = read_csv_cells(settings.input_csv) if settings.input_csv else ([], None, [])
+    names, cells = join_element_columns(names, cells, by_name)
     for name in names:
         if name not in by_name:
             raise UsageError(f"{settings.input_csv}: column {name!r} is not a variable of {Path(path).name}")

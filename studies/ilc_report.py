@@ -62,7 +62,7 @@ from cosim.analysis.fmu_linearize import LinearizationError, linearize_fmu
 from cosim.analysis.linearize import discretize
 from cosim.atomic import write_atomic
 from cosim.blocks import PDController, Sum, Table
-from cosim.errors import UsageError
+from cosim.errors import UsageError, close_matches
 from cosim.master import Master, Wiring
 from cosim.plant import Plant, PlantError, PortMap, chosen_interface
 
@@ -78,9 +78,15 @@ class ReportConfigError(UsageError):
 class ReportConfig:
     """A parsed and checked report TOML (see the module docstring)."""
 
+    KEYS = {"plant": {"fmu", "modelica", "inputs", "outputs", "rates", "interface", "feedthrough", "start"},
+            "reference": {"sine", "csv", "function"}, "feedback": {"kp", "kd"},
+            "learning": {"law", "gain", "lead", "q_filter_hz", "delta", "Q", "S", "R"},
+            "trial": {"duration", "step", "iterations"}}
+
     def __init__(self, data: dict, path: Path):
         self.path, self.base = path, path.parent
         self.data = data
+        self._check_keys()
         plant, trial = self._table("plant"), self._table("trial")
         self.learning, self.feedback = self._table("learning"), data.get("feedback")
         self.inputs, self.outputs = self._names(plant, "inputs"), self._names(plant, "outputs")
@@ -105,11 +111,24 @@ class ReportConfig:
         self.delta = self._number(self.learning, "delta", "learning", default=0.2)
         self.reference = self._table("reference")
         if self.feedback is not None:
-            for key in self.feedback:
-                if key not in ("kp", "kd"):
-                    self.fail(f"[feedback] has an unknown entry {key!r} (kp, kd)")
             if "kd" in self.feedback and len(self.rates) != len(self.outputs):
                 self.fail("[feedback] kd needs [plant] rates, one per output")
+
+    def _check_keys(self) -> None:
+        """A misspelt table or entry is named as such (not reported as a missing one)."""
+        for key in self.data:
+            if key not in self.KEYS:
+                self._unknown(key, self.KEYS, "table")
+        for table, known in self.KEYS.items():
+            entries = self.data.get(table)
+            for key in entries if isinstance(entries, dict) else ():
+                if key not in known:
+                    self._unknown(key, known, "entry", f"[{table}] ")
+
+    def _unknown(self, key: str, known, what: str, where: str = "") -> None:
+        close = close_matches(key, known, n=3)
+        hint = f" (did you mean {', '.join(close)}?)" if close else f" ({', '.join(sorted(known))})"
+        self.fail(f"{where}has an unknown {what} {key!r}{hint}")
 
     @property
     def samples(self) -> int:
@@ -243,10 +262,6 @@ def design(config: ReportConfig, G: control.StateSpace):
     law, n = config.learning, config.samples
     q = law.get("q_filter_hz")
     cutoff = None if q in (None, "auto") else float(q)
-    known = {"law", "gain", "lead", "q_filter_hz", "delta", "Q", "S", "R"}
-    for key in law:
-        if key not in known:
-            config.fail(f"[learning] has an unknown entry {key!r} ({', '.join(sorted(known))})")
     try:
         if config.law == "norm-optimal":
             return norm_optimal(G, n, law.get("Q", 1.0), law.get("S", 1e-6), law.get("R", 0.0), config.delta)

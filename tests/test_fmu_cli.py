@@ -165,3 +165,23 @@ def test_extraction_is_capped(fmus):
     plant = Plant(fmus[("Exoskeleton5DOF", 2)].path, max_extract_bytes=1000)
     with pytest.raises(PlantError, match=r"unpacks to \d+ bytes, more than the limit of 1000"):
         plant.open()
+
+
+def test_arrays_are_a_column_per_element_in_and_out(tmp_path, capsys):
+    """The Reference-FMU StateSpace (FMI 3, A = B = C = D = I and x0 = 0 by default, so
+    x' = x + u and y = x + u = e^t u for a constant u): its 3-element output is written as y[1], y[2], y[3] (FMPy's
+    convention), an input CSV may give u the same way, and inspect shows the sizes."""
+    from pathlib import Path
+
+    fmu = Path(__file__).parent / "data" / "reference-fmus" / "fmi3" / "StateSpace.fmu"
+    assert main(["inspect", str(fmu)]) == 0
+    assert re.search(r"\bu\s+Float64\[m=3\]", capsys.readouterr().out)
+    by_element = tmp_path / "in.csv"
+    by_element.write_text('"time","u[1]","u[2]","u[3]"\n0,1,2,3\n1,1,2,3\n')
+    assert main(["simulate", str(fmu), "--input", str(by_element), "--stop-time", "1",
+                 "--step", "0.5", "--output", str(tmp_path / "out.csv")]) == 0
+    names, rows = read_csv(tmp_path / "out.csv")
+    assert names == ["y[1]", "y[2]", "y[3]"]
+    t = rows[:, 0]
+    # (its CS integrates by forward Euler at 1 ms: 5e-4 from e^t measured at t = 1)
+    np.testing.assert_allclose(rows[:, 1:], np.outer(np.exp(t), [1, 2, 3]), rtol=1e-3)

@@ -220,7 +220,9 @@ def test_the_report_names_a_failing_band_and_the_fix(report_dir, capsys):
 
 
 @pytest.mark.parametrize("edit, message", [
-    (lambda s: s.replace("[trial]", "[trail]"), r"missing \[trial\] table"),
+    (lambda s: s.replace("[trial]", "[trail]"), r"unknown table 'trail' \(did you mean trial\?\)"),
+    (lambda s: s.replace("[trial]\n", ""), r"unknown entry 'duration'"),
+    (lambda s: s.replace("outputs =", "outptus ="), r"\[plant\] has an unknown entry 'outptus' \(did you mean outputs\?\)"),
     (lambda s: s.replace('law = "p-type"', 'law = "magic"'), "law must be one of"),
     (lambda s: s.replace("step = 1e-3", "step = -1"), "step must be a positive number"),
     (lambda s: s.replace('"DecoupledArm.fmu"', '"missing.fmu"'), "missing.fmu not found"),

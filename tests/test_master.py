@@ -536,3 +536,11 @@ def test_blocks_hear_of_each_trials_end_with_its_index(python_plant):
         calls = w.components["watch"].calls
         assert calls[::2] == ["reset"] * 3 and [c[0] for c in calls[1::2]] == [0, 1, 2]
         assert all(c[1] > 0 for c in calls[1::2])  # the trial's last sample, before the next reset
+
+
+def test_a_port_size_is_any_integer_but_not_a_bool_or_a_float():
+    """np.int64(2) (what numpy arithmetic gives) was refused as a port size."""
+    assert Block({"x": np.int64(2)}, {"y": np.int32(1)}, 0.1).inputs == {"x": 2}
+    for bad in (True, 2.0, 0, "2"):
+        with pytest.raises(ValueError, match="needs a positive integer size"):
+            Block({"x": bad}, {}, 0.1)
