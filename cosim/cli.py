@@ -45,6 +45,7 @@ examples:
   rehab-cosim inspect ExoPatient --json > exopatient.json
   rehab-cosim inspect MyArm --source path/to/MyArm.mo
   rehab-cosim inspect fmus/fmi3/ExoPatient.fmu            # any FMU file
+  rehab-cosim validate fmus/fmi3/ExoPatient.fmu           # or an .ssp: what is wrong, before running it
   rehab-cosim simulate fmus/fmi2/ExoPatient.fmu --stop-time 20 --step 0.001 \\
       --input torques.csv --output result.csv --set patient.spasm.sigma[1]=50
   rehab-cosim study exo-nilc             # study A: NILC vs PID-type ILC (20-40 s on 2 cores)
@@ -196,12 +197,25 @@ def _parser(named: set[str]) -> argparse.ArgumentParser:
     sim.add_argument("--input-hold", action="store_true",
                      help="hold every input between CSV rows instead of interpolating")
     sim.add_argument("--output", type=output_file, default=None, help="output CSV (default: <fmu name>_out.csv)")
+    sim.add_argument("--plot", action="store_true",
+                     help="also plot every numeric output against time, into the CSV's name with "
+                          ".png (and .svg)")
     sim.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      help="set a parameter or start value before initialisation (repeatable)")
     sim.add_argument("--algorithm", choices=list(ALGORITHMS), default=None,
                      help="SSP systems: the master algorithm (default: the SSP's annotation, "
                           "else gauss-seidel; docs/master.md)")
     sim.set_defaults(run=_simulate)
+
+    validate = sub.add_parser(
+        "validate", help="check an FMU or an SSP system (schema, archive, binaries) without running it",
+        description="For an .fmu: the archive (paths, sizes, checksums), FMPy's validation of the "
+                    "model description, and whether rehab-cosim can load it here (a binary for "
+                    "this platform). For an SSP (.ssp or a folder with SystemStructure.ssd): the "
+                    "system as rehab-cosim reads it, and each FMU it holds. Exit status 0 when "
+                    "nothing is wrong, 1 when something is (each problem on a line).")
+    validate.add_argument("file", type=Path, metavar="FILE", help="an .fmu, a .ssp or an SSP folder")
+    validate.set_defaults(run=_validate)
 
     study = sub.add_parser("study", help="run a study (" + ", ".join(c.name for c in registered("study")) + ")",
                            description="Run a study end to end through the FMUs and the master; "
@@ -244,6 +258,19 @@ def _inspect(args) -> int:
     return 0
 
 
+def _validate(args) -> int:
+    from .validate import problems
+
+    if not args.file.exists():
+        raise UsageError(f"{args.file} not found")
+    found = problems(args.file)
+    for name, listed in found.items():
+        print(f"{name}: " + ("valid" if not listed else f"{len(listed)} problem(s)"))
+        for problem in listed:
+            print("  - " + problem.strip().replace("\n", "\n    "))
+    return 1 if any(found.values()) else 0
+
+
 def _simulate(args) -> int:
     if args.fmu.suffix.lower() == ".ssp" or args.fmu.is_dir():
         return _simulate_ssp(args)
@@ -261,7 +288,7 @@ def _simulate(args) -> int:
     settings = SimulationSettings(args.start_time, args.stop_time, args.step, args.tolerance,
                                   values, args.input, args.input_hold, args.interface, timeout)
     out = _output(args)
-    return _written(out, simulate(args.fmu, settings))
+    return _written(out, simulate(args.fmu, settings), args.plot)
 
 
 def _output(args) -> Path:
@@ -272,11 +299,15 @@ def _output(args) -> Path:
     return out
 
 
-def _written(out: Path, result) -> int:
-    """Write a simulate result to ``out`` and say what it holds."""
+def _written(out: Path, result, plot: bool = False) -> int:
+    """Write a simulate result to ``out`` (and its plot) and say what it holds."""
     write_csv(out, result.names, result.time, result.columns, result.types)
     time = result.time
     print(f"{out}: {len(time)} rows, {len(result.names)} outputs, t = {time[0]:g} .. {time[-1]:g}")
+    if plot:
+        from .result_plot import plot_result
+
+        print("plotted: " + ", ".join(str(p) for p in plot_result(result, out.with_suffix(""))))
     if result.terminated:
         print(f"note: the FMU asked to terminate: the run ends at t = {result.terminated['time']:g} "
               f"({result.terminated['reason']})")
@@ -293,7 +324,8 @@ def _simulate_ssp(args) -> int:
         raise UsageError(f"{', '.join(given)}: for a single FMU; an SSP system takes its parameters "
                          "from its parameter bindings")
     out = _output(args)
-    return _written(out, simulate_ssp(args.fmu, args.start_time, args.stop_time, args.step, args.algorithm))
+    return _written(out, simulate_ssp(args.fmu, args.start_time, args.stop_time, args.step, args.algorithm),
+                    args.plot)
 
 
 def _build(args) -> int:

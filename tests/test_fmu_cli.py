@@ -185,3 +185,36 @@ def test_arrays_are_a_column_per_element_in_and_out(tmp_path, capsys):
     t = rows[:, 0]
     # (its CS integrates by forward Euler at 1 ms: 5e-4 from e^t measured at t = 1)
     np.testing.assert_allclose(rows[:, 1:], np.outer(np.exp(t), [1, 2, 3]), rtol=1e-3)
+
+
+def test_validate_names_what_is_wrong_and_passes_what_is_right(tmp_path, capsys):
+    """`rehab-cosim validate`: an OpenModelica FMU whose variable der(der(mass.flange_b.s))
+    breaks its own structured naming convention is flagged (exit 1), a damaged archive is
+    named, a Reference-FMU and study A's exported SSP (every FMU in it) are valid (exit 0)."""
+    from pathlib import Path
+
+    data = Path(__file__).parent / "data"
+    assert main(["validate", str(data / "openmodelica" / "Mass_Damper.fmu")]) == 1
+    assert "der(der(mass.flange_b.s))" in capsys.readouterr().out
+    assert main(["validate", str(data / "reference-fmus" / "fmi2" / "BouncingBall.fmu")]) == 0
+    assert capsys.readouterr().out.strip().endswith("BouncingBall.fmu: valid")
+    broken = tmp_path / "broken.fmu"
+    broken.write_bytes((data / "reference-fmus" / "fmi2" / "BouncingBall.fmu").read_bytes()[:2000])
+    assert main(["validate", str(broken)]) == 1
+    assert "1 problem(s)" in capsys.readouterr().out
+    assert main(["study", "exo-nilc", "--export-ssp", str(tmp_path / "a.ssp")]) == 0
+    capsys.readouterr()
+    assert main(["validate", str(tmp_path / "a.ssp")]) == 0
+    out = capsys.readouterr().out
+    assert out.count(": valid") == 8 and "resources/ilc.fmu: valid" in out
+
+
+def test_simulate_plot_writes_png_and_svg_beside_the_csv(tmp_path, capsys):
+    from pathlib import Path
+
+    fmu = Path(__file__).parent / "data" / "reference-fmus" / "fmi2" / "BouncingBall.fmu"
+    assert main(["simulate", str(fmu), "--output", str(tmp_path / "bb.csv"), "--plot"]) == 0
+    assert "plotted: " in capsys.readouterr().out
+    assert (tmp_path / "bb.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    svg = (tmp_path / "bb.svg").read_text()
+    assert svg.lstrip().startswith("<?xml") and "<svg" in svg

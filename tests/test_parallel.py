@@ -107,7 +107,12 @@ def test_workers_die_with_their_parent():
     import time
 
     parent = subprocess.Popen([sys.executable, "-c", ORPHANED], stdout=subprocess.PIPE, text=True)
-    workers = [int(parent.stdout.readline()) for _ in range(2)]
+    workers = []
+    while len(workers) < 2:  # (a loaded machine once gave a blank line first: skip such lines)
+        line = parent.stdout.readline()
+        assert line, "the parent ended before both workers had started"
+        if line.strip().isdigit():
+            workers.append(int(line))
     parent.kill()
     parent.wait(30)
     deadline = time.monotonic() + 5
