@@ -44,10 +44,7 @@ The file (paths relative to it; docs/ilc.md has a full example)::
 
 from __future__ import annotations
 
-import base64
-import html
 import importlib
-import io
 import json
 import math
 import time
@@ -58,6 +55,7 @@ import control
 import numpy as np
 
 from controllers.ilc_design import inversion_design, lead_design, norm_optimal, q_filter_design
+from cosim import __version__
 from cosim.analysis.fmu_linearize import LinearizationError, linearize_fmu
 from cosim.analysis.linearize import discretize
 from cosim.atomic import write_atomic
@@ -65,6 +63,8 @@ from cosim.blocks import PDController, Sum, Table
 from cosim.errors import UsageError, close_matches
 from cosim.master import Master, Wiring
 from cosim.plant import Plant, PlantError, PortMap, chosen_interface
+
+from .report_page import Page, number
 
 __all__ = ["ReportConfig", "ReportConfigError", "load_config", "run_report"]
 
@@ -276,8 +276,9 @@ def design(config: ReportConfig, G: control.StateSpace):
         config.fail(f"[learning] {exc}")
 
 
-def cosimulate(config: ReportConfig, fmu: Path, law, times: np.ndarray, reference: np.ndarray) -> np.ndarray:
-    """Error r - y of every iteration through the master, (iterations, samples, outputs);
+def cosimulate(config: ReportConfig, fmu: Path, law, times: np.ndarray, reference: np.ndarray) -> dict:
+    """Every iteration through the master: {"error": r - y, "output": y} (iterations,
+    samples, outputs) and {"input": the learnt feed-forward} (iterations, samples, inputs);
     ``reference`` sampled at ``times``."""
     n, h = len(config.outputs), config.step
     ports = PortMap(inputs={"u": config.inputs},
@@ -301,17 +302,20 @@ def cosimulate(config: ReportConfig, fmu: Path, law, times: np.ndarray, referenc
                          ("sum.y", "plant.u")]:
             w.connect(src, dst)
         w.connect("plant.yd" if config.rates else "reference_rate.y", "feedback.y_dot")
-    master = Master(w, h, record=["plant.y"], progress=False)
-    errors = []
+    master = Master(w, h, record=["plant.y", "learning.u"], progress=False)
+    outputs, inputs = [], []
     for _ in range(config.iterations):
         result = master.run_trial(config.duration)
-        errors.append(reference - result["plant.y"].reshape(len(reference), n))
-    return np.array(errors)
+        outputs.append(result["plant.y"].reshape(len(reference), n))
+        inputs.append(result["learning.u"].reshape(len(reference), -1))
+    master.close()
+    outputs = np.array(outputs)
+    return {"error": reference - outputs, "output": outputs, "input": np.array(inputs)}
 
 
 MODEL_AGREEMENT = 0.5
 """Predicted and co-simulated error norms further apart than this (relative) are flagged."""
-NORM_OPTIMAL_VERDICT = "norm-optimal: the error 2-norm falls at every trial on the model"
+NORM_OPTIMAL_VERDICT = "the error 2-norm falls at every trial on the model (norm-optimal ILC is monotone by construction)"
 
 
 def suggestion(analysis, predicted: np.ndarray, cosimulated: np.ndarray, difference: np.ndarray) -> str:
@@ -351,7 +355,8 @@ def run_report(config_path: str | Path, out_dir: str | Path) -> dict:
     chosen = design(config, G)
     times = np.arange(config.samples) * config.step
     reference = reference_samples(config, times)
-    errors = cosimulate(config, fmu, chosen.law, times, reference)
+    runs = cosimulate(config, fmu, chosen.law, times, reference)
+    errors = runs["error"]
     e1 = errors[0]
     if chosen.analysis is not None:
         predicted = chosen.analysis.predict(e1, config.iterations)
@@ -376,57 +381,200 @@ def run_report(config_path: str | Path, out_dir: str | Path) -> dict:
     }
     out_dir.mkdir(parents=True, exist_ok=True)
     write_atomic(out_dir / "summary.json", json.dumps(summary, indent=1))
-    write_atomic(out_dir / "report.html", _html(summary, a))
+    summary["units"] = units(fmu, config)
+    write_report_page(summary, config, chosen, times, reference, runs, out_dir)
     return summary
 
 
-def _figure(summary: dict, analysis) -> str:
+def units(fmu: Path, config: ReportConfig) -> dict:
+    """The FMU's units of the tracked outputs and the learnt inputs ("" where it gives none)."""
+    from fmpy import read_model_description
+
+    variables = {v.name: v for v in read_model_description(str(fmu)).modelVariables}
+
+    def unit(name):
+        v = variables.get(name)
+        declared = getattr(v, "declaredType", None)
+        return (getattr(v, "unit", None) or getattr(declared, "unit", None) or "") if v else ""
+
+    return {"outputs": [unit(n) for n in config.outputs], "inputs": [unit(n) for n in config.inputs]}
+
+
+def _label(names: list[str], units: list[str]) -> str:
+    shown = sorted({u for u in units if u})
+    return ", ".join(names[:3]) + ("..." if len(names) > 3 else "") + (f" / {', '.join(shown)}" if shown else "")
+
+
+def write_report_page(summary: dict, config: ReportConfig, chosen, times, reference, runs, out_dir: Path) -> Path:
+    """report.html with its figures (figures/*.png, .svg, .pdf) in ``out_dir``."""
+    a, d = chosen.analysis, summary["design"]
+    verdict = d.get("verdict", NORM_OPTIMAL_VERDICT)
+    fits = max(summary["relative_difference"]) <= MODEL_AGREEMENT
+    page = Page(f"ILC convergence report: {summary['plant']}",
+                f"{config.law} law, {config.iterations} trials of {number(config.duration)} s at a "
+                f"{number(config.step * 1e3)} ms step; rehab-cosim {__version__}", out_dir)
+    page.paragraph(f"Verdict: the law {verdict}. Suggested: {summary['suggestion']}.",
+                   "verdict" if (a is None or a.monotonic) and fits else "verdict warn")
+    page.heading("Configuration")
+    page.table(["quantity", "value", "meaning"], _configuration_rows(summary, config, chosen), notes={2})
+    page.heading("Analysis on the linear model")
+    page.table(["quantity", "value", "meaning"], _analysis_rows(summary, a), numeric={1}, notes={2})
+    page.heading("Error norm per trial")
+    unit = _label(config.outputs, summary["units"]["outputs"]).partition(" / ")[2]
+    page.paragraph("||e||_2 = (sum over the trial's samples t_k and tracked outputs j of "
+                   f"e_j(t_k)^2)^(1/2), e = r - y{f', in {unit}' if unit else ''}; the prediction "
+                   "runs the linear model from the first trial's co-simulated error.")
+    page.figure(_norm_figure(summary), "error_norm", "Predicted and co-simulated error 2-norm per trial.")
+    page.table(["trial", "predicted ||e||_2", "co-simulated ||e||_2", "relative difference"],
+               [[k + 1, p, c, r] for k, (p, c, r) in enumerate(zip(summary["predicted_error_norm"],
+                                                                    summary["cosimulated_error_norm"],
+                                                                    summary["relative_difference"]))],
+               numeric={0, 1, 2, 3})
+    frequency = _frequency_figure(summary, config, chosen)
+    if frequency is not None:
+        page.heading("Frequency domain")
+        page.figure(*frequency)
+    page.heading("Trajectories")
+    page.figure(_trajectory_figure(summary, config, times, reference, runs), "trajectories",
+                "Reference and output, tracking error and learnt input over the trial, for the "
+                "first, a middle and the last trial (first output and input channel).")
+    return page.write()
+
+
+def _configuration_rows(summary: dict, config: ReportConfig, chosen) -> list[list]:
+    law = chosen.law
+    rows = [["plant", f"{summary['plant']} ({'Co-Simulation' if config.interface == 'cs' else 'Model Exchange'})",
+             "linearised and co-simulated through this one interface"],
+            ["learnt input(s)", _label(config.inputs, summary["units"]["inputs"]), "the FMU inputs the law drives"],
+            ["tracked output(s)", _label(config.outputs, summary["units"]["outputs"]), "the FMU outputs it tracks"],
+            ["linear model", f"{summary['model']['states']} states, sampled at {number(config.step * 1e3)} ms",
+             "from the learnt input to the tracked output, feedback closed"]]
+    if config.feedback is not None:
+        kp, kd = (", ".join(number(v) for v in config.gains(k)) for k in ("kp", "kd"))
+        rows.append(["feedback", f"kp = {kp}; kd = {kd}", "u = u_ff + kp (r - y) + kd (r' - y')"])
+    if config.law == "norm-optimal":
+        rows.append(["weights", f"Q = {number(config.learning.get('Q', 1.0))}, S = {number(config.learning.get('S', 1e-6))}, "
+                                f"R = {number(config.learning.get('R', 0.0))}",
+                     "minimises Q ||e_{k+1}||^2 + S ||u_{k+1} - u_k||^2 + R ||u_{k+1}||^2 each trial"])
+    else:
+        gain = np.atleast_2d(law.operators.L.D) if law.operators.L.nstates == 0 else None
+        rows.append(["gain", ", ".join(number(v) for v in gain.ravel()) if gain is not None else
+                     f"a system of {law.operators.L.nstates} states",
+                     "given in the TOML" if "gain" in config.learning else "default: from the frequency-domain condition"])
+    rows.append(["lead", f"{summary['lead']} sample(s) = {number(summary['lead'] * config.step * 1e3)} ms",
+                 "the law learns from the error this far ahead"])
+    q = summary["q_filter_hz"]
+    rows.append(["Q-filter", f"{number(q)} Hz (2nd-order Butterworth, zero phase)" if q else "none",
+                 "learning above the cut-off is given up for convergence"])
+    rows.append(["model error for robustness", f"|Delta| <= {number(config.delta)}", "multiplicative: plant = model (1 + Delta)"])
+    return rows
+
+
+def _analysis_rows(summary: dict, a) -> list[list]:
+    d = summary["design"]
+    robust = ("per-trial factor of the error at the worst frequency for any model error within the "
+              "bound; at most 1: no frequency grows. Exactly 1: at that frequency the law does not "
+              "learn (the model's gain is negligible there), so the error neither grows nor falls")
+    rows = [["robust factor", d.get("robust_factor"), robust]]
+    if a is None:
+        return rows
+    band = ", ".join(f"{number(lo, 3)}-{number(hi, 3)} Hz" for lo, hi in a.failing_band_hz) or "none"
+    return [["spectral radius of T (lifted)", a.spectral_radius, "below 1: the error converges over trials (in the end)"],
+            ["sigma_max of T (lifted)", a.lifted_sigma_max, "below 1: every trial reduces the error norm (monotonic)"],
+            ["sup over frequency of |Q|^2 |T|", a.freq_sup, "below 1: monotonic for long trials; T = 1 - L z^lead P"],
+            ["failing band", band, "frequencies where |Q|^2 |T| >= 1: errors there grow each trial"],
+            ["converges monotonically", bool(a.monotonic), ""],
+            ["converges asymptotically", bool(a.asymptotic), ""], *rows]
+
+
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    panels = 2 if analysis is not None else 1
-    fig, axes = plt.subplots(1, panels, figsize=(6 * panels, 3.6), squeeze=False)
+    return plt
+
+
+def _norm_figure(summary: dict):
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 3.4))
     it = np.arange(1, len(summary["predicted_error_norm"]) + 1)
-    ax = axes[0, 0]
-    ax.semilogy(it, summary["predicted_error_norm"], "o-", ms=3, label="predicted (linear model)")
-    ax.semilogy(it, summary["cosimulated_error_norm"], "s--", ms=3, label="co-simulated (FMU)")
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("||e||_2")
-    ax.legend(fontsize=7)
-    if analysis is not None:
-        ax = axes[0, 1]
-        f = analysis.frequencies_hz
-        ax.loglog(f[1:], analysis.gain[1:], label="|Q|-weighted |T|, T = 1 - L P")
-        ax.axhline(1.0, color="k", ls="--", lw=0.8)
-        ax.set_xlabel("frequency / Hz")
-        ax.legend(fontsize=7)
-    for axis in axes.ravel():
-        axis.grid(alpha=0.3, which="both")
+    norms = np.concatenate([summary["predicted_error_norm"], summary["cosimulated_error_norm"]])
+    plot = ax.semilogy if norms.min() > 0 and norms.max() > 10 * norms.min() else ax.plot
+    plot(it, summary["predicted_error_norm"], "o-", ms=4, label="predicted (linear model)")
+    plot(it, summary["cosimulated_error_norm"], "s--", ms=4, label="co-simulated (FMU)")
+    if plot is ax.plot:
+        ax.ticklabel_format(axis="y", useOffset=False)
+    ax.set_xlabel("trial")
+    ax.set_ylabel("error 2-norm")
+    ax.set_xticks(it)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=90)
-    plt.close(fig)
-    return base64.b64encode(buffer.getvalue()).decode()
+    return fig
 
 
-def _html(summary: dict, analysis) -> str:
-    d = summary["design"]
-    rows = "".join(f"<tr><td>{k + 1}</td><td>{p:.6g}</td><td>{c:.6g}</td><td>{r:.2%}</td></tr>"
-                   for k, (p, c, r) in enumerate(zip(summary["predicted_error_norm"],
-                                                     summary["cosimulated_error_norm"],
-                                                     summary["relative_difference"])))
-    verdict = d.get("verdict", NORM_OPTIMAL_VERDICT)
-    band = ", ".join(f"{a:.3g}-{b:.3g} Hz" for a, b in summary["failing_band_hz"]) or "none"
-    facts = "".join(f"<li>{html.escape(k)}: {html.escape(str(v))}</li>" for k, v in d.items())
-    return "\n".join([
-        "<html><head><meta charset='utf-8'><title>ILC convergence report</title></head><body>",
-        f"<h1>ILC convergence report: {html.escape(summary['plant'])}, {html.escape(summary['law'])}</h1>",
-        f"<p><b>{html.escape(verdict)}.</b> Failing band: {band}. Suggested: "
-        f"{html.escape(summary['suggestion'])}.</p>",
-        f"<ul>{facts}</ul>",
-        f"<img src='data:image/png;base64,{_figure(summary, analysis)}'/>",
-        "<table border='1'><tr><th>iteration</th><th>predicted ||e||</th><th>co-simulated ||e||</th>"
-        f"<th>difference</th></tr>{rows}</table>",
-        "</body></html>"])
+def _frequency_figure(summary: dict, config: ReportConfig, chosen):
+    """|Q|^2 |T| over the band a trial resolves (1 / duration to Nyquist), the failing band
+    shaded; for norm-optimal ILC (SISO) its per-trial factor with and without model error."""
+    plt = _pyplot()
+    a = chosen.analysis
+    low, nyquist = 1.0 / config.duration, 0.5 / config.step
+    fig, ax = plt.subplots(figsize=(6.4, 3.4))
+    if a is not None:
+        f, gain = a.frequencies_hz, a.gain
+        keep = (f >= low) & (f <= nyquist)
+        ax.loglog(f[keep], gain[keep], lw=1.4, label="|Q|^2 |T|,  T = 1 - L z^lead P")
+        for lo, hi in a.failing_band_hz:
+            ax.axvspan(max(lo, low), hi, color="#bf3989", alpha=0.12, lw=0)
+        if summary["q_filter_hz"]:
+            ax.axvline(summary["q_filter_hz"], color="#57606a", ls=":", lw=1, label="Q cut-off")
+        values = gain[keep][np.isfinite(gain[keep]) & (gain[keep] > 0)]
+        caption = ("Convergence over frequency: below 1 the error at that frequency falls each "
+                   "trial; shaded where it grows.")
+    else:
+        design = chosen.law.design
+        try:
+            f = np.geomspace(low, nyquist, 800)
+            ax.semilogx(f, design.robust_factor(0.0, f), lw=1.4, label="per-trial factor, exact model")
+            ax.semilogx(f, design.robust_factor(config.delta, f), lw=1.4, ls="--",
+                        label=f"worst with |Delta| <= {number(config.delta)}")
+        except ValueError:
+            plt.close(fig)
+            return None  # a MIMO or time-varying design has no single frequency response
+        values = np.array([0.0, 1.0])
+        caption = ("Norm-optimal ILC over frequency: the factor by which each trial scales the "
+                   "error at that frequency; 1 where the model's gain is too small to learn.")
+    ax.axhline(1.0, color="k", ls="--", lw=0.8)
+    if values.size:
+        ax.set_ylim(max(values.min() / 2, 1e-4 * max(values.max(), 1.0)), max(values.max(), 1.0) * 2)
+    ax.set_xlim(low, nyquist)
+    ax.set_xlabel("frequency / Hz")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig, "frequency", caption
+
+
+def _trajectory_figure(summary: dict, config: ReportConfig, times, reference, runs):
+    plt = _pyplot()
+    trials = sorted({0, (config.iterations - 1) // 2, config.iterations - 1})
+    out_unit = summary["units"]["outputs"][0]
+    in_unit = summary["units"]["inputs"][0]
+    fig, axes = plt.subplots(3, 1, figsize=(7.5, 7.2), sharex=True)
+    axes[0].plot(times, reference[:, 0], "k", lw=1.6, label="reference")
+    colours = plt.cm.viridis(np.linspace(0.0, 0.85, len(trials)))
+    for colour, k in zip(colours, trials):
+        label = f"trial {k + 1}"
+        axes[0].plot(times, runs["output"][k][:, 0], color=colour, lw=1.0, label=label)
+        axes[1].plot(times, runs["error"][k][:, 0], color=colour, lw=1.0, label=label)
+        axes[2].plot(times, runs["input"][k][:, 0], color=colour, lw=1.0, label=label)
+    for ax, name, unit in ((axes[0], config.outputs[0], out_unit), (axes[1], "error", out_unit),
+                           (axes[2], f"learnt {config.inputs[0]}", in_unit)):
+        ax.set_ylabel(f"{name}" + (f" / {unit}" if unit else ""))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=4)
+    axes[2].set_xlabel("time / s")
+    fig.tight_layout()
+    return fig
