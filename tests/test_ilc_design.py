@@ -169,7 +169,7 @@ def test_the_report_for_a_pythonfmu_plant_predicts_the_cosimulation(report_dir, 
     assert cosimulated[-1] < 0.8 * cosimulated[0]
     saved = json.loads((report_dir / "out" / "summary.json").read_text())
     assert saved["cosimulated_error_norm"] == summary["cosimulated_error_norm"]
-    assert "<img src='data:image/png;base64," in (report_dir / "out" / "report.html").read_text()
+    assert "<img alt='error_norm' src='data:image/png;base64," in (report_dir / "out" / "report.html").read_text()
 
 
 MASS_DAMPER = Path(__file__).parent / "data" / "openmodelica" / "Mass_Damper.fmu"
