@@ -27,9 +27,6 @@ with the co-simulation, the mean-posture model is good enough.
 
 from __future__ import annotations
 
-import base64
-import html
-import io
 import json
 import time
 from pathlib import Path
@@ -47,6 +44,7 @@ from .exo_linear import arm_along, closed_loop_along, joint_plants, learning_ope
 from .exo_nilc import (StudyConfig, desired_trajectory, learning_law, mean_posture, run_controllers,
                        velocity_estimator)
 from .exo_nilc_result import StartRun, StudyAResult
+from .report_page import Page, number
 
 __all__ = ["analyse_study", "write_report"]
 
@@ -160,7 +158,7 @@ def _verdict(row) -> str:
     return text
 
 
-def _figure(row, title) -> str:
+def _figure(row):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -168,8 +166,14 @@ def _figure(row, title) -> str:
 
     r = row["result"]
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-    axes[0].loglog(r.frequencies_hz[1:], r.gain[1:], label="|Q|^2 |T|, T = 1 - L P")
+    f, gain = r.frequencies_hz, r.gain
+    keep = f >= 1.0 / (r.horizon * r.dt)  # (the lowest frequency a trial resolves)
+    axes[0].loglog(f[keep], gain[keep], label="|Q|^2 |T|, T = 1 - L P")
+    for lo, hi in r.failing_band_hz:
+        axes[0].axvspan(max(lo, f[keep][0]), hi, color="#bf3989", alpha=0.12, lw=0)
     axes[0].axhline(1.0, color="k", ls="--", lw=0.8, label="1")
+    values = gain[keep][gain[keep] > 0]
+    axes[0].set_ylim(max(values.min() / 2, 1e-4 * max(values.max(), 1.0)), max(values.max(), 1.0) * 2)
     axes[0].set_xlabel("frequency / Hz")
     axes[0].legend(fontsize=7)
     resp = np.asarray(r.response)
@@ -177,62 +181,65 @@ def _figure(row, title) -> str:
     th = np.linspace(0, 2 * np.pi, 400)
     axes[1].plot(np.cos(th), np.sin(th), "k--", lw=0.8, label="unit circle")
     axes[1].set_aspect("equal", adjustable="datalim")
+    axes[1].set_xlabel("Re T")
+    axes[1].set_ylabel("Im T")
     axes[1].legend(fontsize=7)
     it = np.arange(1, len(row["predicted_norm"]) + 1)
     axes[2].semilogy(it, row["predicted_norm"], "o-", ms=3, label="predicted (linearised)")
     axes[2].semilogy(it, row["cosimulated_norm"], "s--", ms=3, label="co-simulated")
     axes[2].set_xlabel("iteration")
-    axes[2].set_ylabel("||e||_2")
+    axes[2].set_ylabel("error 2-norm / rad")
     axes[2].legend(fontsize=7)
     for ax in axes:
         ax.grid(alpha=0.3, which="both")
-    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=90)
-    plt.close(fig)
-    return base64.b64encode(buffer.getvalue()).decode()
+    return fig
 
 
-def _ltv_section(law: dict) -> str:
+def _ltv_section(page: Page, law: dict) -> None:
     """Mean posture against along the trajectory: sigma_max and the last iteration's error."""
     t = law["ltv"]
-    rows = "".join(
-        f"<tr><td>{r['joint']}</td><td>{r['result'].lifted_sigma_max:.4g}</td>"
-        f"<td>{r['predicted_norm'][-1]:.4g}</td><td>{t['predicted_norm'][-1, k]:.4g}</td>"
-        f"<td>{r['cosimulated_norm'][-1]:.4g}</td></tr>" for k, r in enumerate(law["rows"]))
-    return (f"<h3>Along the trajectory (LTV, coupled joints)</h3><p>lifted spectral radius "
-            f"{t['spectral_radius']:.6g}, lifted sigma_max {t['lifted_sigma_max']:.4g} "
-            f"({t['sigma_time_s']:.1f} s). Error norm at the last iteration:</p>"
-            "<table border='1'><tr><th>joint</th><th>sigma_max, mean posture (SISO)</th>"
-            "<th>predicted, mean posture</th><th>predicted, along the trajectory</th>"
-            f"<th>co-simulated</th></tr>{rows}</table>")
+    page.paragraph(f"Along the trajectory (LTV, coupled joints): lifted spectral radius "
+                   f"{number(t['spectral_radius'], 6)}, lifted sigma_max {number(t['lifted_sigma_max'])} "
+                   f"(computed in {number(t['sigma_time_s'], 2)} s). Error 2-norm at the last iteration, in rad:")
+    page.table(["joint", "sigma_max, mean posture (SISO)", "predicted, mean posture",
+                "predicted, along the trajectory", "co-simulated"],
+               [[r["joint"], r["result"].lifted_sigma_max, r["predicted_norm"][-1], t["predicted_norm"][-1, k],
+                 r["cosimulated_norm"][-1]] for k, r in enumerate(law["rows"])], numeric={0, 1, 2, 3, 4})
 
 
 def write_report(analysis: dict, out_dir: Path) -> dict:
-    """report.html (self-contained) and summary.json in ``out_dir``; returns the summary."""
+    """report.html (self-contained; figures also under figures/ as PNG, SVG and PDF) and
+    summary.json in ``out_dir``; returns the summary."""
     out_dir.mkdir(parents=True, exist_ok=True)
     label = {"ilc": "PID-type ILC", "nilc": "NILC (small-error slope)"}
-    parts = ["<html><head><meta charset='utf-8'><title>ILC convergence report</title></head><body>",
-             "<h1>ILC convergence report: study A</h1>",
-             f"<p>Linearised at the mean posture {np.round(analysis['operating_point'], 3).tolist()} rad, "
-             f"horizon {analysis['horizon']} samples, analysis time {analysis['analysis_time_s']:.1f} s. "
-             "T = 1 - L P is the operator that maps one iteration's error to the next; |T| &lt; 1 at "
-             "every frequency means every iteration reduces the error.</p>"]
+    page = Page("ILC convergence report: study A",
+                f"the exoskeleton's five joints, horizon {analysis['horizon']} samples; analysis "
+                f"{number(analysis['analysis_time_s'], 2)} s", out_dir)
+    page.paragraph("Each joint is linearised at the mean posture "
+                   f"{', '.join(number(q, 3) for q in analysis['operating_point'])} rad (the holding "
+                   "torque cancelling gravity) and sampled at the study's step. T = 1 - L P maps one "
+                   "iteration's error to the next: |Q|^2 |T| < 1 at every frequency means every "
+                   "iteration reduces the error; the lifted spectral radius below 1 means it "
+                   "converges in the end. The error 2-norm is (sum over the trial's samples of "
+                   "e(t_k)^2)^(1/2), in rad.")
     summary = {"operating_point": analysis["operating_point"], "horizon": analysis["horizon"],
                "analysis_time_s": analysis["analysis_time_s"],
                "total_time_s": analysis["total_time_s"], "laws": {}}
     for kind, law in analysis["laws"].items():
-        parts.append(f"<h2>{label[kind]}</h2><p>Co-simulated error: {html.escape(law['cosimulation'])}.</p>")
+        page.heading(label[kind])
+        page.paragraph(f"Co-simulated error: {law['cosimulation']}.")
         joints = []
         for row in law["rows"]:
             r = row["result"]
             verdict = _verdict(row)
-            parts.append(f"<h3>Joint {row['joint']}: {row['name']}</h3><p><b>{html.escape(verdict)}</b></p>")
-            parts.append(f"<p>spectral radius {r.spectral_radius:.6g}, lifted sigma_max "
-                         f"{r.lifted_sigma_max:.4g}, sup |T| {r.freq_sup:.4g}</p>")
-            image = _figure(row, f"{label[kind]}, joint {row['joint']}")
-            parts.append(f"<img src='data:image/png;base64,{image}'/>")
+            page.paragraph(f"Joint {row['joint']}, {verdict}",
+                           "verdict" if r.monotonic else "verdict warn")
+            page.table(["spectral radius (lifted)", "sigma_max (lifted)", "sup |Q|^2 |T|", "Q cut-off that restores it / Hz"],
+                       [[r.spectral_radius, r.lifted_sigma_max, r.freq_sup, r.q_cutoff_hz]], numeric={0, 1, 2, 3})
+            page.figure(_figure(row), f"{kind}_joint{row['joint']}",
+                        f"{label[kind]}, joint {row['joint']}: |Q|^2 |T| over frequency (shaded where "
+                        "errors grow), the Nyquist curve of T, and the error norm per iteration.")
             joints.append({"joint": row["joint"], "spectral_radius": r.spectral_radius,
                            "lifted_sigma_max": r.lifted_sigma_max, "freq_sup": r.freq_sup,
                            "asymptotic": r.asymptotic, "monotonic": r.monotonic,
@@ -241,10 +248,9 @@ def write_report(analysis: dict, out_dir: Path) -> dict:
                            "cosimulated_norm": row["cosimulated_norm"].tolist(), "verdict": verdict})
         summary["laws"][kind] = joints
         if "ltv" in law:
-            parts.append(_ltv_section(law))
+            _ltv_section(page, law)
             summary.setdefault("along_trajectory", {})[kind] = {
                 k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in law["ltv"].items()}
-    parts.append("</body></html>")
-    write_atomic(out_dir / "report.html", "\n".join(parts))
+    page.write()
     write_atomic(out_dir / "summary.json", json.dumps(stamped(summary, "rehab-cosim/convergence-report", 1), indent=1))
     return summary
