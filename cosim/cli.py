@@ -11,8 +11,8 @@ from itertools import groupby
 from pathlib import Path
 
 from . import __version__
-from .arguments import finite_float, output_directory, output_file, positive_float
-from .atomic import ResultFileError
+from .arguments import finite_float, output_directory, output_file, positive_float, positive_int
+from .atomic import ResultFileError, write_atomic
 from .block_fmu import BlockExportError
 from .causalize import ExplicitODE, causalize
 from .errors import UsageError
@@ -197,6 +197,12 @@ def _parser(named: set[str]) -> argparse.ArgumentParser:
     sim.add_argument("--input-hold", action="store_true",
                      help="hold every input between CSV rows instead of interpolating")
     sim.add_argument("--output", type=output_file, default=None, help="output CSV (default: <fmu name>_out.csv)")
+    sim.add_argument("--sweep", action="append", default=[], metavar="NAME=V1,V2,...",
+                     help="run once per value of a parameter or start value (repeatable: every "
+                          "combination), in parallel; each run's CSV is <output>_<k>.csv and "
+                          "<output>_sweep.csv lists the runs with their values")
+    sim.add_argument("--workers", type=positive_int, default=None, metavar="N",
+                     help="with --sweep: runs at a time (default 2)")
     sim.add_argument("--plot", action="store_true",
                      help="also plot every numeric output against time, into the CSV's name with "
                           ".png (and .svg)")
@@ -288,7 +294,53 @@ def _simulate(args) -> int:
     settings = SimulationSettings(args.start_time, args.stop_time, args.step, args.tolerance,
                                   values, args.input, args.input_hold, args.interface, timeout)
     out = _output(args)
+    if args.sweep:
+        return _sweep(args, settings, out)
+    if args.workers is not None:
+        raise UsageError("--workers applies with --sweep")
     return _written(out, simulate(args.fmu, settings), args.plot)
+
+
+def _sweep(args, settings, out: Path) -> int:
+    """One run per combination of the --sweep values, ``args.workers`` at a time."""
+    import itertools
+    from dataclasses import replace
+
+    from .parallel import run_parallel
+
+    axes = {}
+    for item in args.sweep:
+        name, sep, values = item.partition("=")
+        listed = [v.strip() for v in values.split(",")]
+        if not sep or not name.strip() or not all(listed):
+            raise UsageError(f"--sweep {item!r}: expected NAME=V1,V2,...")
+        if name.strip() in settings.values or name.strip() in axes:
+            raise UsageError(f"--sweep {name.strip()!r}: given twice (--set or --sweep)")
+        axes[name.strip()] = listed
+    combos = [dict(zip(axes, c)) for c in itertools.product(*axes.values())]
+
+    def run(k, combo, report):
+        path = out.with_name(f"{out.stem}_{k + 1}{out.suffix}")
+        result = simulate(args.fmu, replace(settings, values={**settings.values, **combo}))
+        write_csv(path, result.names, result.time, result.columns, result.types)
+        if args.plot:
+            from .result_plot import plot_result
+
+            plot_result(result, path.with_suffix(""))
+        report(str(path))
+        return str(path)
+
+    def progress(k, path):
+        print(f"run {k + 1} of {len(combos)} ({', '.join(f'{n}={v}' for n, v in combos[k].items())}): {path}",
+              flush=True)
+
+    results, interrupted = run_parallel(run, list(enumerate(combos)), args.workers or 2, on_progress=progress)
+    index = ["run,file," + ",".join(axes)]
+    index += [f"{k + 1},{path},{','.join(c.values())}" for k, (c, path) in enumerate(zip(combos, results))
+              if path is not None]
+    write_atomic(out.with_name(f"{out.stem}_sweep.csv"), "\n".join(index) + "\n")
+    print(f"{out.with_name(out.stem + '_sweep.csv')}: {len(index) - 1} of {len(combos)} runs")
+    return 130 if interrupted else 0
 
 
 def _output(args) -> Path:

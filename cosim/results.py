@@ -7,6 +7,8 @@ with the run's and each trial's metadata.
 
 from __future__ import annotations
 
+import csv
+import html
 import io
 import json
 import zipfile
@@ -34,6 +36,47 @@ class TrialResult:
         except KeyError:
             raise KeyError(f"no recorded signal {name!r}; recorded: {', '.join(self.signals)}") from None
 
+    def columns(self) -> dict[str, np.ndarray]:
+        """``time`` and one column per scalar signal and per element (``arm.q[1]``,
+        ``arm.q[2]``, ..., as FMPy names them)."""
+        out = {"time": np.asarray(self.time)}
+        for name, values in self.signals.items():
+            values = np.asarray(values).reshape(len(self.time), -1)
+            for j in range(values.shape[1]):
+                out[f"{name}[{j + 1}]" if values.shape[1] > 1 else name] = values[:, j]
+        return out
+
+    def to_dataframe(self):
+        """The :meth:`columns` as a pandas DataFrame (pandas must be installed)."""
+        try:
+            import pandas
+        except ImportError:
+            raise ImportError("TrialResult.to_dataframe needs pandas: pip install pandas") from None
+        return pandas.DataFrame(self.columns())
+
+    def to_csv(self, path: str | Path) -> Path:
+        """The :meth:`columns` as a CSV file (a header row, then one row per sample), atomically."""
+        columns = self.columns()
+        text = io.StringIO(newline="")
+        writer = csv.writer(text)
+        writer.writerow(list(columns))
+        for row in zip(*(c.tolist() for c in columns.values())):
+            writer.writerow([repr(v) if isinstance(v, float) else v for v in row])
+        return write_atomic(path, text.getvalue())
+
+    def _repr_html_(self) -> str:
+        """A notebook's view: the recorded signals with their sizes and ranges, and the metadata."""
+        rows = "".join(
+            f"<tr><td>{html.escape(name)}</td><td>{np.asarray(v).reshape(len(self.time), -1).shape[1]}</td>"
+            f"<td>{html.escape(str(np.asarray(v).dtype))}</td><td>{_range(v)}</td></tr>"
+            for name, v in self.signals.items())
+        meta = ", ".join(f"{html.escape(str(k))}: {html.escape(str(v))}" for k, v in self.metadata.items()
+                         if not isinstance(v, (dict, list)))
+        span = f"t = {self.time[0]:g} .. {self.time[-1]:g} s, {len(self.time)} samples" if len(self.time) else "no samples"
+        return (f"<div><b>TrialResult</b>: {span}<br/><small>{meta}</small>"
+                "<table><tr><th>signal</th><th>size</th><th>type</th><th>range</th></tr>"
+                f"{rows}</table></div>")
+
 
 @dataclass
 class Results:
@@ -41,6 +84,18 @@ class Results:
 
     trials: list[TrialResult] = field(default_factory=list)
     metadata: dict = field(default_factory=dict)
+
+    def to_dataframe(self):
+        """Every trial's :meth:`TrialResult.columns` in one pandas DataFrame, with a ``trial``
+        column (0, 1, ...)."""
+        import pandas
+
+        frames = [trial.to_dataframe().assign(trial=k) for k, trial in enumerate(self.trials)]
+        return pandas.concat(frames, ignore_index=True) if frames else pandas.DataFrame()
+
+    def _repr_html_(self) -> str:
+        last = self.trials[-1]._repr_html_() if self.trials else ""
+        return f"<div><b>Results</b>: {len(self.trials)} trial(s); the last:{last}</div>"
 
     def __len__(self) -> int:
         return len(self.trials)
@@ -79,6 +134,13 @@ class Results:
                                                         allow_pickle=False)
                 trials.append(TrialResult(read("time"), {n: read(n) for n in names}, trial_meta))
         return cls(trials, meta["run"])
+
+
+def _range(values) -> str:
+    values = np.asarray(values)
+    if values.size == 0 or values.dtype.kind not in "biuf":
+        return ""
+    return f"{values.min():.4g} .. {values.max():.4g}"
 
 
 def _storable(values: np.ndarray) -> np.ndarray:

@@ -218,3 +218,25 @@ def test_simulate_plot_writes_png_and_svg_beside_the_csv(tmp_path, capsys):
     assert (tmp_path / "bb.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     svg = (tmp_path / "bb.svg").read_text()
     assert svg.lstrip().startswith("<?xml") and "<svg" in svg
+
+
+def test_a_sweep_runs_every_combination_in_parallel(tmp_path, capsys):
+    """--sweep e=...: one run per restitution coefficient of the Reference-FMU BouncingBall
+    (h0 = 1 m), in two worker processes; after the first impact the ball rises to e^2 m
+    (by hand: the rebound speed is e times the impact speed)."""
+    from pathlib import Path
+
+    fmu = Path(__file__).parent / "data" / "reference-fmus" / "fmi2" / "BouncingBall.fmu"
+    out = tmp_path / "bb.csv"
+    assert main(["simulate", str(fmu), "--output", str(out), "--stop-time", "1.3", "--step", "1e-3",
+                 "--sweep", "e=0.5,0.8", "--sweep", "g=-9.81"]) == 0
+    assert capsys.readouterr().out.count("run ") == 2
+    index = (tmp_path / "bb_sweep.csv").read_text().splitlines()
+    assert index == ["run,file,e,g", f"1,{tmp_path / 'bb_1.csv'},0.5,-9.81", f"2,{tmp_path / 'bb_2.csv'},0.8,-9.81"]
+    impact = np.sqrt(2 / 9.81)
+    for k, e in ((1, 0.5), (2, 0.8)):
+        names, rows = read_csv(tmp_path / f"bb_{k}.csv")
+        after = rows[rows[:, 0] > impact + 0.01]
+        # (its CS steps by forward Euler at 1 ms, which adds energy: 2.7e-3 and 6.0e-3 m measured)
+        assert after[:, names.index("h") + 1].max() == pytest.approx(e ** 2, abs=1e-2)
+    assert main(["simulate", str(fmu), "--workers", "3"]) == 2

@@ -544,3 +544,23 @@ def test_a_port_size_is_any_integer_but_not_a_bool_or_a_float():
     for bad in (True, 2.0, 0, "2"):
         with pytest.raises(ValueError, match="needs a positive integer size"):
             Block({"x": bad}, {}, 0.1)
+
+
+def test_a_trial_result_as_columns_csv_dataframe_and_html(tmp_path):
+    """Per-element columns named as FMPy names them, in a CSV, a DataFrame and a notebook view."""
+    import pandas
+
+    from cosim.results import TrialResult
+
+    t = np.array([0.0, 0.5, 1.0])
+    q = np.column_stack([t, 2 * t])
+    result = TrialResult(t, {"arm.q": q, "safety.tripped": np.array([[False], [True], [True]])}, {"trial": 0})
+    assert list(result.columns()) == ["time", "arm.q[1]", "arm.q[2]", "safety.tripped"]
+    frame = pandas.read_csv(result.to_csv(tmp_path / "r.csv"))
+    np.testing.assert_array_equal(frame["arm.q[2]"], 2 * t)
+    assert list(frame["safety.tripped"]) == [False, True, True]
+    assert result.to_dataframe().shape == (3, 4)
+    view = result._repr_html_()
+    assert "arm.q" in view and "0 .. 2" in view and "3 samples" in view
+    both = Results([result, result]).to_dataframe()
+    assert list(both["trial"]) == [0, 0, 0, 1, 1, 1]
