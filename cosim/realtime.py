@@ -8,8 +8,11 @@ itself overshoots by the scheduler's wake-up latency). A point less than ``min_s
 (1 ms) early is not waited for: a sleep that short overshoots by about its own length, and
 at a fast factor those overshoots would add up to a lag the simulation itself does not
 have; no point is ever reached more than ``min_sleep`` early. A master that falls behind does not
-wait: it runs as fast as it can, and :attr:`Pacer.kept_up` (in the trial's metadata) says it
-did not keep up — a lag above ``tolerance`` s at any point.
+wait: it runs as fast as it can, and :attr:`Pacer.kept_up` (in the trial's metadata) says
+whether it is keeping up — its lag at the latest point within ``tolerance`` s. A stall it has
+caught up from (a start-up's first steps, a page being drawn) is counted in ``stalls`` (each
+time the lag rose above the tolerance), with the worst lag and when, but does not make the
+run one that cannot keep up.
 
 A pacer can also be paused (the due times move on by the pause: no lag is counted for it)
 and stopped (:class:`RunStopped` from :meth:`Pacer.wait`; the master ends the trial there),
@@ -43,7 +46,7 @@ class Pacer:
     def start(self, t0: float) -> None:
         """Begin a trial at simulated time ``t0`` now."""
         self._t0, self._wall0 = float(t0), time.perf_counter()
-        self.points, self.total_lag, self.max_lag, self.lag = 0, 0.0, 0.0, 0.0
+        self.points, self.total_lag, self.max_lag, self.lag, self.stalls = 0, 0.0, 0.0, 0.0, 0
         self.worst_at = None
         """The simulated time of the worst lag."""
 
@@ -79,7 +82,10 @@ class Pacer:
         ahead = due - time.perf_counter()
         if ahead > self.min_sleep:
             time.sleep(ahead)
-        self.lag = max(time.perf_counter() - due, 0.0)
+        lag = max(time.perf_counter() - due, 0.0)
+        if lag > self.tolerance >= self.lag:
+            self.stalls += 1
+        self.lag = lag
         self.points += 1
         self.total_lag += self.lag
         if self.lag > self.max_lag:
@@ -91,8 +97,11 @@ class Pacer:
 
     @property
     def kept_up(self) -> bool:
-        return self.max_lag <= self.tolerance
+        """The latest point was reached within the tolerance (a stall caught up from is one of
+        ``stalls``, not a failure to keep up)."""
+        return self.lag <= self.tolerance
 
     def report(self) -> dict:
         return {"factor": self.factor, "mean_lag_s": self.mean_lag, "max_lag_s": self.max_lag,
-                "kept_up": self.kept_up, "tolerance_s": self.tolerance, "points": self.points, "worst_at_s": self.worst_at}
+                "kept_up": self.kept_up, "stalls": self.stalls, "tolerance_s": self.tolerance,
+                "points": self.points, "worst_at_s": self.worst_at}

@@ -166,6 +166,34 @@ def test_a_live_section_from_the_page(console, browser, tmp_path):
     page.close()
 
 
+def test_the_page_fits_a_laptop_shows_axes_when_idle_and_sets_the_cycles(browser, tmp_path):
+    """The page was 1570 px wide (plots cut at 1400), idle plots had no axes (Bokeh draws none
+    without data or fixed ranges), and the cycles could be set only through the API."""
+    process, url = start_console("--out", str(tmp_path), "--realtime", "0.5")
+    try:
+        _fits_and_sets_the_cycles(browser, url)
+    finally:
+        process.terminate()
+        process.wait(30)
+
+
+def _fits_and_sets_the_cycles(browser, url):
+    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    page.goto(url)
+    page.get_by_text("Virtual patient").wait_for()
+    assert page.evaluate("() => document.documentElement.scrollWidth") <= 1366
+    idle = page.evaluate("() => { const r = Bokeh.documents[0].get_model_by_name('speed-plot').x_range;"
+                         " return [r.start, r.end]; }")
+    assert idle == [0, 30]
+    page.locator("select").nth(2).select_option("2")
+    page.get_by_role("button", name="Start").click()
+    wait_for(lambda: api(url, "status")[1]["state"] in ("preparing", "running"), 60, "the start")
+    assert api(url, "status")[1]["cycles"] == 2
+    page.get_by_role("button", name="Stop").click()
+    wait_for(lambda: api(url, "status")[1]["state"] in ("stopped", "finished"), 120, "the stop")
+    page.close()
+
+
 def test_the_programme_replay_renders_table_3(browser, tmp_path):
     process, url = start_console("--out", str(tmp_path), "--replay", str(ROOT / "docs" / "results" / "wam-programme"))
     try:
@@ -177,6 +205,11 @@ def test_the_programme_replay_renders_table_3(browser, tmp_path):
         for patient in ("R1", "R2", "R3", "R4"):
             assert patient in text
         assert "max force N" in text and text.count("hierarchical") == 12
+        figures = ("() => { const found = []; const walk = root => root.querySelectorAll('*').forEach(e => {"
+                   " if (e.tagName === 'IMG' && e.complete && e.naturalWidth > 0) found.push(e);"
+                   " if (e.shadowRoot) walk(e.shadowRoot); }); walk(document); return found.length; }")
+        pngs = len(list((ROOT / "docs" / "results" / "wam-programme").glob("*.png")))
+        wait_for(lambda: page.evaluate(figures) == pngs, 60, "the programme's figures")
         shot(page, "console_replay.png", tmp_path)
         with urllib.request.urlopen(url + "api/replay/table3.md") as reply:
             assert reply.read().decode().startswith("| patient | controller |")

@@ -564,3 +564,21 @@ def test_a_trial_result_as_columns_csv_dataframe_and_html(tmp_path):
     assert "arm.q" in view and "0 .. 2" in view and "3 samples" in view
     both = Results([result, result]).to_dataframe()
     assert list(both["trial"]) == [0, 0, 0, 1, 1, 1]
+
+
+def test_a_stall_the_run_catches_up_from_is_counted_not_a_failure_to_keep_up():
+    """The console marked a whole section "cannot keep up" for one 1.6 s stall at its start:
+    now the stall is counted, and keeping up is judged by the latest point's lag."""
+    import time as wall
+
+    from cosim.realtime import Pacer
+
+    pacer = Pacer(factor=1.0, tolerance=0.1)
+    pacer.start(0.0)
+    pacer.wait(0.0)
+    wall.sleep(0.3)  # the stall (in this process: what is measured is this very delay)
+    pacer.wait(0.01)
+    assert not pacer.kept_up and pacer.stalls == 1 and pacer.max_lag >= 0.29
+    pacer.wait(1.0)  # due in the future again: waited for, the lag back to about zero
+    report = pacer.report()
+    assert report["kept_up"] and report["stalls"] == 1 and report["worst_at_s"] == 0.01

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 from bokeh.layouts import column, row
-from bokeh.models import (Button, ColumnDataSource, DataTable, Div, NumberFormatter, Range1d, Select,
-                          TableColumn, TextInput)
+from bokeh.models import (Button, ColumnDataSource, DataRange1d, DataTable, Div, NumberFormatter, Range1d,
+                          Select, TableColumn, TextInput)
 from bokeh.plotting import figure
 
 from ..wam_patients import PATIENTS
@@ -26,11 +26,32 @@ REFRESH_MS = 200
 page takes time from the section's thread (docs/console.md: lag)."""
 
 
+PLOT_WIDTH = 430
+"""Two columns of plots beside the controls fit a 1366 px screen."""
+
+
 def _plot(title: str, y_label: str, **kwargs):
-    p = figure(title=title, height=230, width=520, x_axis_label=kwargs.pop("x_label", "time / s"),
+    p = figure(title=title, height=230, width=PLOT_WIDTH, x_axis_label=kwargs.pop("x_label", "time / s"),
                y_axis_label=y_label, tools="pan,wheel_zoom,box_zoom,reset,save", **kwargs)
     p.toolbar.logo = None
     return p
+
+
+def _waiting(plots: dict) -> None:
+    """Fixed ranges while a plot has no data ({plot: (x span, y span or None)}): with none,
+    Bokeh draws a plot without axes."""
+    for plot, (x, y) in plots.items():
+        plot.x_range = DataRange1d(start=x[0], end=x[1])
+        if y is not None:
+            plot.y_range = DataRange1d(start=y[0], end=y[1])
+
+
+def _following(plots: dict) -> None:
+    """Ranges that follow the data again (a y span of None stays as the plot has it)."""
+    for plot, (_, y) in plots.items():
+        plot.x_range = DataRange1d()
+        if y is not None:
+            plot.y_range = DataRange1d()
 
 
 def live_page(session: Session):
@@ -47,13 +68,14 @@ def live_page(session: Session):
         controller = Select(title="Controller", value="hierarchical", options=list(CONTROLLERS), name="controller")
         resistance = TextInput(title="Resistance, N (fixed controller, or a change while running)",
                                value="", name="resistance")
+        cycles = Select(title="Cycles", value="15", options=[str(k) for k in range(1, 16)], name="cycles", width=80)
         buttons = {label: Button(label=label, name=label.lower().replace(" ", "-"), width=110)
                    for label in ("Start", "Pause", "Resume", "Stop", "Set resistance")}
         buttons["Start"].button_type, buttons["Stop"].button_type = "success", "danger"
         notice = Div(text="", name="notice", styles={"color": "#a00"})
-        status = Div(text="", name="status", width=520)
-        safety = Div(text="", name="safety", width=520)
-        events = Div(text="", name="events", width=520)
+        status = Div(text="", name="status", width=440)
+        safety = Div(text="", name="safety", width=440)
+        events = Div(text="", name="events", width=440)
 
         path = _plot("Hand path in the plane of the reach", "height z / m", x_label="sideways y / m",
                      match_aspect=True)
@@ -61,7 +83,7 @@ def live_page(session: Session):
         path.scatter("y", "z", source=targets, size=14, marker="square", color="#2ca02c")
         path.text("y", "z", "label", source=targets, x_offset=8)
         path.scatter("y", "z", source=cue, size=10, color="#d62728", legend_label="cue")
-        speed = _plot("Hand speed", "m/s")
+        speed = _plot("Hand speed", "m/s", name="speed-plot")
         speed.line("t", "speed", source=traces)
         force = _plot("Resistance", "N")
         force.line("t", "f_cmd", source=traces, color="#d62728", legend_label="commanded")
@@ -73,13 +95,16 @@ def live_page(session: Session):
         impedance.line("t", "b_e", source=traces, color="#9467bd", legend_label="b_e")
         impedance.line("t", "k_e", source=traces, color="#8c564b", legend_label="k_e")
         one_decimal = NumberFormatter(format="0.0")
-        table = DataTable(source=reaches, height=180, width=520, name="reach-table", index_position=None,
+        table = DataTable(source=reaches, height=180, width=440, name="reach-table", index_position=None,
                           columns=[TableColumn(field=f, title=t, **({"formatter": one_decimal} if decimals else {}))
                                    for f, t, decimals in (("reach", "reach", False), ("cycle", "cycle", False),
                                                           ("completed", "completed", False), ("S_m", "S_m", True),
                                                           ("speed_cm_s", "speed cm/s", True),
                                                           ("force_N", "force N", True))])
-        cursor = {"sample": 0, "reaches": 0, "section": None}
+        cursor = {"sample": 0, "reaches": 0, "section": None, "following": False}
+        idle = {path: ((-0.4, 0.4), (-0.2, 0.6)), speed: ((0, 30), (0, 0.5)), force: ((0, 30), (0, 20)),
+                impedance: ((0, 30), None)}
+        _waiting(idle)
 
         def act(request):
             try:
@@ -96,7 +121,8 @@ def live_page(session: Session):
             except ValueError:
                 return text  # refused by the session, with its reason
 
-        buttons["Start"].on_click(lambda: act(lambda: session.start(patient.value, controller.value, value())))
+        buttons["Start"].on_click(lambda: act(lambda: session.start(patient.value, controller.value, value(),
+                                                                   int(cycles.value))))
         buttons["Pause"].on_click(lambda: act(session.pause))
         buttons["Resume"].on_click(lambda: act(session.resume))
         buttons["Stop"].on_click(lambda: act(lambda: session.stop()))
@@ -108,10 +134,16 @@ def live_page(session: Session):
                 for source in (traces, cue, reaches, targets):
                     source.data = {k: [] for k in source.data}
                 cursor.update(sample=0, reaches=0, section=session.section_id)
+                if cursor["following"]:
+                    _waiting(idle)
+                    cursor["following"] = False
             if session.setup is not None and not targets.data["y"]:
                 a, b = session.setup.x_A, session.setup.x_B
                 targets.data = {"y": [a[1], b[1]], "z": [a[2], b[2]], "label": ["A", "B"]}
             new = session.traces(cursor["sample"], EVERY)
+            if new["t"] and not cursor["following"]:
+                _following(idle)
+                cursor["following"] = True
             if new["t"]:
                 p, v, F = (np.array(new[k]) for k in ("p", "v", "F"))
                 traces.stream({"t": new["t"], "y": p[:, 1].tolist(), "z": p[:, 2].tolist(),
@@ -133,7 +165,7 @@ def live_page(session: Session):
                     div.text = text
 
         doc.add_root(row(
-            column(row(patient, controller), resistance,
+            column(row(patient, controller, cycles), resistance,
                    row(*(buttons[k] for k in ("Start", "Pause", "Resume", "Stop"))),
                    buttons["Set resistance"], notice, status, safety, events, table),
             column(path, speed), column(force, impedance)))
@@ -146,7 +178,9 @@ def live_page(session: Session):
 
 def _status_html(s: dict) -> str:
     rt = s["realtime"] or {}
+    stalls = rt.get("stalls", 0)
     lag = (f"lag {1e3 * rt['mean_lag_s']:.1f} ms mean, {1e3 * rt['max_lag_s']:.1f} ms worst"
+           + (f" (at t = {rt['worst_at_s']:.3g} s; {stalls} stall(s) caught up)" if stalls and rt.get("kept_up", True) else "")
            + ("" if rt.get("kept_up", True) else " — the simulation cannot keep up with the "
               "wall clock: it runs as fast as it can")) if rt else ""
     therapist = s["therapist_resistance_N"]
@@ -177,6 +211,7 @@ def replay_page(root: Path):
         summary = _read(root / "summary.json")
         if summary and "table3" in summary:
             parts.append(_table3_html(summary["table3"]))
+        parts += [_figure_html(path) for path in sorted(root.glob("*.png"))]
         programmes = sorted({p.parent for p in root.glob("*/*/section_*.json")})
         for directory in programmes:
             parts.append(_programme_html(root, directory))
@@ -202,11 +237,19 @@ def _table3_html(rows: list[dict]) -> str:
     body = "".join(
         f"<tr><td>{r['patient']}</td><td>{r['controller']}</td><td>{html.escape(r['measure'])}</td>"
         f"<td>{r['pre']:.1f} / {r['paper_pre']}</td><td>{r['post']:.1f} / {r['paper_post']}</td>"
-        f"<td>{100 * r['relative_difference_post']:+.0f} %</td><td>{r['improved']}</td></tr>" for r in rows)
+        f"<td>{100 * r['relative_difference_post']:+.0f} %</td><td>{'yes' if r['improved'] else 'no'}</td></tr>"
+        for r in rows)
     return ("<h3>Table 3: pre and post training, ours against the paper</h3>"
             "<table id='table3' border='1' cellpadding='3'><tr><th>patient</th><th>controller</th>"
             "<th>measure</th><th>pre (ours / paper)</th><th>post (ours / paper)</th>"
             f"<th>post vs paper</th><th>improved</th></tr>{body}</table>")
+
+
+def _figure_html(path: Path) -> str:
+    """A figure the results directory holds, served by the console's API (api/replay/NAME)."""
+    name = html.escape(path.name)
+    return (f"<figure><img src='api/replay/{name}' alt='{name}' style='max-width:1080px'/>"
+            f"<figcaption>{html.escape(path.stem.replace('_', ' '))}</figcaption></figure>")
 
 
 def _programme_html(root: Path, directory: Path) -> str:
