@@ -317,8 +317,13 @@ def run_interval(wiring: Wiring, start: float, stop: float, step: float, record:
     steps = round(steps)
     if steps < 1 or abs(steps * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
         raise UsageError(f"the interval {start}..{stop} is not a whole number of steps of {step}")
+    from tqdm import tqdm
+
     master = Master(wiring, step, record=record, start_time=start, algorithm=algorithm)
-    try:
-        return master.run_trial(steps * step)
-    finally:
-        master.close()
+    # a bar on a terminal for a run of over 1e5 steps, as Master.run shows one
+    with tqdm(total=steps * step, unit="s", desc="simulated", disable=None if steps > 1e5 else True,
+              bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s [{elapsed}<{remaining}]") as bar:
+        try:
+            return master.run_trial(steps * step, lambda t: bar.update(t - bar.n))
+        finally:
+            master.close()

@@ -227,6 +227,7 @@ def test_the_report_names_a_failing_band_and_the_fix(report_dir, capsys):
     (lambda s: s.replace("step = 1e-3", "step = -1"), "step must be a positive number"),
     (lambda s: s.replace('"DecoupledArm.fmu"', '"missing.fmu"'), "missing.fmu not found"),
     (lambda s: s.replace('"torque_1"', '"torque_9"'), "no variable 'torque_9'"),
+    (lambda s: s.replace('"angle_1"', '"Angle_1"'), r"^[^']*\[plant\] plant 'DecoupledArm': .*'Angle_1'; close matches: angle_1"),
     (lambda s: s.replace("kd = [1.0]", "kd = [1.0, 2.0]"), "kd needs one finite number per output"),
     (lambda s: s.replace("gain = 5.0", "gain = 5.0\nspeed = 3"), "unknown entry 'speed'"),
 ])

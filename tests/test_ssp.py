@@ -131,8 +131,9 @@ def test_export_ssp_option_of_both_studies(tmp_path):
     from cosim.cli import main
 
     assert main(["study", "exo-nilc", "--export-ssp", str(tmp_path / "a.ssp")]) == 0
-    assert set(ssp.load(tmp_path / "a.ssp").components) == {
-        "arm", "patient", "ref", "ref_rate", "velocity", "ilc", "safety"}
+    exported = ssp.load(tmp_path / "a.ssp")
+    assert set(exported.components) == {"arm", "patient", "ref", "ref_rate", "velocity", "ilc", "safety"}
+    assert exported.experiment.algorithm == "jacobi"  # as libcosim and FMPy step it
     # in another process the blocks come back as rehab-cosim's own classes, not copies
     run = subprocess.run([sys.executable, "-m", "cosim", "simulate", str(tmp_path / "a.ssp"),
                           "--stop-time", "0.01", "--output", str(tmp_path / "a.csv")],
