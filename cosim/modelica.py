@@ -352,6 +352,19 @@ def _generate(flat, qualified: str, where: str):
                 for e in tree.values
             ]
 
+        def get_derivative(self, s):
+            # pymoca 0.12 makes der(p) of a parameter or constant a new unknown (der(L*i)
+            # compiled as L*der(i) + L*i) and der(time) one too: they are 0 and 1.
+            s = ca.MX(s)
+            base = s.dep() if s.is_op(ca.OP_GETNONZEROS) and s.dep().is_symbolic() else s
+            if base.is_symbolic():
+                if base.name() == "time":
+                    return ca.MX.ones(s.size())
+                symbol = self.current_class.symbols.get(base.name())
+                if symbol is not None and {"parameter", "constant"} & set(symbol.prefixes):
+                    return ca.MX.zeros(s.size())
+            return super().get_derivative(s)
+
         def exitExpression(self, tree):
             # pymoca 0.12 maps "/" to MX.__div__, which CasADi >= 3.7 no longer has.
             if tree.operator == "/" and len(tree.operands) == 2:

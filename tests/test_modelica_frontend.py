@@ -4,6 +4,7 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 
 from cosim.cli import main
@@ -266,3 +267,38 @@ def test_a_nonlinear_loop_is_inspected_but_refused_at_build_naming_its_variables
     err = capsys.readouterr().err
     assert "cannot export Loop: 1 nonlinear algebraic loop(s) (z, w) need a Newton solver" in err
     assert "gcc" not in err and not list(tmp_path.rglob("*.fmu"))
+
+
+DERIVATIVE_CASES = [
+    # (equation of x, x' by hand as a function of (t, x, u, p))
+    ("der(L*x) = u - R*x", lambda t, x, u: (u - 2.0 * x) / 0.5),       # L, R parameters
+    ("der(x*x) = -x", lambda t, x, u: -0.5 + 0 * x),                   # 2 x x' = -x
+    ("der((1 + time)*x) = u", lambda t, x, u: (u - x) / (1 + t)),      # x + (1 + t) x' = u
+    ("der(sin(x)) = u", lambda t, x, u: u / np.cos(x)),                # cos(x) x' = u
+    ("der(L*x + C) = u", lambda t, x, u: u / 0.5),                     # a constant's der is 0
+]
+
+
+@pytest.mark.parametrize("equation, by_hand", DERIVATIVE_CASES, ids=[c[0] for c in DERIVATIVE_CASES])
+def test_der_of_an_expression_takes_parameters_and_constants_as_constant(tmp_path, equation, by_hand):
+    """der() of an expression by the chain rule: pymoca made der(L) of a parameter a new
+    unknown, and der(L*i) compiled to L*der(i) + L*i (a 20 % error in an RL circuit's
+    settled current). The compiled x' against the hand-solved one at random points."""
+    from cosim.causalize import causalize
+
+    path = write(tmp_path, "D.mo", f"""\
+        model D
+          parameter Real L = 0.5;
+          parameter Real R = 2.0;
+          constant Real C = 3.0;
+          input Real u;
+          Real x(start = 0.3, fixed = true);
+        equation
+          {equation};
+        end D;
+        """)
+    ode = causalize(load(path, "D"))
+    p = ode.parameters()
+    rng = np.random.default_rng(1)
+    for t, x, u in rng.uniform([0.5, 0.1, -1.0], [2.0, 1.0, 1.0], size=(20, 3)):
+        assert ode.rhs(t, [x], [u], p)[0] == pytest.approx(by_hand(t, x, u), rel=1e-12)
