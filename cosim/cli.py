@@ -21,7 +21,7 @@ from .fmu_tools import SimulationSettings, fmu_summary, format_fmu_summary, simu
 from .interrupt import stoppable_when_stuck, terminate_as_interrupt
 from .isolated_plant import DEFAULT_STEP_TIMEOUT
 from .master import ALGORITHMS, CosimulationError, WiringError
-from .modelica import ModelicaError, load
+from .modelica import ModelicaError, UnsupportedConstruct, load
 from .paths import cache_dir, library_path
 from .plant import PlantError
 from .ssp import SSPError
@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
         # The reader went away (`rehab-cosim inspect X | head`): end quietly, as cat does.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (no second error at exit)
         return 141
-    except (UsageError, SSPError) as exc:
+    except (UsageError, SSPError, UnsupportedConstruct) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except (ModelicaError, ExportError, PlantError, WiringError, CosimulationError, ConnectionError,

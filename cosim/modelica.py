@@ -27,11 +27,16 @@ import numpy as np
 from .errors import close_matches
 from .paths import library_path
 
-__all__ = ["ModelicaError", "Variable", "Parameter", "DAE", "load", "library_path"]
+__all__ = ["ModelicaError", "UnsupportedConstruct", "Variable", "Parameter", "DAE", "load", "library_path"]
 
 
 class ModelicaError(ValueError):
     """A Modelica model could not be loaded. The message names the file, class and construct."""
+
+
+class UnsupportedConstruct(ModelicaError):
+    """The model uses a construct the compiler does not take yet (the message names the file,
+    line where it can be found, and the construct); the command line exits 2 for it."""
 
 
 @dataclass(frozen=True)
@@ -121,7 +126,8 @@ def load(source: str | Path, class_name: str) -> DAE:
     qualified = _resolve_class(tree, class_name, source)
     where = f"{source}: class {qualified}"
     flat = _flatten(tree, qualified, where)
-    _check_supported(flat, tree, qualified, where)
+    _resolve_end(flat.classes[qualified], where)
+    _check_supported(flat, tree, qualified, where, files)
     model = _generate(flat, qualified, where)
     _check_size(model, where)
     return _to_dae(model, flat.classes[qualified], qualified, source, where)
@@ -196,6 +202,9 @@ _CLASS_KEYWORDS = {"model", "block", "class", "package", "record", "connector", 
 _CLASS_PREFIXES = _CLASS_KEYWORDS | {"extends"}  # operator record, class extends ...
 
 
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*|'[^']*'")
+
+
 def _check_end_names(text: str, path: Path) -> None:
     """``model A ... end B;`` is an error (pymoca does not check end names).
 
@@ -221,7 +230,8 @@ def _check_end_names(text: str, path: Path) -> None:
                 open_classes.append(tokens[j])
             k = j + 1
             continue
-        if word == "end" and tokens[k + 1] not in ("if", "for", "when", "while") and open_classes:
+        closes = _NAME.fullmatch(tokens[k + 1]) and tokens[k + 1] not in ("if", "for", "when", "while")
+        if word == "end" and closes and open_classes:  # (not x[end], x[2:end])
             name = open_classes.pop()
             if tokens[k + 1] != name:
                 raise ModelicaError(f"{path}:{lines[k]}: 'end {tokens[k + 1]};' closes class {name!r}")
@@ -270,6 +280,51 @@ def _flatten(tree, qualified: str, where: str):
 # ------------------------------------------------------------------ supported subset
 
 
+def _resolve_end(flat_class, where: str) -> None:
+    """``end`` in a subscript (``x[end]``, ``x[2:end]``, ``x[end - 1]``) as the size of that
+    dimension of the variable subscripted (pymoca 0.12 reads it as a variable named end)."""
+    from pymoca import ast
+
+    def is_end(node):
+        return isinstance(node, ast.ComponentRef) and node.name == "end" and not node.child
+
+    def substituted(node, size):
+        if is_end(node):
+            return size
+        if isinstance(node, list):
+            return [substituted(item, size) for item in node]
+        if isinstance(node, ast.Node):
+            for key, value in vars(node).items():
+                if isinstance(value, (list, ast.Node)):
+                    setattr(node, key, substituted(value, size))
+        return node
+
+    def size_of(ref, position):
+        symbol = flat_class.symbols.get(ref.name)
+        dims = symbol.dimensions[-1] if symbol is not None and symbol.dimensions else []
+        if position >= len(dims) or (isinstance(dims[position], ast.Primary) and dims[position].value is None):
+            raise ModelicaError(f"{where}: 'end' in subscript {position + 1} of {ref.name!r}, which "
+                                "has no such dimension")
+        return dims[position]
+
+    def visit(node):
+        if isinstance(node, list):
+            for item in node:
+                visit(item)
+            return
+        if not isinstance(node, ast.Node):
+            return
+        if isinstance(node, ast.ComponentRef) and node.indices and node.indices[-1]:
+            node.indices[-1] = [index if index is None else substituted(index, size_of(node, k))
+                                for k, index in enumerate(node.indices[-1])]
+        for value in vars(node).values():
+            if isinstance(value, (list, ast.Node)):
+                visit(value)
+
+    for section in ("equations", "initial_equations", "statements", "initial_statements"):
+        visit(getattr(flat_class, section, []))
+
+
 #: Built-in operators pymoca's CasADi backend translates itself, beyond CasADi's math.
 _PYMOCA_BUILTINS = {
     "der", "transpose", "sum", "linspace", "fill", "zeros", "ones", "identity",
@@ -278,8 +333,9 @@ _PYMOCA_BUILTINS = {
 }
 
 
-def _check_supported(flat, tree, qualified: str, where: str) -> None:
-    """Raise a ModelicaError naming the first construct outside the supported subset."""
+def _check_supported(flat, tree, qualified: str, where: str, files: list[Path] = ()) -> None:
+    """Raise a ModelicaError naming the first construct outside the supported subset (and
+    the file and line of the class's first use of it, when its keyword can be found)."""
     from pymoca import ast
     from pymoca.tree import TreeListener, TreeWalker
 
@@ -327,12 +383,42 @@ def _check_supported(flat, tree, qualified: str, where: str) -> None:
                 self._found(f"call of the built-in function {op}(), which is not supported")
 
     if cls.initial_equations:
-        raise ModelicaError(f"{where}: unsupported construct: initial equation section "
-                            "(use start values with fixed=true)")
-    finder = Finder()
-    TreeWalker().walk(finder, cls)
-    if finder.problem:
-        raise ModelicaError(f"{where}: unsupported construct: {finder.problem}")
+        finder_problem = "initial equation section (use start values with fixed=true)"
+    elif getattr(cls, "statements", None):
+        finder_problem = "algorithm section in a model (write equations instead)"
+    else:
+        finder = Finder()
+        TreeWalker().walk(finder, cls)
+        finder_problem = finder.problem
+    if finder_problem:
+        raise UnsupportedConstruct(f"{_located(files, qualified, finder_problem) or where}: unsupported "
+                            f"construct: {finder_problem}")
+
+
+_KEYWORD_OF = {"initial equation": r"\binitial\s+equation\b", "algorithm": r"\balgorithm\b",
+               "when-": r"\bwhen\b", "array or matrix literal": r"=\s*[{\[]"}
+
+
+def _located(files, qualified: str, problem: str) -> str | None:
+    """``file:line`` of the construct ``problem`` names, searched from the class's own
+    declaration (``model Name``) on; None if that cannot be found."""
+    pattern = next((p for key, p in _KEYWORD_OF.items() if problem.startswith(key)), None)
+    call = re.match(r"call of the (?:package-qualified |built-in )?function ([\w.]+)\(", problem)
+    if call:
+        pattern = re.escape(call.group(1)) + r"\s*\("
+    if pattern is None:
+        return None
+    name = qualified.rpartition(".")[2]
+    for path in files:
+        lines = path.read_text(errors="replace").splitlines()
+        start = next((k for k, line in enumerate(lines)
+                      if re.search(rf"\b(model|block|class|connector|record)\s+{re.escape(name)}\b", line)), None)
+        if start is None:
+            continue
+        for k in range(start, len(lines)):
+            if re.search(pattern, lines[k].split("//")[0]):
+                return f"{path}:{k + 1}"
+    return None
 
 
 # ------------------------------------------------------------------- pymoca backend

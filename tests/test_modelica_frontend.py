@@ -77,20 +77,24 @@ def test_missing_source():
         load("no/such/dir", "X")
 
 
-@pytest.mark.parametrize("body, construct", [
-    ("Real y[3];\nequation\n  y = cross(x, {1, 0, 0});\n  der(x) = y;",
+@pytest.mark.parametrize("body, line, construct", [
+    ("Real y[3];\nequation\n  y = cross(x, {1, 0, 0});\n  der(x) = y;", 5,
      r"call of the built-in function cross\(\)"),
-    ("Real A[3,3];\nequation\n  A = [1, 0, 0; 0, 1, 0; 0, 0, 1];\n  der(x) = A*x;",
+    ("Real A[3,3];\nequation\n  A = [1, 0, 0; 0, 1, 0; 0, 0, 1];\n  der(x) = A*x;", 5,
      r"array or matrix literal in an equation"),
-    ("discrete Real c;\nequation\n  der(x) = -x;\n  when x[1] < 0.5 then\n    c = 1;\n  end when;",
+    ("discrete Real c;\nequation\n  der(x) = -x;\n  when x[1] < 0.5 then\n    c = 1;\n  end when;", 6,
      r"when-equation"),
+    ("Real y;\nequation\n  der(x) = -x;\nalgorithm\n  if x[1] > 0 then\n    y := 1;\n  else\n    y := 0;\n  end if;",
+     6, r"algorithm section in a model"),
 ])
-def test_unsupported_construct_is_named(tmp_path, body, construct):
+def test_unsupported_construct_is_named_with_its_file_and_line(tmp_path, body, line, construct):
+    """Refused, never a traceback (an algorithm with if gave one), and `build` exits 2."""
     body = textwrap.indent(body, "  ")
     path = write(tmp_path, "Odd.mo", f"model Odd\n  Real x[3](each start=1);\n{body}\nend Odd;\n")
-    with pytest.raises(ModelicaError, match=rf"Odd\.mo: class Odd: unsupported construct: {construct}") as info:
+    with pytest.raises(ModelicaError, match=rf"Odd\.mo:{line}: unsupported construct: {construct}") as info:
         load(path, "Odd")
     assert_clean(info)
+    assert main(["build", "Odd", "--source", str(path), "--out", str(tmp_path / "out")]) == 2
 
 
 def test_package_qualified_function_is_named(tmp_path):
@@ -302,3 +306,28 @@ def test_der_of_an_expression_takes_parameters_and_constants_as_constant(tmp_pat
     rng = np.random.default_rng(1)
     for t, x, u in rng.uniform([0.5, 0.1, -1.0], [2.0, 1.0, 1.0], size=(20, 3)):
         assert ode.rhs(t, [x], [u], p)[0] == pytest.approx(by_hand(t, x, u), rel=1e-12)
+
+
+def test_end_in_a_subscript_is_the_size_of_that_dimension(tmp_path):
+    """x[end], x[end - 1] and x[2:end]: refused before as "'end ];' closes class", then an
+    undeclared name 'end'. The outputs against the states they name, at a random state."""
+    from cosim.causalize import causalize
+
+    path = write(tmp_path, "E.mo", """\
+        model E
+          Real x[4](each start = 1.0, each fixed = true);
+          output Real last, before, tail;
+        equation
+          for k in 1:4 loop
+            der(x[k]) = -k*x[k];
+          end for;
+          last = x[end];
+          before = x[end - 1];
+          tail = sum(x[2:end]);
+        end E;
+        """)
+    ode = causalize(load(path, "E"))
+    x = np.random.default_rng(2).uniform(-1, 1, 4)
+    y = np.asarray(ode.g(0.0, x, [], ode.parameters()), float).ravel()
+    outputs = dict(zip(ode.output_names, y))
+    assert outputs == pytest.approx({"last": x[3], "before": x[2], "tail": x[1:].sum()}, rel=1e-14)
