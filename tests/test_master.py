@@ -484,6 +484,23 @@ def test_realtime_pacing_never_runs_ahead_of_the_wall_clock():
         Master(_counting_wiring(), 0.01, realtime=0.0)
 
 
+@pytest.mark.parametrize("factor, simulated", [(1.0, 0.3), (10.0, 1.0)])
+def test_realtime_pacing_does_not_run_slower_than_asked(factor, simulated):
+    """The upper side, as a ratio: the paced trial takes at most 4 x (its due wall time plus
+    the same trial unpaced, measured beside it). A factor multiplied instead of divided makes
+    factor 10 take 100 x its due time; load slows both runs alike, and a run that cannot keep
+    up runs unpaced (so load cannot fail this)."""
+    import time as wall
+
+    start = wall.perf_counter()
+    Master(_counting_wiring(), 0.01, record=["copy.y"]).run_trial(simulated)
+    unpaced = wall.perf_counter() - start
+    start = wall.perf_counter()
+    Master(_counting_wiring(), 0.01, record=["copy.y"], realtime=factor).run_trial(simulated)
+    paced = wall.perf_counter() - start
+    assert paced / (simulated / factor + unpaced) <= 4.0
+
+
 def test_a_paused_then_stopped_pacer_ends_the_trial_where_it_is():
     import threading
 

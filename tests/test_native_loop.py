@@ -248,8 +248,9 @@ def test_a_triggered_study_b_section_in_the_native_loop_is_the_python_loop_to_th
     assert native["trigger"] == python["trigger"] and native["limit_events"] == python["limit_events"]
 
 
-def kernel_update(block, t, inputs: dict) -> tuple[int, dict]:
-    """Call ``block``'s kernel as the native loop does: (its status, its outputs)."""
+def kernel_update(block, t, inputs: dict, k: int = 0) -> tuple[int, dict]:
+    """Call ``block``'s kernel as the native loop does, at time ``t`` and step ``k``: (its
+    status, its outputs)."""
     import ctypes
 
     kernel = block.kernel()
@@ -260,7 +261,7 @@ def kernel_update(block, t, inputs: dict) -> tuple[int, dict]:
     sizes = (ctypes.c_int64 * len(arrays))(*(a.size for a in arrays))
     function = ctypes.CFUNCTYPE(ctypes.c_int64, ctypes.c_double, ctypes.c_int64, ctypes.c_void_p,
                                 ctypes.c_void_p)(kernel.function.address)
-    return function(t, 0, ports, sizes), outputs
+    return function(t, k, ports, sizes), outputs
 
 
 def test_the_reaching_cues_kernel_is_its_update_to_the_bit_over_whole_cycles():
