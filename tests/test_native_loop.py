@@ -298,3 +298,42 @@ def test_the_arm_model_blocks_kernels_are_their_updates_to_the_bit():
             if isinstance(block, ResistanceController):
                 scaled += block.limited - before == 2  # (counted by the kernel and by update)
     assert 0 < scaled < 300
+
+
+K_PASSIVE, C_PASSIVE, Q_REST = [3.0, 2.0, 1.5, 0.5, 0.2], [0.4, 0.3, 0.2, 0.1, 0.05], [0.2, -0.1, 0.3, 0.0, 0.1]
+
+
+def _impedance_patient_master(native):
+    """Study A's loop with the patient a feedthrough plant: a passive impedance on every joint
+    (the fixtures' zero impedance made the patient's output ignore its inputs), no spasm."""
+    config = exo_nilc.StudyConfig(duration=0.4, spasm="none")
+    arm, _, paths = exo_nilc._plants(config)
+    ports = PortMap.from_toml(paths["PatientLimb5"].with_suffix(".toml"))
+    ports.parameters.update({f"{name}[{i + 1}]": values[i] for name, values in
+                             (("k_passive", K_PASSIVE), ("c_passive", C_PASSIVE), ("q_rest", Q_REST))
+                             for i in range(5)})
+    ports.parameters["spasm.amplitude[1]"] = 0.0
+    patient = Plant(paths["PatientLimb5"], ports, name="patient")
+    q_d, _ = exo_nilc.desired_trajectory(np.zeros(1), config.omega)
+    law = NILC(config.kp, config.ki, config.kd, H, config.duration, saturation=Saturation(0.7, 1.0, 0.01))
+    wiring = exo_nilc._wiring(config, law, arm, patient, q_d[0] - 3, q_d[0] + 3).wiring
+    return Master(wiring, H, record=["arm.q", "arm.qd", "patient.tau"], progress=False, native=native)
+
+
+def test_a_feedthrough_patient_answers_the_arm_of_the_same_instant():
+    """At every sample the patient's torque is -k (q - q_rest) - c qd of the arm's q and qd
+    at that same sample (by hand, from PatientLimb5's equation): the master sets a
+    feedthrough plant's inputs before it reads its outputs. The native loop as the Python one."""
+    results = {}
+    for native in (True, False):
+        master = _impedance_patient_master(native)
+        results[native] = [master.run_trial(0.4) for _ in range(2)]
+        master.close()
+    for trial in results[True]:
+        q, qd, tau = trial["arm.q"], trial["arm.qd"], trial["patient.tau"]
+        expected = -np.array(K_PASSIVE) * (q - np.array(Q_REST)) - np.array(C_PASSIVE) * qd
+        np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-14)
+        assert np.ptp(tau, axis=0).min() > 1e-3  # the torque does move with the arm
+    for a, b in zip(results[True], results[False]):
+        for name in ("arm.q", "patient.tau"):
+            assert np.array_equal(a[name], b[name]), name
