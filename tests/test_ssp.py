@@ -372,3 +372,32 @@ def test_export_after_a_pythonfmu_fmu_ran_in_this_process(tmp_path):
     assert "site-packages" not in run.stdout  # the FMU's own copy was the one imported
     with zipfile.ZipFile(tmp_path / "second.fmu") as z:
         assert "binaries/linux64/block_second.so" in z.namelist()
+
+
+# ------------------------------------------------- hand-derived SSP cases (units, bindings)
+def _run_hand(path, names):
+    result = Master(ssp.load(path), 0.1, record=names, progress=False).run_trial(1.0)
+    return {name: result[name][:, 0] for name in names}
+
+
+def test_a_unit_with_an_offset_converts_affinely(tmp_path):
+    """x in degC into an input in degF: by hand F = 1.8 C + 32 (degC: K = C + 273.15; degF:
+    K = 5/9 F + 5/9 * 459.67), on the Reference-FMU Dahlquist's x = 0.95^k at k = 0.5."""
+    text = HAND_SSD.read_text().replace('<ssc:Real unit="m"/>', '<ssc:Real unit="degC"/>').replace(
+        '<ssc:Real unit="mm"/>', '<ssc:Real unit="degF"/>').replace(
+        '<ssc:Unit name="m"><ssc:BaseUnit m="1"/></ssc:Unit>',
+        '<ssc:Unit name="degC"><ssc:BaseUnit K="1" offset="273.15"/></ssc:Unit>').replace(
+        '<ssc:Unit name="mm"><ssc:BaseUnit m="1" factor="0.001"/></ssc:Unit>',
+        '<ssc:Unit name="degF"><ssc:BaseUnit K="1" factor="0.5555555555555556" offset="255.37222222222223"/></ssc:Unit>')
+    out = _run_hand(_hand_ssp(tmp_path, text), ["decay.x", "through.Float64_continuous_output"])
+    x = 0.95 ** np.arange(11)
+    np.testing.assert_allclose(out["decay.x"], x, rtol=1e-12)
+    np.testing.assert_allclose(out["through.Float64_continuous_output"], 1.8 * x + 32, rtol=1e-12)
+
+
+def test_an_offset_only_transformation(tmp_path):
+    """factor 1 (the default), offset -0.25: y = x - 0.25 by hand."""
+    text = HAND_SSD.read_text().replace('<ssc:LinearTransformation factor="2" offset="1"/>',
+                                        '<ssc:LinearTransformation offset="-0.25"/>')
+    out = _run_hand(_hand_ssp(tmp_path, text), ["through.Float64_discrete_output"])
+    np.testing.assert_allclose(out["through.Float64_discrete_output"], 0.95 ** np.arange(11) - 0.25, rtol=1e-12)
