@@ -127,6 +127,7 @@ def load(source: str | Path, class_name: str) -> DAE:
     where = f"{source}: class {qualified}"
     flat = _flatten(tree, qualified, where)
     _resolve_end(flat.classes[qualified], where)
+    _expand_array_literals(flat.classes[qualified])
     _check_supported(flat, tree, qualified, where, files)
     model = _generate(flat, qualified, where)
     _check_size(model, where)
@@ -325,6 +326,35 @@ def _resolve_end(flat_class, where: str) -> None:
         visit(getattr(flat_class, section, []))
 
 
+def _expand_array_literals(flat_class) -> None:
+    """``A = [a, b; c, d]`` and ``y = {u, 2*v}`` (a whole variable against an array or matrix
+    literal, either side) as one equation per element, ``A[1,1] = a``, ... (pymoca 0.12
+    cannot translate the literal); other uses of a literal stay refused."""
+    from pymoca import ast
+
+    def elements(array, index=()):
+        for k, value in enumerate(array.values, start=1):
+            if isinstance(value, ast.Array):
+                yield from elements(value, (*index, k))
+            else:
+                yield (*index, k), value
+
+    expanded = []
+    for eq in flat_class.equations:
+        sides = (eq.left, eq.right) if isinstance(eq, ast.Equation) else ()
+        whole = [s for s in sides if isinstance(s, ast.ComponentRef) and not s.child
+                 and all(i is None for level in s.indices for i in level)]
+        literal = [s for s in sides if isinstance(s, ast.Array)]
+        if len(whole) != 1 or len(literal) != 1:
+            expanded.append(eq)
+            continue
+        ref, array = whole[0], literal[0]
+        for index, value in elements(array):
+            element = ast.ComponentRef(name=ref.name, indices=[[ast.Primary(value=i) for i in index]])
+            expanded.append(ast.Equation(left=element, right=value, comment=getattr(eq, "comment", "")))
+    flat_class.equations = expanded
+
+
 #: Built-in operators pymoca's CasADi backend translates itself, beyond CasADi's math.
 _PYMOCA_BUILTINS = {
     "der", "transpose", "sum", "linspace", "fill", "zeros", "ones", "identity",
@@ -366,8 +396,8 @@ def _check_supported(flat, tree, qualified: str, where: str, files: list[Path] =
             for side in (tree.left, tree.right):
                 if isinstance(side, ast.Array):
                     self._found(
-                        "array or matrix literal in an equation ({...} or [a, b; c, d]); "
-                        "write the element equations out"
+                        "array or matrix literal in an equation other than against a whole "
+                        "variable ({...} or [a, b; c, d]); write the element equations out"
                     )
 
         def enterExpression(self, tree):

@@ -80,8 +80,6 @@ def test_missing_source():
 @pytest.mark.parametrize("body, line, construct", [
     ("Real y[3];\nequation\n  y = cross(x, {1, 0, 0});\n  der(x) = y;", 5,
      r"call of the built-in function cross\(\)"),
-    ("Real A[3,3];\nequation\n  A = [1, 0, 0; 0, 1, 0; 0, 0, 1];\n  der(x) = A*x;", 5,
-     r"array or matrix literal in an equation"),
     ("discrete Real c;\nequation\n  der(x) = -x;\n  when x[1] < 0.5 then\n    c = 1;\n  end when;", 6,
      r"when-equation"),
     ("Real y;\nequation\n  der(x) = -x;\nalgorithm\n  if x[1] > 0 then\n    y := 1;\n  else\n    y := 0;\n  end if;",
@@ -331,3 +329,46 @@ def test_end_in_a_subscript_is_the_size_of_that_dimension(tmp_path):
     y = np.asarray(ode.g(0.0, x, [], ode.parameters()), float).ravel()
     outputs = dict(zip(ode.output_names, y))
     assert outputs == pytest.approx({"last": x[3], "before": x[2], "tail": x[1:].sum()}, rel=1e-14)
+
+
+def test_a_two_link_arm_in_matrix_form(tmp_path):
+    """M(q) qdd + C(q, qd) qd + G(q) = tau with M, C and G matrix and vector literals (each
+    expanded to its element equations): the compiled qdd against numpy's solve of the same
+    equations written out here (a planar two-link arm, point masses at the link ends)."""
+    from cosim.causalize import causalize
+
+    path = write(tmp_path, "TwoLink.mo", """\
+        model TwoLink
+          parameter Real m1 = 1.2, m2 = 0.8, l1 = 0.4, l2 = 0.3, g = 9.81;
+          input Real tau[2];
+          Real q[2](each start = 0.1, each fixed = true);
+          Real qd[2](each start = 0, each fixed = true);
+          Real M[2,2];
+          Real C[2,2];
+          Real G[2];
+        equation
+          M = [(m1 + m2)*l1^2 + m2*l2^2 + 2*m2*l1*l2*cos(q[2]), m2*l2^2 + m2*l1*l2*cos(q[2]);
+               m2*l2^2 + m2*l1*l2*cos(q[2]), m2*l2^2];
+          C = [-m2*l1*l2*sin(q[2])*qd[2], -m2*l1*l2*sin(q[2])*(qd[1] + qd[2]);
+               m2*l1*l2*sin(q[2])*qd[1], 0];
+          G = {(m1 + m2)*g*l1*cos(q[1]) + m2*g*l2*cos(q[1] + q[2]), m2*g*l2*cos(q[1] + q[2])};
+          der(q) = qd;
+          M*der(qd) + C*qd + G = tau;
+        end TwoLink;
+        """)
+    ode = causalize(load(path, "TwoLink"))
+    m1, m2, l1, l2, g = 1.2, 0.8, 0.4, 0.3, 9.81
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        q, qd, tau = rng.uniform(-1.5, 1.5, 2), rng.normal(0, 1, 2), rng.normal(0, 3, 2)
+        c2, s2 = np.cos(q[1]), np.sin(q[1])
+        M = np.array([[(m1 + m2) * l1**2 + m2 * l2**2 + 2 * m2 * l1 * l2 * c2, m2 * l2**2 + m2 * l1 * l2 * c2],
+                      [m2 * l2**2 + m2 * l1 * l2 * c2, m2 * l2**2]])
+        h = m2 * l1 * l2 * s2
+        C = np.array([[-h * qd[1], -h * (qd[0] + qd[1])], [h * qd[0], 0.0]])
+        G = np.array([(m1 + m2) * g * l1 * np.cos(q[0]) + m2 * g * l2 * np.cos(q[0] + q[1]),
+                      m2 * g * l2 * np.cos(q[0] + q[1])])
+        qdd = np.linalg.solve(M, tau - C @ qd - G)
+        x = dict(zip(ode.state_names, ode.rhs(0.0, np.concatenate([q, qd]), tau, ode.parameters())))
+        assert [x["q[1]"], x["q[2]"]] == pytest.approx(qd, rel=1e-12)
+        assert [x["qd[1]"], x["qd[2]"]] == pytest.approx(qdd, rel=1e-12, abs=1e-13)
