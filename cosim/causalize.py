@@ -291,6 +291,7 @@ def _assemble(dae: DAE, steps, w) -> ExplicitODE:
     x0 = ca.Function("x0", [dae.parameter_vector()], [starts], ["p"], ["x0"])
     ode = ExplicitODE(dae, f, g, z, x0, [s.block for s in steps])
     _check_finite_defaults(ode)
+    _check_residual(ode, w)
     return ode
 
 
@@ -320,6 +321,39 @@ def _values_mx(dae: DAE, steps, unknowns):
             out = solver(ca.DM(step.guess), dep_mx)
         value.update({s.name(): out[k] for k, s in enumerate(step.symbols)})
     return args, [value[s.name()] for s in unknowns]
+
+
+RESIDUAL_TOLERANCE = 1e-8
+"""Relative: the DAE residual at the explicit ODE's solution, against the equations' scale."""
+
+
+def _check_residual(ode: ExplicitODE, w) -> None:
+    """The explicit ODE put back into the flattened DAE, 0 = F(t, x, der(x), z, u, p), at
+    random points near the start values: any |F| above ``RESIDUAL_TOLERANCE`` times the
+    scale of its equation is an error of the causalisation (a wrong block solution), never
+    passed on to an FMU. Points where the model cannot be evaluated are skipped."""
+    dae = ode.dae
+    t, x, u, p = dae.time, _vector(dae.states), _vector(dae.inputs), dae.parameter_vector()
+    F = ca.Function("F", [t, x, u, p, w], [dae.residual, ca.jacobian(dae.residual, w) @ w])
+    rng = np.random.default_rng(0)
+    p0 = ode.parameters()
+    x0 = np.asarray(ode.x0(p0), float).ravel()
+    for _ in range(3):
+        xs = x0 * (1 + 0.1 * rng.standard_normal(x0.size)) + 0.1 * rng.standard_normal(x0.size)
+        us, ts = 0.1 * rng.standard_normal(len(dae.inputs)), float(rng.uniform(0, 1))
+        try:
+            ws = np.concatenate([ode.rhs(ts, xs, us, p0), np.asarray(ode.algebraics(ts, xs, us, p0), float).ravel()])
+            residual, scale = (np.abs(np.asarray(v, float).ravel()) for v in F(ts, xs, us, p0, ws))
+        except RuntimeError:
+            continue
+        if not (np.isfinite(ws).all() and np.isfinite(residual).all()):
+            continue
+        bad = np.flatnonzero(residual > RESIDUAL_TOLERANCE * (1.0 + scale))
+        if bad.size:
+            k = int(bad[0])
+            raise CausalizationError(
+                f"{ode.name}: internal error: the explicit ODE does not satisfy equation "
+                f"{_equation_text(dae, k)} (residual {residual[k]:.3g}); please report it")
 
 
 def _check_finite_defaults(ode: ExplicitODE) -> None:
