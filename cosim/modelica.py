@@ -16,6 +16,7 @@ Example
 
 from __future__ import annotations
 
+import copy
 import itertools
 import re
 from dataclasses import dataclass, field
@@ -128,6 +129,7 @@ def load(source: str | Path, class_name: str) -> DAE:
     flat = _flatten(tree, qualified, where)
     _resolve_end(flat.classes[qualified], where)
     _expand_array_literals(flat.classes[qualified])
+    _algorithm_as_equations(flat.classes[qualified], files, qualified, where)
     _check_supported(flat, tree, qualified, where, files)
     model = _generate(flat, qualified, where)
     _check_size(model, where)
@@ -353,6 +355,118 @@ def _expand_array_literals(flat_class) -> None:
             element = ast.ComponentRef(name=ref.name, indices=[[ast.Primary(value=i) for i in index]])
             expanded.append(ast.Equation(left=element, right=value, comment=getattr(eq, "comment", "")))
     flat_class.equations = expanded
+
+
+def _algorithm_as_equations(flat_class, files, qualified: str, where: str) -> None:
+    """A model's algorithm section as equations: assignments, if/elseif/else and for-loops
+    over constant ranges are run symbolically, each variable's last value becoming one
+    equation (``y := 2*u; if u > 0 then y := y + x; end if;`` gives
+    ``y = if u > 0 then 2*u + x else 2*u``). Anything else in it is refused with its line:
+    while-loops, when, calls, a variable read before the algorithm assigns it."""
+    from pymoca import ast
+
+    if not flat_class.statements:
+        return
+    located = _located(files, qualified, "algorithm") or where
+
+    def refuse(what):
+        raise UnsupportedConstruct(f"{located}: unsupported construct: {what} in an algorithm section")
+
+    def constant(node, loops):
+        if isinstance(node, ast.Primary) and isinstance(node.value, (int, float)):
+            return node.value
+        if isinstance(node, ast.ComponentRef) and node.name in loops and not node.child:
+            return loops[node.name]
+        if isinstance(node, ast.Expression) and node.operator in ("+", "-", "*") and node.operands:
+            values = [constant(o, loops) for o in node.operands]
+            if node.operator == "-" and len(values) == 1:
+                return -values[0]
+            result = values[0]
+            for v in values[1:]:
+                result = result + v if node.operator == "+" else result - v if node.operator == "-" else result * v
+            return result
+        refuse("a subscript or range that is not a constant")
+
+    def key(ref, loops):
+        indices = tuple(int(constant(i, loops)) for level in ref.indices for i in level if i is not None)
+        return ref.name, indices
+
+    def value(node, env, loops, assigned):
+        if isinstance(node, ast.ComponentRef) and not node.child:
+            if node.name in loops and not any(i is not None for level in node.indices for i in level):
+                return ast.Primary(value=loops[node.name])
+            k = key(node, loops)
+            if k in env:
+                return copy.deepcopy(env[k])
+            if k in assigned or (k[0], ()) in assigned:
+                refuse(f"{node.name} read before the algorithm assigns it")
+            return ast.ComponentRef(name=node.name, indices=[[ast.Primary(value=i) for i in k[1]]] if k[1] else [[None]])
+        if isinstance(node, list):
+            return [value(n, env, loops, assigned) for n in node]
+        if isinstance(node, ast.Node):
+            node = copy.copy(node)
+            for name, v in vars(node).items():
+                if isinstance(v, (list, ast.Node)):
+                    setattr(node, name, value(v, env, loops, assigned))
+        return node
+
+    def targets(statements, loops, out):
+        """The (name, indices) each statement assigns, loops unrolled."""
+        for st in statements:
+            if isinstance(st, ast.AssignmentStatement):
+                if len(st.left) != 1 or not isinstance(st.left[0], ast.ComponentRef):
+                    refuse("an assignment of several outputs")
+                out.add(key(st.left[0], loops))
+            elif isinstance(st, ast.IfStatement):
+                for block in st.blocks:
+                    targets(block, loops, out)
+            elif isinstance(st, ast.ForStatement):
+                for i in loop_values(st, loops):
+                    targets(st.statements, {**loops, st.indices[0].name: i}, out)
+        return out
+
+    def loop_values(st, loops):
+        if len(st.indices) != 1 or not isinstance(st.indices[0].expression, ast.Slice):
+            refuse("a for-loop over anything but a range")
+        r = st.indices[0].expression
+        start, stop = constant(r.start, loops), constant(r.stop, loops)
+        step = constant(r.step, loops) if r.step is not None else 1
+        return range(int(start), int(stop) + (1 if step > 0 else -1), int(step))
+
+    def run(statements, env, loops, assigned):
+        for st in statements:
+            if isinstance(st, ast.AssignmentStatement):
+                env[key(st.left[0], loops)] = value(st.right, env, loops, assigned)
+            elif isinstance(st, ast.IfStatement):
+                given = list(st.conditions)
+                if len(given) == len(st.blocks) and given and given[-1] is True:
+                    given.pop()  # (pymoca gives an else branch the condition True)
+                conditions = [value(c, env, loops, assigned) for c in given]
+                branches = []
+                for block in st.blocks:
+                    branch = dict(env)
+                    run(block, branch, loops, assigned)
+                    branches.append(branch)
+                if len(branches) == len(conditions):  # no else: the values from before the if
+                    branches.append(dict(env))
+                for k in set().union(*branches) - set():
+                    if all(k in b for b in branches) and any(b[k] is not env.get(k) for b in branches):
+                        env[k] = ast.IfExpression(conditions=conditions, expressions=[b[k] for b in branches])
+                    elif not all(k in b for b in branches):
+                        refuse(f"{k[0]} assigned in some branches of an if only, and not before it")
+            elif isinstance(st, ast.ForStatement):
+                for i in loop_values(st, loops):
+                    run(st.statements, env, {**loops, st.indices[0].name: i}, assigned)
+            else:
+                refuse(type(st).__name__.replace("Statement", " statement").lower())
+
+    assigned = targets(flat_class.statements, {}, set())
+    env: dict = {}
+    run(flat_class.statements, env, {}, assigned)
+    for (name, indices), expr in env.items():
+        left = ast.ComponentRef(name=name, indices=[[ast.Primary(value=i) for i in indices]] if indices else [[None]])
+        flat_class.equations.append(ast.Equation(left=left, right=expr))
+    flat_class.statements = []
 
 
 #: Built-in operators pymoca's CasADi backend translates itself, beyond CasADi's math.

@@ -82,11 +82,11 @@ def test_missing_source():
      r"call of the built-in function cross\(\)"),
     ("discrete Real c;\nequation\n  der(x) = -x;\n  when x[1] < 0.5 then\n    c = 1;\n  end when;", 6,
      r"when-equation"),
-    ("Real y;\nequation\n  der(x) = -x;\nalgorithm\n  if x[1] > 0 then\n    y := 1;\n  else\n    y := 0;\n  end if;",
-     6, r"algorithm section in a model"),
+    ("Real y;\nequation\n  der(x) = -x;\nalgorithm\n  y := 0;\n  while y < 1 loop\n    y := y + 1;\n  end while;",
+     6, r"while statement in an algorithm section"),
 ])
 def test_unsupported_construct_is_named_with_its_file_and_line(tmp_path, body, line, construct):
-    """Refused, never a traceback (an algorithm with if gave one), and `build` exits 2."""
+    """Refused, never a traceback, and `build` exits 2."""
     body = textwrap.indent(body, "  ")
     path = write(tmp_path, "Odd.mo", f"model Odd\n  Real x[3](each start=1);\n{body}\nend Odd;\n")
     with pytest.raises(ModelicaError, match=rf"Odd\.mo:{line}: unsupported construct: {construct}") as info:
@@ -372,3 +372,66 @@ def test_a_two_link_arm_in_matrix_form(tmp_path):
         x = dict(zip(ode.state_names, ode.rhs(0.0, np.concatenate([q, qd]), tau, ode.parameters())))
         assert [x["q[1]"], x["q[2]"]] == pytest.approx(qd, rel=1e-12)
         assert [x["qd[1]"], x["qd[2]"]] == pytest.approx(qdd, rel=1e-12, abs=1e-13)
+
+
+ALGORITHM_MODEL = """\
+    model Alg
+      input Real u;
+      Real x(start = 1, fixed = true);
+      output Real y;
+      output Real z[3];
+    equation
+      der(x) = -x + y;
+    algorithm
+      y := 2*u;
+      if u > 0 then
+        y := y + x;
+      elseif u < -1 then
+        y := -y;
+      else
+        y := 0;
+      end if;
+      for i in 1:3 loop
+        z[i] := i*y;
+      end for;
+      z[end] := z[end] + 1;
+    end Alg;
+    """
+
+
+def _algorithm_by_hand(x, u):
+    y = 2 * u
+    if u > 0:
+        y = y + x
+    elif u < -1:
+        y = -y
+    else:
+        y = 0.0
+    z = [i * y for i in (1, 2, 3)]
+    z[2] += 1
+    return y, z
+
+
+def test_an_algorithm_section_runs_as_written(tmp_path):
+    """Assignments, if/elseif/else, a for-loop and reassignment, against the same algorithm
+    in Python at inputs in every branch (an algorithm with if gave a traceback, then a refusal)."""
+    from cosim.causalize import causalize
+
+    ode = causalize(load(write(tmp_path, "Alg.mo", ALGORITHM_MODEL), "Alg"))
+    p = ode.parameters()
+    for x, u in [(0.3, 0.7), (0.3, -0.5), (-0.2, -2.0), (1.5, 3.0)]:
+        y, z = _algorithm_by_hand(x, u)
+        outputs = dict(zip(ode.output_names, np.asarray(ode.g(0.0, [x], [u], p), float).ravel()))
+        assert outputs == pytest.approx({"y": y, "z[1]": z[0], "z[2]": z[1], "z[3]": z[2]}, rel=1e-14)
+        assert ode.rhs(0.0, [x], [u], p)[0] == pytest.approx(-x + y, rel=1e-14)
+
+
+@pytest.mark.parametrize("body, what", [
+    ("  y := y + 1;", "y read before the algorithm assigns it"),
+    ("  y := 0;\n  while y < 1 loop\n    y := y + 1;\n  end while;", "while statement"),
+])
+def test_what_an_algorithm_section_cannot_do_is_named(tmp_path, body, what):
+    path = write(tmp_path, "Bad.mo", f"model Bad\n  input Real u;\n  Real y;\nalgorithm\n{body}\nend Bad;\n")
+    with pytest.raises(ModelicaError, match=rf"Bad\.mo:4: unsupported construct: {what}") as info:
+        load(path, "Bad")
+    assert_clean(info)
