@@ -20,7 +20,7 @@ def relative(a, b):
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("method", ["directional", "differences"])
 def test_our_arm_matches_its_casadi_linearisation(fmus, exo, version, method):
-    """Every entry of the discrete-time system at the 1 ms communication step, <= 1e-4
+    """Every entry of the discrete-time system at the 1 ms communication step, <= 1e-7
     relative (measured: round-off for AD, ~1e-9 for differences)."""
     rng = np.random.default_rng(7)
     x = np.r_[rng.uniform(-0.5, 0.5, N), rng.uniform(-1, 1, N)]
@@ -33,7 +33,7 @@ def test_our_arm_matches_its_casadi_linearisation(fmus, exo, version, method):
     theirs = Linearizer(exo).linearize(x, u)
     d_ours, d_theirs = discretize(ours, 1e-3), discretize(theirs, 1e-3)
     for name in "ABCD":
-        assert relative(getattr(d_ours, name), getattr(d_theirs, name)) <= 1e-4, name
+        assert relative(getattr(d_ours, name), getattr(d_theirs, name)) <= 1e-7, name
 
 
 def test_a_foreign_fmu_without_directional_derivatives_by_differences():
@@ -62,7 +62,7 @@ def in_output_coordinates(sys):
 def test_our_arm_through_co_simulation_matches_casadi(fmus, exo, version):
     """The CS interface alone (impulse responses + ERA) at the 1 ms step, at rest with the
     gravity-holding torque: every entry of the discrete system (in the q, qd coordinates)
-    <= 1e-4 relative to the CasADi linearisation's ZOH (measured ~1e-9)."""
+    <= 1e-7 relative to the CasADi linearisation's ZOH (measured ~1e-9)."""
     p = exo.parameters()
     x0 = np.array(exo.x0(p)).ravel()
     lin = Linearizer(exo)
@@ -78,7 +78,7 @@ def test_our_arm_through_co_simulation_matches_casadi(fmus, exo, version):
     assert relative(theirs.C[:2 * N], np.eye(2 * N)) == 0.0  # its states are q, qd
     expected = (theirs.A, theirs.B[:, :N], np.eye(2 * N), theirs.D[:2 * N, :N])
     for name, a, b in zip("ABCD", in_output_coordinates(ours), expected):
-        assert np.max(np.abs(a - b)) <= 1e-4 * max(np.max(np.abs(b)), 1e-3), name
+        assert np.max(np.abs(a - b)) <= 1e-7 * max(np.max(np.abs(b)), 1e-3), name
 
 
 def test_a_co_simulation_only_fmu_from_another_exporter(python_plant):

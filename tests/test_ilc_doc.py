@@ -32,6 +32,6 @@ def test_the_toml_report_example_runs_as_written(tmp_path, python_plant):
     (tmp_path / "report.toml").write_text(toml)
     summary = run_report(tmp_path / "report.toml", tmp_path / "out")
     predicted, cosimulated = (np.array(summary[k]) for k in ("predicted_error_norm", "cosimulated_error_norm"))
-    np.testing.assert_allclose(predicted, cosimulated, rtol=0.05)
+    np.testing.assert_allclose(predicted, cosimulated, rtol=1e-7)
     assert summary["design"]["monotonic"] and summary["q_filter_hz"] == pytest.approx(1.99, abs=0.01)
     assert cosimulated[0] == pytest.approx(1.83, abs=0.01) and cosimulated[-1] == pytest.approx(0.435, abs=0.001)

@@ -87,7 +87,7 @@ def test_exported_study_a_runs_in_libcosim_without_rehab_cosim(tmp_path, duratio
                   algorithm="jacobi").run_trial(duration)["arm.q"]
     theirs = _other_master("libcosim", path, config.step, duration, "arm", Q)
     assert theirs.shape == ours[1:].shape
-    assert np.abs(theirs - ours[1:]).max() <= 1e-6
+    assert np.abs(theirs - ours[1:]).max() <= 1e-12  # (measured 1.3e-14 rad over 2 s, 5e-14 over 20 s)
 
 
 def test_exported_study_a_runs_in_fmpy_without_rehab_cosim(tmp_path):
