@@ -130,6 +130,7 @@ def load(source: str | Path, class_name: str) -> DAE:
     _resolve_end(flat.classes[qualified], where)
     _expand_array_literals(flat.classes[qualified])
     _algorithm_as_equations(flat.classes[qualified], files, qualified, where)
+    _initial_values_as_starts(flat.classes[qualified])
     _check_supported(flat, tree, qualified, where, files)
     model = _generate(flat, qualified, where)
     _check_size(model, where)
@@ -357,6 +358,37 @@ def _expand_array_literals(flat_class) -> None:
     flat_class.equations = expanded
 
 
+def _initial_values_as_starts(flat_class) -> None:
+    """``initial equation x = expr;`` with ``x`` a scalar variable and ``expr`` of parameters
+    and constants only: the start value ``expr``, fixed. Other initial equations (steady
+    state ``der(x) = 0``, an implicit condition) stay, and are refused with their line."""
+    from pymoca import ast
+
+    def constant_only(node):
+        if isinstance(node, ast.ComponentRef):
+            symbol = flat_class.symbols.get(node.name)
+            return symbol is not None and bool({"parameter", "constant"} & set(symbol.prefixes)) \
+                and not node.child
+        if isinstance(node, list):
+            return all(constant_only(n) for n in node)
+        if isinstance(node, ast.Node):
+            return all(constant_only(v) for v in vars(node).values() if isinstance(v, (list, ast.Node)))
+        return True
+
+    kept = []
+    for eq in flat_class.initial_equations:
+        left = getattr(eq, "left", None)
+        symbol = flat_class.symbols.get(left.name) if isinstance(left, ast.ComponentRef) else None
+        scalar = symbol is not None and not left.child and all(i is None for lv in left.indices for i in lv) \
+            and _declared_dims(symbol) == 0
+        if isinstance(eq, ast.Equation) and scalar and constant_only(eq.right) \
+                and not {"parameter", "constant"} & set(symbol.prefixes):
+            symbol.start, symbol.fixed = eq.right, ast.Primary(value=True)
+        else:
+            kept.append(eq)
+    flat_class.initial_equations = kept
+
+
 def _algorithm_as_equations(flat_class, files, qualified: str, where: str) -> None:
     """A model's algorithm section as equations: assignments, if/elseif/else and for-loops
     over constant ranges are run symbolically, each variable's last value becoming one
@@ -527,7 +559,9 @@ def _check_supported(flat, tree, qualified: str, where: str, files: list[Path] =
                 self._found(f"call of the built-in function {op}(), which is not supported")
 
     if cls.initial_equations:
-        finder_problem = "initial equation section (use start values with fixed=true)"
+        finder_problem = ("initial equation other than a variable = an expression of parameters "
+                          "(a steady state der(x) = 0, an implicit condition); use start values "
+                          "with fixed=true")
     elif getattr(cls, "statements", None):
         finder_problem = "algorithm section in a model (write equations instead)"
     else:

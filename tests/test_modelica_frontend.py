@@ -435,3 +435,29 @@ def test_what_an_algorithm_section_cannot_do_is_named(tmp_path, body, what):
     with pytest.raises(ModelicaError, match=rf"Bad\.mo:4: unsupported construct: {what}") as info:
         load(path, "Bad")
     assert_clean(info)
+
+
+def test_initial_equations_that_give_a_value_become_start_values(tmp_path):
+    """initial equation x = 3*a; v = -a: the states start there, for any a (by hand); a
+    steady state der(x) = 0 is still refused, with its line."""
+    from cosim.causalize import causalize
+
+    model = """\
+        model IE
+          parameter Real a = 2;
+          Real x(start = 1);
+          Real v;
+        initial equation
+          {initial}
+        equation
+          der(x) = v;
+          der(v) = -x - 0.5*v + a;
+        end IE;
+        """
+    path = write(tmp_path, "IE.mo", model.replace("{initial}", "x = 3*a;\n  v = -a;"))
+    ode = causalize(load(path, "IE"))
+    for a in (2.0, 5.0):
+        assert np.asarray(ode.x0(ode.parameters(a=a)), float).ravel().tolist() == [3 * a, -a]
+    steady = write(tmp_path, "Steady.mo", model.replace("IE", "Steady").replace("{initial}", "der(x) = 0;\n  v = 0;"))
+    with pytest.raises(ModelicaError, match=r"Steady\.mo:5: unsupported construct: initial equation other than"):
+        load(steady, "Steady")
