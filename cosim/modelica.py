@@ -507,6 +507,8 @@ _PYMOCA_BUILTINS = {
     "diagonal", "cat", "delay", "_pymoca_interp1d", "_pymoca_interp2d",
     "min", "max", "abs", "and", "or", "not",
 }
+_OUR_BUILTINS = {"cross", "skew", "product"}
+"""Built-ins :func:`_generate` translates itself (pymoca 0.12 has none of them)."""
 
 
 def _check_supported(flat, tree, qualified: str, where: str, files: list[Path] = ()) -> None:
@@ -555,7 +557,7 @@ def _check_supported(flat, tree, qualified: str, where: str, files: list[Path] =
             if "." in op:
                 self._found(f"call of the package-qualified function {op}(); "
                             "declare functions at the top level or inline them")
-            elif op not in _PYMOCA_BUILTINS and not hasattr(ca.MX, op) and op not in functions:
+            elif op not in _PYMOCA_BUILTINS | _OUR_BUILTINS and not hasattr(ca.MX, op) and op not in functions:
                 self._found(f"call of the built-in function {op}(), which is not supported")
 
     if cls.initial_equations:
@@ -631,9 +633,12 @@ def _generate(flat, qualified: str, where: str):
 
         def exitExpression(self, tree):
             # pymoca 0.12 maps "/" to MX.__div__, which CasADi >= 3.7 no longer has.
-            if tree.operator == "/" and len(tree.operands) == 2:
+            op = tree.operator.name if isinstance(tree.operator, ast.ComponentRef) else tree.operator
+            if op == "/" and len(tree.operands) == 2:
                 lhs, rhs = (ca.MX(self.get_mx(o)) for o in tree.operands)
                 self.src[tree] = lhs / rhs
+            elif op in _OUR_BUILTINS:
+                self.src[tree] = _builtin(op, [ca.MX(self.get_mx(o)) for o in tree.operands], where)
             else:
                 super().exitExpression(tree)
 
@@ -646,6 +651,22 @@ def _generate(flat, qualified: str, where: str):
         raise ModelicaError(f"{where}: pymoca cannot translate the class: "
                             f"{type(exc).__name__}: {str(exc).strip().splitlines()[0]}") from None
     return gen.model
+
+
+def _builtin(name: str, args: list, where: str):
+    """cross(a, b) and skew(a) of 3-vectors, product(a) of an array's elements."""
+    if name in ("cross", "skew") and not all(a.numel() == 3 for a in args):
+        raise ModelicaError(f"{where}: {name}() takes 3-vectors")
+    if name == "cross" and len(args) == 2:
+        return ca.cross(ca.vec(args[0]), ca.vec(args[1]))
+    if name == "skew" and len(args) == 1:
+        return ca.skew(ca.vec(args[0]))
+    if name == "product" and len(args) == 1:
+        result = ca.MX(1)
+        for element in ca.vertsplit(ca.vec(args[0])):
+            result = result * element
+        return result
+    raise ModelicaError(f"{where}: {name}() with {len(args)} argument(s)")
 
 
 # --------------------------------------------------------------- MX model → scalar DAE

@@ -78,8 +78,8 @@ def test_missing_source():
 
 
 @pytest.mark.parametrize("body, line, construct", [
-    ("Real y[3];\nequation\n  y = cross(x, {1, 0, 0});\n  der(x) = y;", 5,
-     r"call of the built-in function cross\(\)"),
+    ("Real y[3,3];\nequation\n  y = outerProduct(x, x);\n  der(x) = -x;", 5,
+     r"call of the built-in function outerProduct\(\)"),
     ("discrete Real c;\nequation\n  der(x) = -x;\n  when x[1] < 0.5 then\n    c = 1;\n  end when;", 6,
      r"when-equation"),
     ("Real y;\nequation\n  der(x) = -x;\nalgorithm\n  y := 0;\n  while y < 1 loop\n    y := y + 1;\n  end while;",
@@ -461,3 +461,28 @@ def test_initial_equations_that_give_a_value_become_start_values(tmp_path):
     steady = write(tmp_path, "Steady.mo", model.replace("IE", "Steady").replace("{initial}", "der(x) = 0;\n  v = 0;"))
     with pytest.raises(ModelicaError, match=r"Steady\.mo:5: unsupported construct: initial equation other than"):
         load(steady, "Steady")
+
+
+def test_cross_skew_and_product(tmp_path):
+    """cross(), skew() and product() (pymoca 0.12 has none of them) against numpy's."""
+    from cosim.causalize import causalize
+
+    path = write(tmp_path, "Cr.mo", """\
+        model Cr
+          parameter Real w[3] = {0.1, -0.4, 0.9};
+          Real x[3](start = {1, 0, 0}, each fixed = true);
+          output Real p;
+          output Real S[3,3];
+        equation
+          der(x) = cross(w, x);
+          p = product(x);
+          S = skew(x);
+        end Cr;
+        """)
+    ode = causalize(load(path, "Cr"))
+    x, w = np.random.default_rng(9).normal(size=3), np.array([0.1, -0.4, 0.9])
+    np.testing.assert_allclose(ode.rhs(0.0, x, [], ode.parameters()), np.cross(w, x), rtol=1e-14)
+    out = dict(zip(ode.output_names, np.asarray(ode.g(0.0, x, [], ode.parameters()), float).ravel()))
+    assert out["p"] == pytest.approx(np.prod(x), rel=1e-14)
+    skew = np.array([[0, -x[2], x[1]], [x[2], 0, -x[0]], [-x[1], x[0], 0]])
+    np.testing.assert_allclose([[out[f"S[{i},{j}]"] for j in (1, 2, 3)] for i in (1, 2, 3)], skew, atol=1e-15)
