@@ -302,9 +302,11 @@ def cosimulate(config: ReportConfig, fmu: Path, law, times: np.ndarray, referenc
                          ("sum.y", "plant.u")]:
             w.connect(src, dst)
         w.connect("plant.yd" if config.rates else "reference_rate.y", "feedback.y_dot")
+    from tqdm import tqdm
+
     master = Master(w, h, record=["plant.y", "learning.u"], progress=False)
     outputs, inputs = [], []
-    for _ in range(config.iterations):
+    for _ in tqdm(range(config.iterations), desc="co-simulating", unit="trial", disable=None, leave=False):
         result = master.run_trial(config.duration)
         outputs.append(result["plant.y"].reshape(len(reference), n))
         inputs.append(result["learning.u"].reshape(len(reference), -1))
