@@ -1,5 +1,7 @@
 """The exported FMUs: standard-valid, correct against a reference integration, robust."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
@@ -124,3 +126,48 @@ def test_patient_fmu_outputs_equal_model(fmus, version):
         d.step(t, 0.07)
         t += 0.07
     d.free()
+
+
+def test_the_embedded_solver_meets_its_tolerance_and_holds_a_state_at_zero(tmp_path):
+    """LinearJoint (J = 0.2, c = 0.5) under a constant torque from rest, through its own
+    Dormand-Prince 5(4) at tolerance 1e-6, against the closed form
+    q(t) = (u/c) (t - (J/c)(1 - exp(-c t / J))): the error stays within ten times the
+    tolerance (planted: steps accepted at 100 x the tolerance, which passed the suite). With no
+    torque the states stay exactly 0 (planted: the error scale without its absolute part,
+    under which a state at 0 can never take a step)."""
+    source = Path(__file__).parent / "models" / "LinearJoint.mo"
+    path = build("LinearJoint", 2, tmp_path, source=source).path
+    J, c = 0.2, 0.5
+    for u in (1.0, 0.0):
+        d = Driver(str(path)).instantiate()
+        d.initialize(tolerance=1e-6, values={"solver.method": 1})
+        d.set_real([d.vr["u"]], [u])
+        worst = 0.0
+        for k in range(20):
+            d.step(0.1 * k, 0.1)
+            t = 0.1 * (k + 1)
+            exact = u / c * (t - J / c * (1 - np.exp(-c * t / J)))
+            worst = max(worst, abs(d.get(["q"])[0] - exact))
+        d.free()
+        assert worst <= (1e-5 if u else 0.0), (u, worst)
+
+
+def test_a_step_from_the_wrong_time_or_of_no_length_is_an_error(tmp_path):
+    """fmi2DoStep from a communication point other than the FMU's time, or with h <= 0, is an
+    error status (planted: either check dropped, which passed the suite)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    source = Path(__file__).parent / "models" / "LinearJoint.mo"
+    path = build("LinearJoint", 2, tmp_path, source=source).path
+    md = read_model_description(str(path))
+    for t, h in ((0.5, 0.1), (0.0, 0.0), (0.0, -0.1)):
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName="j")
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        with pytest.raises(Exception, match="fmi2DoStep failed with status 3"):
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        fmu.freeInstance()

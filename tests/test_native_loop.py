@@ -337,3 +337,55 @@ def test_a_feedthrough_patient_answers_the_arm_of_the_same_instant():
     for a, b in zip(results[True], results[False]):
         for name in ("arm.q", "patient.tau"):
             assert np.array_equal(a[name], b[name]), name
+
+
+def test_a_scaled_connection_into_a_single_input_plant_by_hand(python_plant):
+    """A constant 2 N m through factor 3 and offset 1 into the pythonfmu arm's one mapped
+    torque: 7 N m held, so by hand angle_1(t) = (tau/c)(t - (J/c)(1 - exp(-c t/J))) with
+    J = 0.05, c = 0.5 (the plant integrates exactly). In the native loop (planted: the offset
+    dropped, or a plant with one input never set, both passed the suite) and in Python."""
+    J, c, tau, t_end = 0.05, 0.5, 7.0, 0.3
+    expected = tau / c * (t_end - J / c * (1 - np.exp(-c * t_end / J)))
+    for native in (True, False):
+        w = Wiring()
+        w.add("arm", Plant(python_plant, PortMap(inputs={"u": ["torque_1"]}, outputs={"q": ["angle_1"]}),
+                           feedthrough=False))
+        w.add("c", Constant([2.0], H))
+        w.connect("c.y", "arm.u", 3.0, 1.0)
+        master = Master(w, H, record=["arm.q"], progress=False, native=native)
+        assert master.runs_natively == native
+        q = master.run_trial(t_end)["arm.q"][-1, 0]
+        master.close()
+        assert q == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_an_infinite_block_output_is_named_as_a_nan_is(python_plant, native):
+    """A compiled block's +inf output, from t = 0.05 s on, stops the trial naming it (planted:
+    the native loop's finite check reduced to a NaN check, which passed the suite)."""
+    w = Wiring()
+    w.add("arm", Plant(python_plant, PortMap(inputs={"u": ["torque_1"]}, outputs={"q": ["angle_1"]}),
+                       feedthrough=False))
+    w.add("c", Table([0.0, 0.05], [[1.0], [np.inf]], H))
+    w.connect("c.y", "arm.u")
+    master = Master(w, H, progress=False, native=native)
+    assert master.runs_natively == native
+    with pytest.raises(CosimulationError, match=r"block 'c': output y\[1\] is inf at t = 0.05"):
+        master.run_trial(0.1)
+    master.close()
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_a_plants_last_output_gone_nan_is_named(python_plant, native):
+    """The NaN in the plant's last output value (planted: the batch's finite check stopping
+    one value short, which passed the suite)."""
+    ports = PortMap(inputs={"u": ["torque_1"]}, outputs={"q": ["angle_1", "angle_2", "angle_3"]},
+                    parameters={"nan_after": 0.1}, feedthrough=False)
+    w = Wiring()
+    w.add("arm", Plant(python_plant, ports))
+    w.add("c", Constant([1.0], H))
+    w.connect("c.y", "arm.u")
+    master = Master(w, H, progress=False, native=native)
+    with pytest.raises(CosimulationError, match=r"output angle_3 is nan at t = 0.10"):
+        master.run_trial(0.3)
+    master.close()

@@ -5,6 +5,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from cosim.cli import _add_command
 
@@ -24,6 +25,7 @@ def test_the_example_study_runs(capsys):
     assert len(errors) == 3 and errors[0] > errors[1] > errors[2]  # stiffer tracks better
 
 
+@pytest.mark.slow
 def test_the_ilc_example_learns_a_foreign_fmu_without_a_port_map(tmp_path, monkeypatch, capsys):
     """docs/studies.md's second example, as written, on a pythonfmu FMU built here with no
     TOML beside it: ten trials, the error falling at every one, by 100x over the ten."""
