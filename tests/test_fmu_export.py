@@ -132,9 +132,8 @@ def test_the_embedded_solver_meets_its_tolerance_and_holds_a_state_at_zero(tmp_p
     """LinearJoint (J = 0.2, c = 0.5) under a constant torque from rest, through its own
     Dormand-Prince 5(4) at tolerance 1e-6, against the closed form
     q(t) = (u/c) (t - (J/c)(1 - exp(-c t / J))): the error stays within ten times the
-    tolerance (planted: steps accepted at 100 x the tolerance, which passed the suite). With no
-    torque the states stay exactly 0 (planted: the error scale without its absolute part,
-    under which a state at 0 can never take a step)."""
+    tolerance. With no torque the states stay exactly 0 (planted: the error scale without its
+    absolute part, under which a state at 0 can never take a step, passed the suite)."""
     source = Path(__file__).parent / "models" / "LinearJoint.mo"
     path = build("LinearJoint", 2, tmp_path, source=source).path
     J, c = 0.2, 0.5
