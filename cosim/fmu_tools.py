@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import csv
 import io
-import re
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +22,7 @@ from .blocks import Table
 from .errors import UsageError
 from .master import MAX_TRIAL_STEPS, Master, Wiring
 from .isolated_plant import IsolatedPlant
-from .plant import Plant, PlantError, PortMap, archive_problem
+from .plant import ARRAY_ELEMENT, Plant, PlantError, PortMap, archive_problem
 from .port_types import VALUE_TYPES, dtype_of, from_text, kind_of, to_text
 
 __all__ = ["fmu_summary", "format_fmu_summary", "start_values", "joint_limits", "SimulationSettings",
@@ -102,9 +101,6 @@ def format_fmu_summary(s: dict) -> str:
             lines.append(f"  {v['name']:<28} {kind:<{width}} {v['variability']:<11} "
                          f"{start:<14} {v['unit']:<10} {v['description']}".rstrip())
     return "\n".join(lines)
-
-
-_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>[1-9][0-9]*)\]$")
 
 
 def read_csv_cells(path: str | Path) -> tuple[list[str], np.ndarray, list[list[str]]]:
@@ -186,12 +182,12 @@ def join_element_columns(names: list[str], cells: list[list[str]], variables) ->
     whose cells list the elements space-separated, in index order."""
     groups: dict[str, list[tuple[int, int]]] = {}
     for k, name in enumerate(names):
-        match = _ELEMENT.match(name)
+        match = ARRAY_ELEMENT.match(name)
         if match and name not in variables and match["base"] in variables:
             groups.setdefault(match["base"], []).append((int(match["index"]), k))
     out_names, out_cells, done = [], [], set()
     for k, name in enumerate(names):
-        match = _ELEMENT.match(name)
+        match = ARRAY_ELEMENT.match(name)
         base = match["base"] if match else None
         if base in groups:
             if base not in done:

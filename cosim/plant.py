@@ -49,7 +49,7 @@ from .fmi_log import release as release_logger
 from .model_exchange import MEIntegrator, METerminated
 from .port_types import VALUE_TYPES, empty, to_fmi
 
-__all__ = ["PlantError", "PlantTerminated", "PortMap", "Plant", "chosen_interface", "expand_names"]
+__all__ = ["PlantError", "PlantTerminated", "PortMap", "Plant", "chosen_interface", "expand_names", "ARRAY_ELEMENT"]
 
 _RANGE = re.compile(r"^(?P<base>.+)\[(?P<lo>\d+):(?P<hi>\d+)\]$")
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
@@ -187,18 +187,19 @@ class PortMap:
         return cls(**{k: dict(v) for k, v in data.items()}, feedthrough=feedthrough)
 
 
-_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>[1-9][0-9]*)\]$")
+ARRAY_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>[1-9][0-9]*)\]$")
+"""An FMI 2 array element's structured name, ``x[3]``: its base name and 1-based index."""
 
 
 def _default_ports(variables) -> dict[str, list[str]]:
     arrays: dict[str, dict[int, object]] = {}
     for v in variables:
-        match = _ELEMENT.match(v.name)
+        match = ARRAY_ELEMENT.match(v.name)
         if match:
             arrays.setdefault(match["base"], {})[int(match["index"])] = v
     ports = {}
     for v in variables:
-        match = _ELEMENT.match(v.name)
+        match = ARRAY_ELEMENT.match(v.name)
         elements = arrays.get(match["base"]) if match else None
         whole = (elements is not None and sorted(elements) == list(range(1, len(elements) + 1))
                  and len({e.type for e in elements.values()}) == 1 and match["base"] not in ports)

@@ -44,7 +44,7 @@ from .exo_linear import arm_along, closed_loop_along, joint_plants, learning_ope
 from .exo_nilc import (StudyConfig, desired_trajectory, learning_law, mean_posture, run_controllers,
                        velocity_estimator)
 from .exo_nilc_result import StartRun, StudyAResult
-from .report_page import Page, number
+from .report_page import Page, gain_limits, number, pyplot
 
 __all__ = ["analyse_study", "write_report"]
 
@@ -159,11 +159,7 @@ def _verdict(row) -> str:
 
 
 def _figure(row):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     r = row["result"]
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     f, gain = r.frequencies_hz, r.gain
@@ -173,7 +169,7 @@ def _figure(row):
         axes[0].axvspan(max(lo, f[keep][0]), hi, color="#bf3989", alpha=0.12, lw=0)
     axes[0].axhline(1.0, color="k", ls="--", lw=0.8, label="1")
     values = gain[keep][gain[keep] > 0]
-    axes[0].set_ylim(max(values.min() / 2, 1e-4 * max(values.max(), 1.0)), max(values.max(), 1.0) * 2)
+    axes[0].set_ylim(*gain_limits(values))
     axes[0].set_xlabel("frequency / Hz")
     axes[0].legend(fontsize=7)
     resp = np.asarray(r.response)

@@ -64,7 +64,7 @@ from cosim.errors import UsageError, close_matches
 from cosim.master import Master, Wiring
 from cosim.plant import Plant, PlantError, PortMap, chosen_interface
 
-from .report_page import Page, number
+from .report_page import Page, gain_limits, number, pyplot
 
 __all__ = ["ReportConfig", "ReportConfigError", "load_config", "run_report"]
 
@@ -489,17 +489,8 @@ def _analysis_rows(summary: dict, a) -> list[list]:
             ["converges asymptotically", bool(a.asymptotic), ""], *rows]
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _norm_figure(summary: dict):
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 3.4))
     it = np.arange(1, len(summary["predicted_error_norm"]) + 1)
     norms = np.concatenate([summary["predicted_error_norm"], summary["cosimulated_error_norm"]])
@@ -520,7 +511,7 @@ def _norm_figure(summary: dict):
 def _frequency_figure(summary: dict, config: ReportConfig, chosen):
     """|Q|^2 |T| over the band a trial resolves (1 / duration to Nyquist), the failing band
     shaded; for norm-optimal ILC (SISO) its per-trial factor with and without model error."""
-    plt = _pyplot()
+    plt = pyplot()
     a = chosen.analysis
     low, nyquist = 1.0 / config.duration, 0.5 / config.step
     fig, ax = plt.subplots(figsize=(6.4, 3.4))
@@ -550,7 +541,7 @@ def _frequency_figure(summary: dict, config: ReportConfig, chosen):
                    "error at that frequency; 1 where the model's gain is too small to learn.")
     ax.axhline(1.0, color="k", ls="--", lw=0.8)
     if values.size:
-        ax.set_ylim(max(values.min() / 2, 1e-4 * max(values.max(), 1.0)), max(values.max(), 1.0) * 2)
+        ax.set_ylim(*gain_limits(values))
     ax.set_xlim(low, nyquist)
     ax.set_xlabel("frequency / Hz")
     ax.grid(alpha=0.3, which="both")
@@ -560,7 +551,7 @@ def _frequency_figure(summary: dict, config: ReportConfig, chosen):
 
 
 def _trajectory_figure(summary: dict, config: ReportConfig, times, reference, runs):
-    plt = _pyplot()
+    plt = pyplot()
     trials = sorted({0, (config.iterations - 1) // 2, config.iterations - 1})
     out_unit = summary["units"]["outputs"][0]
     in_unit = summary["units"]["inputs"][0]

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from cosim.atomic import write_atomic
 
-__all__ = ["Page", "number"]
+__all__ = ["Page", "number", "pyplot", "gain_limits"]
 
 STYLE = """
 body { font-family: "Helvetica Neue", Arial, sans-serif; color: #1d2327; max-width: 1100px;
@@ -49,6 +49,23 @@ def number(value, digits: int = 4) -> str:
     if not math.isfinite(value):
         return str(value)
     return f"{value:.{digits}g}"
+
+
+def pyplot():
+    """matplotlib's pyplot on the Agg back end (reports are written without a display)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def gain_limits(values) -> tuple[float, float]:
+    """y limits for a convergence factor over frequency: the line 1 and the values' range,
+    at most four decades below the larger of 1 and their peak (not down to 1e-40)."""
+    top = max(float(values.max()), 1.0)
+    return max(float(values.min()) / 2, 1e-4 * top), 2 * top
 
 
 class Page:

@@ -339,6 +339,20 @@ def test_a_feedthrough_patient_answers_the_arm_of_the_same_instant():
             assert np.array_equal(a[name], b[name]), name
 
 
+def _one_torque_master(python_plant, source, native, outputs=("angle_1",), scale=(1.0, 0.0), **parameters):
+    """The pythonfmu arm's first torque driven by the block ``source`` (through ``scale``:
+    factor, offset); its angles ``outputs`` recorded as ``arm.q``."""
+    ports = PortMap(inputs={"u": ["torque_1"]}, outputs={"q": list(outputs)}, parameters=parameters,
+                    feedthrough=False)
+    w = Wiring()
+    w.add("arm", Plant(python_plant, ports))
+    w.add("c", source)
+    w.connect("c.y", "arm.u", *scale)
+    master = Master(w, H, record=["arm.q"], progress=False, native=native)
+    assert master.runs_natively == native
+    return master
+
+
 def test_a_scaled_connection_into_a_single_input_plant_by_hand(python_plant):
     """A constant 2 N m through factor 3 and offset 1 into the pythonfmu arm's one mapped
     torque: 7 N m held, so by hand angle_1(t) = (tau/c)(t - (J/c)(1 - exp(-c t/J))) with
@@ -347,13 +361,7 @@ def test_a_scaled_connection_into_a_single_input_plant_by_hand(python_plant):
     J, c, tau, t_end = 0.05, 0.5, 7.0, 0.3
     expected = tau / c * (t_end - J / c * (1 - np.exp(-c * t_end / J)))
     for native in (True, False):
-        w = Wiring()
-        w.add("arm", Plant(python_plant, PortMap(inputs={"u": ["torque_1"]}, outputs={"q": ["angle_1"]}),
-                           feedthrough=False))
-        w.add("c", Constant([2.0], H))
-        w.connect("c.y", "arm.u", 3.0, 1.0)
-        master = Master(w, H, record=["arm.q"], progress=False, native=native)
-        assert master.runs_natively == native
+        master = _one_torque_master(python_plant, Constant([2.0], H), native, scale=(3.0, 1.0))
         q = master.run_trial(t_end)["arm.q"][-1, 0]
         master.close()
         assert q == pytest.approx(expected, rel=1e-12)
@@ -363,13 +371,7 @@ def test_a_scaled_connection_into_a_single_input_plant_by_hand(python_plant):
 def test_an_infinite_block_output_is_named_as_a_nan_is(python_plant, native):
     """A compiled block's +inf output, from t = 0.05 s on, stops the trial naming it (planted:
     the native loop's finite check reduced to a NaN check, which passed the suite)."""
-    w = Wiring()
-    w.add("arm", Plant(python_plant, PortMap(inputs={"u": ["torque_1"]}, outputs={"q": ["angle_1"]}),
-                       feedthrough=False))
-    w.add("c", Table([0.0, 0.05], [[1.0], [np.inf]], H))
-    w.connect("c.y", "arm.u")
-    master = Master(w, H, progress=False, native=native)
-    assert master.runs_natively == native
+    master = _one_torque_master(python_plant, Table([0.0, 0.05], [[1.0], [np.inf]], H), native)
     with pytest.raises(CosimulationError, match=r"block 'c': output y\[1\] is inf at t = 0.05"):
         master.run_trial(0.1)
     master.close()
@@ -379,13 +381,8 @@ def test_an_infinite_block_output_is_named_as_a_nan_is(python_plant, native):
 def test_a_plants_last_output_gone_nan_is_named(python_plant, native):
     """The NaN in the plant's last output value (planted: the batch's finite check stopping
     one value short, which passed the suite)."""
-    ports = PortMap(inputs={"u": ["torque_1"]}, outputs={"q": ["angle_1", "angle_2", "angle_3"]},
-                    parameters={"nan_after": 0.1}, feedthrough=False)
-    w = Wiring()
-    w.add("arm", Plant(python_plant, ports))
-    w.add("c", Constant([1.0], H))
-    w.connect("c.y", "arm.u")
-    master = Master(w, H, progress=False, native=native)
+    master = _one_torque_master(python_plant, Constant([1.0], H), native,
+                                outputs=("angle_1", "angle_2", "angle_3"), nan_after=0.1)
     with pytest.raises(CosimulationError, match=r"output angle_3 is nan at t = 0.10"):
         master.run_trial(0.3)
     master.close()
