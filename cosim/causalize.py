@@ -28,7 +28,7 @@ from scipy.sparse.csgraph import maximum_bipartite_matching
 
 from .modelica import DAE, ModelicaError
 
-__all__ = ["CausalizationError", "BLTBlock", "ExplicitODE", "causalize"]
+__all__ = ["CausalizationError", "BLTBlock", "HybridFunctions", "ExplicitODE", "causalize"]
 
 
 class CausalizationError(ModelicaError):
@@ -51,6 +51,27 @@ class BLTBlock:
 
 
 @dataclass
+class HybridFunctions:
+    """A model with events: continuous part over ``(t, x, u, p, d)``, ``d`` its discrete
+    variables (see :mod:`cosim.modelica_events`), and the event functions."""
+
+    f: ca.Function
+    g: ca.Function
+    algebraics: ca.Function
+    d0: ca.Function
+    """Start values of the discrete variables, from the parameters."""
+    indicators: ca.Function
+    update: ca.Function
+    """One event iteration step ``(t, x, u, p, d, samples, initial) -> (x, d)``."""
+    samples: ca.Function
+    """``p -> (start, interval)`` of each ``sample()``."""
+    relation_ops: list[int]
+    relation_flags: list[int]
+    exported: int
+    """The first ``exported`` discrete variables are the model's; the rest are flags."""
+
+
+@dataclass
 class ExplicitODE:
     """A model in explicit state-space form, with CasADi Functions of ``(t, x, u, p)``."""
 
@@ -64,6 +85,9 @@ class ExplicitODE:
     x0: ca.Function
     """Start values of the states as a function of the parameters."""
     blocks: list[BLTBlock] = field(default_factory=list)
+    hybrid: HybridFunctions | None = None
+    """For a model with events: its functions over the discrete variables too (then
+    :attr:`f`, :attr:`g` and :attr:`algebraics` hold the discrete variables at their start)."""
 
     @property
     def name(self) -> str:
@@ -269,30 +293,79 @@ def _choose_tear(unknown, remaining, incidence, is_derivative) -> int:
 
 def _assemble(dae: DAE, steps, w) -> ExplicitODE:
     if any(isinstance(s, _Implicit) for s in steps):
-        (t, x, u, p), w_values = _values_mx(dae, steps, ca.vertsplit(w))
+        (t, x, u, p, d), w_values = _values_mx(dae, steps, ca.vertsplit(w))
     else:
         t, x, u, p = dae.time, _vector(dae.states), _vector(dae.inputs), dae.parameter_vector()
+        d = dae.discrete_vector()
         syms = [s for step in steps for s in step.symbols]
         defs = [d for step in steps for d in step.definitions]
         _, w_values = ca.substitute_inplace(syms, defs, ca.vertsplit(w), False)
+
+    starts = _vector(dae.states, lambda v: v.start)
+    d_starts = _vector(dae.discrete, lambda v: v.start)
+    if ca.depends_on(ca.vertcat(starts, d_starts),
+                     ca.vertcat(dae.time, *[v.symbol for v in dae.all_variables()])):
+        raise CausalizationError(f"{dae.name}: start values may depend on parameters only")
+    x0 = ca.Function("x0", [dae.parameter_vector()], [starts], ["p"], ["x0"])
+    d0 = ca.Function("d0", [dae.parameter_vector()], [d_starts], ["p"], ["d0"])
 
     n_x = len(dae.states)
     value_of = dict(zip((v.name for v in dae.algebraics), w_values[n_x:]))
     value_of.update(zip((v.name for v in dae.states), ca.vertsplit(x)))
     value_of.update(zip((v.name for v in dae.inputs), ca.vertsplit(u)))
+    value_of.update(zip((v.name for v in dae.discrete), ca.vertsplit(d)))
+    outputs = {"xdot": ca.vertcat(*w_values[:n_x]),
+               "y": ca.vertcat(*[value_of[n] for n in dae.outputs]), "z": ca.vertcat(*w_values[n_x:])}
+    hybrid = _hybrid(dae, (t, x, u, p, d), w, w_values, outputs) if dae.discrete else None
     args, arg_names = [t, x, u, p], ["t", "x", "u", "p"]
-    f = ca.Function("f", args, [ca.vertcat(*w_values[:n_x])], arg_names, ["xdot"])
-    g = ca.Function("g", args, [ca.vertcat(*[value_of[n] for n in dae.outputs])], arg_names, ["y"])
-    z = ca.Function("z", args, [ca.vertcat(*w_values[n_x:])], arg_names, ["z"])
-
-    starts = _vector(dae.states, lambda v: v.start)
-    if ca.depends_on(starts, ca.vertcat(dae.time, *[v.symbol for v in dae.all_variables()])):
-        raise CausalizationError(f"{dae.name}: start values may depend on parameters only")
-    x0 = ca.Function("x0", [dae.parameter_vector()], [starts], ["p"], ["x0"])
-    ode = ExplicitODE(dae, f, g, z, x0, [s.block for s in steps])
+    view = ca.Function("d_view", args, [_continuous_view(hybrid, t, x, u, p) if hybrid else d])
+    if hybrid:
+        outputs = {k: ca.substitute(v, d, view(t, x, u, p)) for k, v in outputs.items()}
+    f = ca.Function("f", args, [outputs["xdot"]], arg_names, ["xdot"])
+    g = ca.Function("g", args, [outputs["y"]], arg_names, ["y"])
+    z = ca.Function("z", args, [outputs["z"]], arg_names, ["z"])
+    ode = ExplicitODE(dae, f, g, z, x0, [s.block for s in steps], hybrid)
     _check_finite_defaults(ode)
-    _check_residual(ode, w)
+    _check_residual(ode, w, view)
     return ode
+
+
+def _continuous_view(hybrid: HybridFunctions, t, x, u, p):
+    """The discrete variables as the CasADi model's own f, g and z see them: relations
+    literal (as if in noEvent), the model's discrete variables at their start values."""
+    d = hybrid.d0(p)
+    flags = hybrid.relation_flags
+    no_samples = ca.DM.zeros(hybrid.samples.size1_out(0))
+    for _ in range(2):  # a relation on a variable that depends on another relation's flag
+        _, d_next = hybrid.update(t, x, u, p, d, no_samples, 0)
+        d = ca.vertcat(*[d_next[k] if k in flags else d[k] for k in range(d.numel())])
+    return d
+
+
+def _hybrid(dae: DAE, args, w, w_values, outputs) -> "HybridFunctions":
+    """The functions of a model with discrete variables ``d``, over ``(t, x, u, p, d)``."""
+    t, x, u, p, d = args
+    ev = dae.events
+    names = ["t", "x", "u", "p", "d"]
+    event_args = [dae.time, _vector(dae.states), _vector(dae.inputs), dae.parameter_vector(),
+                  dae.discrete_vector(), w, ev.sample_flags, ev.initial_flag]
+    events = ca.Function("events", event_args, [ev.indicators, ev.update_x, ev.update_d])
+    s, init = ca.MX.sym("s", ev.sample_flags.numel()), ca.MX.sym("init")
+    if isinstance(t, ca.SX):
+        s, init = ca.SX.sym("s", ev.sample_flags.numel()), ca.SX.sym("init")
+    indicators, x_new, d_new = events(t, x, u, p, d, ca.vertcat(*w_values), s, init)
+    return HybridFunctions(
+        f=ca.Function("f", list(args), [outputs["xdot"]], names, ["xdot"]),
+        g=ca.Function("g", list(args), [outputs["y"]], names, ["y"]),
+        algebraics=ca.Function("z", list(args), [outputs["z"]], names, ["z"]),
+        d0=ca.Function("d0", [dae.parameter_vector()], [_vector(dae.discrete, lambda v: v.start)]),
+        indicators=ca.Function("indicators", list(args), [indicators], names, ["indicators"]),
+        update=ca.Function("update", [*args, s, init], [x_new, d_new],
+                           [*names, "samples", "initial"], ["x_next", "d_next"]),
+        samples=ca.Function("samples", [dae.parameter_vector()], [ev.sample_start, ev.sample_interval],
+                            ["p"], ["start", "interval"]),
+        relation_ops=list(ev.relation_ops), relation_flags=list(ev.relation_flags),
+        exported=ev.exported)
 
 
 def _vector(variables, attribute=lambda v: v.symbol):
@@ -302,9 +375,10 @@ def _vector(variables, attribute=lambda v: v.symbol):
 def _values_mx(dae: DAE, steps, unknowns):
     """MX arguments (t, x, u, p) and the unknowns' values when a Newton rootfinder is needed."""
     args = (ca.MX.sym("t"), ca.MX.sym("x", len(dae.states)), ca.MX.sym("u", len(dae.inputs)),
-            ca.MX.sym("p", len(dae.parameters)))
+            ca.MX.sym("p", len(dae.parameters)), ca.MX.sym("d", len(dae.discrete)))
     value = {dae.time.name(): args[0]}
-    for group, vec in ((dae.states, args[1]), (dae.inputs, args[2]), (dae.parameters, args[3])):
+    for group, vec in ((dae.states, args[1]), (dae.inputs, args[2]), (dae.parameters, args[3]),
+                       (dae.discrete, args[4])):
         value.update({v.symbol.name(): vec[k] for k, v in enumerate(group)})
 
     for n, step in enumerate(steps):
@@ -327,14 +401,15 @@ RESIDUAL_TOLERANCE = 1e-8
 """Relative: the DAE residual at the explicit ODE's solution, against the equations' scale."""
 
 
-def _check_residual(ode: ExplicitODE, w) -> None:
+def _check_residual(ode: ExplicitODE, w, view: ca.Function) -> None:
     """The explicit ODE put back into the flattened DAE, 0 = F(t, x, der(x), z, u, p), at
     random points near the start values: any |F| above ``RESIDUAL_TOLERANCE`` times the
     scale of its equation is an error of the causalisation (a wrong block solution), never
     passed on to an FMU. Points where the model cannot be evaluated are skipped."""
     dae = ode.dae
     t, x, u, p = dae.time, _vector(dae.states), _vector(dae.inputs), dae.parameter_vector()
-    F = ca.Function("F", [t, x, u, p, w], [dae.residual, ca.jacobian(dae.residual, w) @ w])
+    r, d = dae.residual, dae.discrete_vector()
+    F = ca.Function("F", [t, x, u, p, d, w], [r, ca.jacobian(r, w) @ w])
     rng = np.random.default_rng(0)
     p0 = ode.parameters()
     x0 = np.asarray(ode.x0(p0), float).ravel()
@@ -343,7 +418,8 @@ def _check_residual(ode: ExplicitODE, w) -> None:
         us, ts = 0.1 * rng.standard_normal(len(dae.inputs)), float(rng.uniform(0, 1))
         try:
             ws = np.concatenate([ode.rhs(ts, xs, us, p0), np.asarray(ode.algebraics(ts, xs, us, p0), float).ravel()])
-            residual, scale = (np.abs(np.asarray(v, float).ravel()) for v in F(ts, xs, us, p0, ws))
+            ds = view(ts, xs, us, p0)  # as ode.f sees the discrete variables
+            residual, scale = (np.abs(np.asarray(v, float).ravel()) for v in F(ts, xs, us, p0, ds, ws))
         except RuntimeError:
             continue
         if not (np.isfinite(ws).all() and np.isfinite(residual).all()):

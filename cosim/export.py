@@ -219,25 +219,38 @@ def _toml_string(text: str) -> str:
 
 
 def _casadi_functions(ode: ExplicitODE, interface: FmuInterface) -> list[ca.Function]:
-    """The model's functions, named as model.c calls them."""
+    """The model's functions, named as model.c calls them; every one over the discrete
+    variables ``d`` too (none for a continuous model)."""
     t, x, u, p = (ca.SX.sym(n, ode.f.size1_in(k)) for k, n in enumerate(("t", "x", "u", "p")))
-    y = ode.g(t, x, u, p)
-    z = ode.algebraics(t, x, u, p)
+    h = ode.hybrid
+    d = ca.SX.sym("d", h.d0.size1_out(0) if h else 0)
+    args = [t, x, u, p, d]
+    f, g, z_fn = (h.f, h.g, h.algebraics) if h else (ode.f, ode.g, ode.algebraics)
+    y = g(*args) if h else g(t, x, u, p)
+    z = z_fn(*args) if h else z_fn(t, x, u, p)
+    xdot = f(*args) if h else f(t, x, u, p)
     calculated = ode.dae.calculated
     c_expr = ca.vertcat(*[q.expression for q in calculated]) if calculated else ca.SX(0, 1)
     c = ca.Function("cg_c", [ode.dae.parameter_vector()], [c_expr])
     dx, du = ca.SX.sym("dx", x.numel()), ca.SX.sym("du", u.numel())
     known, seed = ca.vertcat(x, u), ca.vertcat(dx, du)
     y_out = y[interface.output_rows] if interface.output_rows else ca.SX(0, 1)
-    xdot = ode.f(t, x, u, p)
+    s, init = ca.SX.sym("s", h.samples.size1_out(0) if h else 0), ca.SX.sym("init")
+    empty = ca.SX(0, 1)
+    x_next, d_next = h.update(*args, s, init) if h else (x, empty)
+    start, interval = h.samples(p) if h else (empty, empty)
     return [
-        ca.Function("cg_f", [t, x, u, p], [xdot]),
-        ca.Function("cg_y", [t, x, u, p], [y_out]),
-        ca.Function("cg_z", [t, x, u, p], [z[interface.local_rows] if interface.local_rows else ca.SX(0, 1)]),
+        ca.Function("cg_f", args, [xdot]),
+        ca.Function("cg_y", args, [y_out]),
+        ca.Function("cg_z", args, [z[interface.local_rows] if interface.local_rows else empty]),
         ca.Function("cg_x0", [p], [ode.x0(p)]),
+        ca.Function("cg_d0", [p], [h.d0(p) if h else empty]),
         ca.Function("cg_c", [p], [c(p)]),
-        ca.Function("cg_jvp", [t, x, u, p, dx, du],
+        ca.Function("cg_jvp", [*args, dx, du],
                     [ca.jtimes(xdot, known, seed), ca.jtimes(y_out, known, seed)]),
+        ca.Function("cg_ind", args, [h.indicators(*args) if h else empty]),
+        ca.Function("cg_upd", [*args, s, init], [x_next, d_next]),
+        ca.Function("cg_smp", [p], [start, interval]),
     ]
 
 
@@ -252,6 +265,8 @@ def _write_sources(ode, interface, sources: Path, fmi_version, identifier, token
         "NX": len(ode.state_names), "NU": len(ode.input_names), "NP": len(ode.parameter_names),
         "NY": len(interface.output_rows), "NZ": len(interface.local_rows),
         "NC": len(ode.dae.calculated), "NVARS": len(interface.variables),
+        "ND": len(ode.dae.discrete), "NR": len(ode.hybrid.relation_ops) if ode.hybrid else 0,
+        "NS": ode.hybrid.samples.size1_out(0) if ode.hybrid else 0,
         "SZ_ARG": max(fn.sz_arg() for fn in functions), "SZ_RES": max(fn.sz_res() for fn in functions),
         "SZ_W": max(fn.sz_w() for fn in functions), "SZ_IW": max(fn.sz_iw() for fn in functions),
     }
@@ -289,11 +304,15 @@ def _model_config(ode: ExplicitODE, identifier: str, token: str, sizes: dict) ->
 _KIND = {"time": "VAR_TIME", "state": "VAR_STATE", "derivative": "VAR_DERIVATIVE",
          "input": "VAR_INPUT", "output": "VAR_OUTPUT", "parameter": "VAR_PARAMETER",
          "calculated": "VAR_CALCULATED", "local": "VAR_LOCAL", "solver": "VAR_SOLVER",
-         "substeps": "VAR_SUBSTEPS"}
+         "substeps": "VAR_SUBSTEPS", "discrete": "VAR_DISCRETE", "indicator": "VAR_INDICATOR"}
 
 
 def _doubles(values) -> str:
     return ", ".join(repr(float(v)) for v in values) or "0.0"
+
+
+def _ints(values) -> str:
+    return ", ".join(str(int(v)) for v in values) or "0"
 
 
 def _model_c(ode: ExplicitODE, interface: FmuInterface) -> str:
@@ -311,24 +330,26 @@ const VarInfo model_variables[MODEL_NVARS] = {{
 
 const double model_parameter_defaults[MODEL_NP + 1] = {{{_doubles(ode.parameters())}}};
 const double model_input_starts[MODEL_NU + 1] = {{{_doubles([0.0] * len(ode.input_names))}}};
+const int model_relation_ops[MODEL_NR + 1] = {{{_ints(ode.hybrid.relation_ops if ode.hybrid else [])}}};
+const int model_relation_flags[MODEL_NR + 1] = {{{_ints(ode.hybrid.relation_flags if ode.hybrid else [])}}};
 
-int model_derivatives(double t, const double* x, const double* u, const double* p, double* xdot,
-                      double* w, long long* iw) {{
-    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p}};
+int model_derivatives(double t, const double* x, const double* u, const double* p, const double* d,
+                      double* xdot, double* w, long long* iw) {{
+    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p, d}};
     double* res[MODEL_SZ_RES] = {{xdot}};
     return cg_f(arg, res, iw, w, 0);
 }}
 
-int model_outputs(double t, const double* x, const double* u, const double* p, double* y,
-                  double* w, long long* iw) {{
-    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p}};
+int model_outputs(double t, const double* x, const double* u, const double* p, const double* d,
+                  double* y, double* w, long long* iw) {{
+    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p, d}};
     double* res[MODEL_SZ_RES] = {{y}};
     return cg_y(arg, res, iw, w, 0);
 }}
 
-int model_locals(double t, const double* x, const double* u, const double* p, double* z,
-                 double* w, long long* iw) {{
-    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p}};
+int model_locals(double t, const double* x, const double* u, const double* p, const double* d,
+                 double* z, double* w, long long* iw) {{
+    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p, d}};
     double* res[MODEL_SZ_RES] = {{z}};
     return cg_z(arg, res, iw, w, 0);
 }}
@@ -339,16 +360,43 @@ int model_start_states(const double* p, double* x0, double* w, long long* iw) {{
     return cg_x0(arg, res, iw, w, 0);
 }}
 
+int model_start_discrete(const double* p, double* d0, double* w, long long* iw) {{
+    const double* arg[MODEL_SZ_ARG] = {{p}};
+    double* res[MODEL_SZ_RES] = {{d0}};
+    return cg_d0(arg, res, iw, w, 0);
+}}
+
+int model_indicators(double t, const double* x, const double* u, const double* p, const double* d,
+                     double* ind, double* w, long long* iw) {{
+    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p, d}};
+    double* res[MODEL_SZ_RES] = {{ind}};
+    return cg_ind(arg, res, iw, w, 0);
+}}
+
+int model_update(double t, const double* x, const double* u, const double* p, const double* d,
+                 const double* samples, double initial, double* x_next, double* d_next,
+                 double* w, long long* iw) {{
+    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p, d, samples, &initial}};
+    double* res[MODEL_SZ_RES] = {{x_next, d_next}};
+    return cg_upd(arg, res, iw, w, 0);
+}}
+
+int model_samples(const double* p, double* start, double* interval, double* w, long long* iw) {{
+    const double* arg[MODEL_SZ_ARG] = {{p}};
+    double* res[MODEL_SZ_RES] = {{start, interval}};
+    return cg_smp(arg, res, iw, w, 0);
+}}
+
 int model_calculated_parameters(const double* p, double* c, double* w, long long* iw) {{
     const double* arg[MODEL_SZ_ARG] = {{p}};
     double* res[MODEL_SZ_RES] = {{c}};
     return cg_c(arg, res, iw, w, 0);
 }}
 
-int model_directional(double t, const double* x, const double* u, const double* p,
+int model_directional(double t, const double* x, const double* u, const double* p, const double* d,
                       const double* dx, const double* du, double* dxdot, double* dy,
                       double* w, long long* iw) {{
-    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p, dx, du}};
+    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p, d, dx, du}};
     double* res[MODEL_SZ_RES] = {{dxdot, dy}};
     return cg_jvp(arg, res, iw, w, 0);
 }}

@@ -28,6 +28,7 @@ LOG_CATEGORIES = {
 
 SOLVER_NAME = "solver.method"
 SUBSTEPS_NAME = "solver.rk4_substeps"
+INDICATOR_NAME = "_eventIndicator"
 
 
 @dataclass(frozen=True)
@@ -35,7 +36,8 @@ class FmuVariable:
     vr: int
     name: str
     kind: str
-    """C slot: time, state, derivative, input, output, parameter, calculated, local, solver, substeps."""
+    """C slot: time, state, derivative, input, output, parameter, calculated, local, discrete,
+    indicator, solver, substeps."""
     index: int
     causality: str
     variability: str
@@ -76,7 +78,9 @@ def fmu_interface(ode: ExplicitODE) -> FmuInterface:
     algebraic_names = [v.name for v in dae.algebraics]
     output_rows = [k for k, n in enumerate(dae.outputs) if n not in state_names]
     non_state_outputs = {dae.outputs[k] for k in output_rows}
-    bad = non_state_outputs - set(algebraic_names)
+    exported = dae.discrete[:ode.hybrid.exported] if ode.hybrid else []
+    discrete_names = {v.name for v in exported}
+    bad = non_state_outputs - set(algebraic_names) - discrete_names
     if bad:
         raise ValueError(f"{dae.name}: outputs {sorted(bad)} are inputs; an FMU output must be "
                          "computed by the model")
@@ -99,12 +103,12 @@ def fmu_interface(ode: ExplicitODE) -> FmuInterface:
         rows.append(dict(name=v.name, kind="input", index=i, causality="input",
                          variability="continuous", initial=None, start=0.0, unit=v.unit,
                          description=v.description))
-    by_name = {v.name: v for v in dae.algebraics}
+    by_name = {v.name: v for v in [*dae.algebraics, *exported]}
     for j, k in enumerate(output_rows):
         v = by_name[dae.outputs[k]]
         rows.append(dict(name=v.name, kind="output", index=j, causality="output",
-                         variability="continuous", initial="calculated", start=None,
-                         unit=v.unit, description=v.description))
+                         variability="discrete" if v.name in discrete_names else "continuous",
+                         initial="calculated", start=None, unit=v.unit, description=v.description))
     for i, q in enumerate(dae.parameters):
         rows.append(dict(name=q.name, kind="parameter", index=i, causality="parameter",
                          variability="tunable" if tunable[i] else "fixed", initial="exact",
@@ -122,6 +126,16 @@ def fmu_interface(ode: ExplicitODE) -> FmuInterface:
         rows.append(dict(name=v.name, kind="local", index=j, causality="local",
                          variability="continuous", initial="calculated", start=None,
                          unit=v.unit, description=v.description))
+    for i, v in enumerate(exported):
+        if v.name not in outputs:
+            rows.append(dict(name=v.name, kind="discrete", index=i, causality="local",
+                             variability="discrete", initial="calculated", start=None,
+                             unit=v.unit, description=v.description))
+    for i in range(len(ode.hybrid.relation_ops) if ode.hybrid else 0):
+        rows.append(dict(name=f"{INDICATOR_NAME}[{i + 1}]", kind="indicator", index=i,
+                         causality="local", variability="continuous", initial="calculated",
+                         start=None, description="Event indicator: left minus right side of a "
+                         "relation that generates events"))
     rows.append(dict(name=SOLVER_NAME, kind="solver", index=0, causality="parameter",
                      variability="tunable", initial="exact", start=1, type="Integer",
                      description="Integrator: 1 = Dormand-Prince 5(4), adaptive with error "
@@ -146,6 +160,12 @@ def _tunable_parameters(ode: ExplicitODE) -> list[bool]:
     """A parameter is tunable when the equations use it; fixed when only start values do."""
     args = [ca.SX.sym(n, ode.f.size1_in(k)) for k, n in enumerate(("t", "x", "u", "p"))]
     exprs = ca.vertcat(ode.f(*args), ode.g(*args), ode.algebraics(*args))
+    h = ode.hybrid
+    if h:
+        d = ca.SX.sym("d", h.d0.size1_out(0))
+        s, init = ca.SX.sym("s", h.samples.size1_out(0)), ca.SX.sym("init")
+        exprs = ca.vertcat(exprs, h.f(*args, d), h.indicators(*args, d), *h.update(*args, d, s, init),
+                           *h.samples(args[3]))
     p = args[3]
     return [bool(ca.depends_on(exprs, p[k])) for k in range(p.numel())]
 
@@ -201,7 +221,7 @@ def model_description_xml(ode: ExplicitODE, interface: FmuInterface, fmi_version
     root.set("generationTool", f"rehab-cosim {__version__} (pymoca + CasADi)")
     root.set("variableNamingConvention", "structured")
     if fmi_version == 2:
-        root.set("numberOfEventIndicators", "0")
+        root.set("numberOfEventIndicators", str(len(interface.of_kind("indicator"))))
 
     if "me" in interfaces:  # the schemas order ModelExchange before CoSimulation
         _interface_element(root, "ModelExchange", fmi_version, identifier, source_files)
@@ -340,6 +360,8 @@ def _variables_fmi3(root: ET.Element, interface: FmuInterface) -> None:
         unknown("ContinuousStateDerivative", v, interface.dependencies[v.vr])
     for v in _initial_unknowns(interface):
         unknown("InitialUnknown", v, interface.initial_dependencies[v.vr])
+    for v in interface.of_kind("indicator"):
+        ET.SubElement(structure, "EventIndicator", valueReference=str(v.vr))
 
 
 def _initial_unknowns(interface: FmuInterface) -> list[FmuVariable]:

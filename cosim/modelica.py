@@ -26,6 +26,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import close_matches
+from .modelica_events import RELATIONS, EventPass, Events
 from .paths import library_path
 
 __all__ = ["ModelicaError", "UnsupportedConstruct", "Variable", "Parameter", "DAE", "load", "library_path"]
@@ -87,6 +88,11 @@ class DAE:
     """Integer parameters fixing array sizes; their values are built into the equations."""
     residual: ca.SX
     description: str = ""
+    discrete: list[Variable] = field(default_factory=list)
+    """Discrete-time variables (constant between events): those assigned in when-equations,
+    then the relation and condition flags of :attr:`events`."""
+    events: Events | None = None
+    """The model's events (None for a purely continuous model)."""
 
     def variable(self, name: str) -> Variable:
         """The state, algebraic or input called ``name``."""
@@ -113,6 +119,9 @@ class DAE:
     def parameter_vector(self) -> ca.SX:
         return ca.vertcat(*[p.symbol for p in self.parameters])
 
+    def discrete_vector(self) -> ca.SX:
+        return ca.vertcat(*[v.symbol for v in self.discrete]) if self.discrete else ca.SX(0, 1)
+
 
 def load(source: str | Path, class_name: str) -> DAE:
     """Load ``class_name`` from a Modelica file or package directory into a :class:`DAE`.
@@ -131,10 +140,11 @@ def load(source: str | Path, class_name: str) -> DAE:
     _expand_array_literals(flat.classes[qualified])
     _algorithm_as_equations(flat.classes[qualified], files, qualified, where)
     _initial_values_as_starts(flat.classes[qualified])
+    events = _event_pass(flat.classes[qualified], files, qualified, where)
     _check_supported(flat, tree, qualified, where, files)
-    model = _generate(flat, qualified, where)
+    model = _generate(flat, qualified, where, events)
     _check_size(model, where)
-    return _to_dae(model, flat.classes[qualified], qualified, source, where)
+    return _to_dae(model, flat.classes[qualified], qualified, source, where, events)
 
 
 # ----------------------------------------------------------------------------- parsing
@@ -509,6 +519,19 @@ _PYMOCA_BUILTINS = {
 }
 _OUR_BUILTINS = {"cross", "skew", "product"}
 """Built-ins :func:`_generate` translates itself (pymoca 0.12 has none of them)."""
+_EVENT_BUILTINS = {"pre", "edge", "change", "sample", "initial", "noEvent", "smooth"}
+"""Event operators, translated by :mod:`cosim.modelica_events`."""
+
+
+def _event_pass(flat_class, files, qualified: str, where: str) -> EventPass:
+    """The when-equations taken out of the class (see :mod:`cosim.modelica_events`)."""
+    def refuse(what, keyword=r"\bwhen\b"):
+        located = _line_of(files, qualified, keyword) or where
+        raise UnsupportedConstruct(f"{located}: unsupported construct: {what}")
+
+    events = EventPass(refuse)
+    events.extract(flat_class)
+    return events
 
 
 def _check_supported(flat, tree, qualified: str, where: str, files: list[Path] = ()) -> None:
@@ -528,11 +551,8 @@ def _check_supported(flat, tree, qualified: str, where: str, files: list[Path] =
         def _found(self, text: str) -> None:
             self.problem = self.problem or text
 
-        def enterWhenEquation(self, tree):
-            self._found("when-equation (discrete events are not supported)")
-
         def enterWhenStatement(self, tree):
-            self._found("when-statement (discrete events are not supported)")
+            self._found("when-statement in an algorithm (write a when-equation)")
 
         def enterAlgorithmSection(self, tree):
             self._found("algorithm section in a model (write equations instead)")
@@ -557,7 +577,7 @@ def _check_supported(flat, tree, qualified: str, where: str, files: list[Path] =
             if "." in op:
                 self._found(f"call of the package-qualified function {op}(); "
                             "declare functions at the top level or inline them")
-            elif op not in _PYMOCA_BUILTINS | _OUR_BUILTINS and not hasattr(ca.MX, op) and op not in functions:
+            elif op not in _PYMOCA_BUILTINS | _OUR_BUILTINS | _EVENT_BUILTINS and not hasattr(ca.MX, op) and op not in functions:
                 self._found(f"call of the built-in function {op}(), which is not supported")
 
     if cls.initial_equations:
@@ -586,8 +606,12 @@ def _located(files, qualified: str, problem: str) -> str | None:
     call = re.match(r"call of the (?:package-qualified |built-in )?function ([\w.]+)\(", problem)
     if call:
         pattern = re.escape(call.group(1)) + r"\s*\("
-    if pattern is None:
-        return None
+    return _line_of(files, qualified, pattern) if pattern else None
+
+
+def _line_of(files, qualified: str, pattern: str) -> str | None:
+    """``file:line`` of the first line matching ``pattern`` from the class's own declaration
+    (``model Name``) on; None if that cannot be found."""
     name = qualified.rpartition(".")[2]
     for path in files:
         lines = path.read_text(errors="replace").splitlines()
@@ -604,7 +628,7 @@ def _located(files, qualified: str, problem: str) -> str | None:
 # ------------------------------------------------------------------- pymoca backend
 
 
-def _generate(flat, qualified: str, where: str):
+def _generate(flat, qualified: str, where: str, events: EventPass):
     """pymoca's CasADi generator with the gaps our models hit mended."""
     from pymoca import ast
     from pymoca.backends.casadi import generator
@@ -634,6 +658,11 @@ def _generate(flat, qualified: str, where: str):
         def exitExpression(self, tree):
             # pymoca 0.12 maps "/" to MX.__div__, which CasADi >= 3.7 no longer has.
             op = tree.operator.name if isinstance(tree.operator, ast.ComponentRef) else tree.operator
+            if isinstance(op, str) and (op in _EVENT_BUILTINS or op in RELATIONS):
+                mx = events.translate(self, tree, op, [self.get_mx(o) for o in tree.operands])
+                if mx is not None:
+                    self.src[tree] = mx
+                    return
             if op == "/" and len(tree.operands) == 2:
                 lhs, rhs = (ca.MX(self.get_mx(o)) for o in tree.operands)
                 self.src[tree] = lhs / rhs
@@ -645,6 +674,9 @@ def _generate(flat, qualified: str, where: str):
     try:
         gen = Generator(flat, qualified, _merge_default_options({"check_balanced": False}))
         generator.GeneratorWalker().walk(gen, flat)
+        events.translate_probes(gen)
+    except UnsupportedConstruct:
+        raise
     except KeyError as exc:
         raise ModelicaError(f"{where}: undeclared name {exc.args[0]!r} in an equation") from None
     except Exception as exc:
@@ -743,13 +775,17 @@ class _Symbols:
         return [ca.SX(r) for r in f.call(self.sx)]
 
 
-def _to_dae(model, flat_class, qualified: str, source: Path, where: str) -> DAE:
+def _to_dae(model, flat_class, qualified: str, source: Path, where: str, events: EventPass) -> DAE:
     syms = _Symbols(flat_class)
     time = syms.add(model.time)[0].symbol
 
     order = {name: k for k, name in enumerate(flat_class.symbols)}
     params_mx = sorted([*model.parameters, *model.constants],
                        key=lambda p: order.get(p.symbol.name(), len(order)))
+    discrete_mx = [p for p in params_mx if p.symbol.name() in events.discrete]
+    params_mx = [p for p in params_mx if p.symbol.name() not in events.discrete]
+    discrete = [v for d in discrete_mx for v in syms.add(d.symbol)]
+    introduced = {id(mx): syms.add(mx)[0].symbol for mx in events.symbols()}
     structural = {p.symbol.name(): int(p.value) for p in params_mx if p.python_type is int}
     param_vars = {id(p): syms.add(p.symbol) for p in params_mx}
     states = [v for s in model.states for v in syms.add(s.symbol)]
@@ -769,7 +805,11 @@ def _to_dae(model, flat_class, qualified: str, source: Path, where: str) -> DAE:
     p_values = sx_of([(p.value, p.symbol.shape) for p in params_mx])
     s_values = sx_of([(s.start, s.symbol.shape) for s in model.states])
     a_values = sx_of([(a.start, a.symbol.shape) for a in model.alg_states])
+    d_values = sx_of([(_start_or_zero(d.value), d.symbol.shape) for d in discrete_mx])
     residual = ca.vertcat(*[ca.vec(e) for e in syms.to_sx(model.equations)])
+    if events.pres:  # between events, pre(v) is v
+        residual = ca.substitute(residual, ca.vertcat(*[introduced[id(p)] for p, _ in events.pres]),
+                                 ca.vertcat(*syms.to_sx([o for _, o in events.pres])))
 
     free, calculated = _split_parameters(params_mx, param_vars, p_values, where)
     bound = calculated + [p for p in free if p.name in structural]
@@ -789,14 +829,26 @@ def _to_dae(model, flat_class, qualified: str, source: Path, where: str) -> DAE:
 
     states = with_starts(states, s_values)
     algebraics = with_starts(algebraics, a_values)
+    discrete = with_starts(discrete, d_values)
+    event_sx = None
+    if events.hybrid:
+        event_sx, flags = events.to_sx(lambda mx: [eliminate(e) for e in syms.to_sx(mx)],
+                                       lambda mx: introduced[id(mx)], discrete, states)
+        discrete += [Variable(sx.name(), sx, "", text, ca.SX(0)) for sx, text in flags]
 
     top_outputs = [n for n in model.outputs if "." not in n]
-    output_names = [v.name for v in itertools.chain(states, algebraics, inputs)
+    top_outputs += [n for n in events.discrete if "." not in n and "output" in flat_class.symbols[n].prefixes]
+    output_names = [v.name for v in itertools.chain(states, algebraics, inputs, discrete)
                     if v.name.split("[")[0] in top_outputs]
     dae = DAE(qualified, source, time, states, derivatives, algebraics, inputs, output_names,
-              free, calculated, structural, residual, flat_class.comment or "")
+              free, calculated, structural, residual, flat_class.comment or "", discrete, event_sx)
     _check_residual(dae, where)
     return dae
+
+
+def _start_or_zero(value):
+    """A discrete variable's start value; 0 where none is given (pymoca gives NaN)."""
+    return 0.0 if value is None or (isinstance(value, float) and np.isnan(value)) else value
 
 
 def _split_parameters(params_mx, param_vars, p_values, where):
@@ -859,7 +911,7 @@ def _check_residual(dae: DAE, where: str) -> None:
             f"{where}: the model is not balanced: {n_eq} scalar equations for {n_unknown} "
             f"unknowns ({len(dae.states)} states, {len(dae.algebraics)} algebraic variables)")
     known = ca.vertcat(dae.time, *[v.symbol for v in dae.all_variables()],
-                       *dae.derivatives, dae.parameter_vector())
+                       *dae.derivatives, dae.parameter_vector(), *[v.symbol for v in dae.discrete])
     known_nodes = {s.element_hash() for s in ca.symvar(known)}  # a set: linear in the model size
     stray = [s.name() for s in ca.symvar(dae.residual) if s.element_hash() not in known_nodes]
     if stray:

@@ -210,13 +210,17 @@ fmi2Status fmi2EnterEventMode(fmi2Component c) {
 }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo* eventInfo) {
+    int x_changed = 0;
+    double next = 0.0;
     CHECK(c, MODE_EVENT, "fmi2NewDiscreteStates");
-    eventInfo->newDiscreteStatesNeeded = fmi2False; /* the model has no discrete states */
+    /* The whole event iteration is done here: no further call is needed. */
+    if (core_event_iteration(CORE(c), 0, 1, &x_changed) != CORE_OK) return fmi2Error;
+    eventInfo->newDiscreteStatesNeeded = fmi2False;
     eventInfo->terminateSimulation = fmi2False;
     eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
-    eventInfo->valuesOfContinuousStatesChanged = fmi2False;
-    eventInfo->nextEventTimeDefined = fmi2False;
-    eventInfo->nextEventTime = 0.0;
+    eventInfo->valuesOfContinuousStatesChanged = x_changed ? fmi2True : fmi2False;
+    eventInfo->nextEventTimeDefined = core_next_event_time(CORE(c), &next) ? fmi2True : fmi2False;
+    eventInfo->nextEventTime = next;
     return fmi2OK;
 }
 

@@ -393,14 +393,18 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean* discreteStatesN
                                     fmi3Boolean* nominalsOfContinuousStatesChanged,
                                     fmi3Boolean* valuesOfContinuousStatesChanged,
                                     fmi3Boolean* nextEventTimeDefined, fmi3Float64* nextEventTime) {
+    int x_changed = 0, defined;
+    double next = 0.0;
     CHECK(c, MODE_EVENT, "fmi3UpdateDiscreteStates");
-    /* The model has no discrete states; the FMI 3 arguments may be NULL. */
+    /* The whole event iteration is done here; the FMI 3 arguments may be NULL. */
+    if (core_event_iteration(CORE(c), 0, 1, &x_changed) != CORE_OK) return fmi3Error;
+    defined = core_next_event_time(CORE(c), &next);
     if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
     if (terminateSimulation) *terminateSimulation = fmi3False;
     if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;
-    if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = fmi3False;
-    if (nextEventTimeDefined) *nextEventTimeDefined = fmi3False;
-    if (nextEventTime) *nextEventTime = 0.0;
+    if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = x_changed ? fmi3True : fmi3False;
+    if (nextEventTimeDefined) *nextEventTimeDefined = defined ? fmi3True : fmi3False;
+    if (nextEventTime) *nextEventTime = next;
     return fmi3OK;
 }
 
@@ -450,7 +454,7 @@ fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 nominal
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance c, size_t* n) {
     CHECK(c, ALL_MODES, "fmi3GetNumberOfEventIndicators");
-    *n = 0;
+    *n = MODEL_NR;
     return fmi3OK;
 }
 

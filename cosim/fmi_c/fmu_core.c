@@ -7,7 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-enum { CACHE_XDOT = 1, CACHE_Y = 2, CACHE_Z = 4, CACHE_C = 8 };
+enum { CACHE_XDOT = 1, CACHE_Y = 2, CACHE_Z = 4, CACHE_C = 8, CACHE_IND = 16 };
 
 #define SERIAL_MAGIC 0x52434f53u /* "RCOS" */
 
@@ -31,6 +31,9 @@ static void set_defaults(Core* core) {
     core->cache_valid = 0;
     if (model_start_states(s->p, s->x, core->w, core->iw) != 0) {
         memset(s->x, 0, sizeof(s->x));
+    }
+    if (model_start_discrete(s->p, s->d, core->w, core->iw) != 0) {
+        memset(s->d, 0, sizeof(s->d));
     }
 }
 
@@ -106,6 +109,8 @@ CoreStatus core_check_mode(Core* core, int modes, const char* function) {
 
 /* ----------------------------------------------------------------------- initialisation */
 
+static CoreStatus start_events(Core* core);
+
 CoreStatus core_setup(Core* core, int tolerance_defined, double tolerance, double start_time) {
     if (!isfinite(start_time)) return FAIL(core, CORE_ERROR, "start time is not finite");
     if (tolerance_defined) {
@@ -136,9 +141,124 @@ CoreStatus core_exit_initialization(Core* core) {
     }
     s->h = 0.0;
     s->last_successful_time = s->time;
-    s->mode = core->model_exchange ? MODE_EVENT : MODE_STEP;
     core->cache_valid = 0;
+    if (start_events(core) != CORE_OK) return CORE_ERROR;
+    s->mode = core->model_exchange ? MODE_EVENT : MODE_STEP;
     return CORE_OK;
+}
+
+/* ------------------------------------------------------------------------------- events */
+
+#define MAX_EVENT_ITERATIONS 100
+
+/* Discrete start values, the first sample ticks, and the event iteration of initialisation
+ * (initial() true; other when-conditions take their values without firing). Samples that
+ * tick at the start time do so in the first event mode (Model Exchange) or at the start of
+ * the first step (Co-Simulation), with the inputs set for it. */
+static CoreStatus start_events(Core* core) {
+    CoreState* s = &core->s;
+    double start[MODEL_NS + 1];
+    int x_changed = 0;
+    if (MODEL_ND == 0) return CORE_OK;
+    if (model_start_discrete(s->p, s->d, core->w, core->iw) != 0 ||
+        model_samples(s->p, start, s->sample_interval, core->w, core->iw) != 0)
+        return FAIL(core, CORE_ERROR, "discrete start values or sample times could not be evaluated");
+    for (int k = 0; k < MODEL_NS; ++k) {
+        double interval = s->sample_interval[k];
+        if (!(interval > 0.0) || !isfinite(interval) || !isfinite(start[k]))
+            return FAIL(core, CORE_ERROR, "sample %d: start %g and interval %g must be finite and "
+                        "the interval positive", k + 1, start[k], interval);
+        s->sample_count[k] = fmax(ceil((s->time - start[k]) / interval - 1e-9), 0.0);
+        s->sample_start[k] = start[k];
+        s->next_sample[k] = start[k] + s->sample_count[k] * interval;
+    }
+    return core_event_iteration(core, 1, 0, &x_changed);
+}
+
+static int sample_due(const CoreState* s, int k) {
+    return s->next_sample[k] <= s->time + 1e-12 * fmax(1.0, fabs(s->time));
+}
+
+CoreStatus core_event_iteration(Core* core, int initial, int ticks, int* x_changed) {
+    CoreState* s = &core->s;
+    double samples[MODEL_NS + 1] = {0};
+    int ticking = 0;
+    if (MODEL_ND == 0) return CORE_OK;
+    for (int k = 0; k < MODEL_NS; ++k) {
+        samples[k] = ticks && sample_due(s, k);
+        ticking |= samples[k] != 0.0;
+    }
+    /* Iterate with the ticking samples true, then with them false again (sample() is true
+     * at its event instant only), each to a fixed point. */
+    for (int pass = 0; pass < (ticking ? 2 : 1); ++pass) {
+        int n = 0;
+        for (;; ++n) {
+            int changed = 0;
+            if (n == MAX_EVENT_ITERATIONS)
+                return FAIL(core, CORE_ERROR, "the event iteration at t = %.17g does not converge "
+                            "in %d steps (when-equations that trigger each other?)", s->time,
+                            MAX_EVENT_ITERATIONS);
+            if (model_update(s->time, s->x, s->u, s->p, s->d, samples, initial, core->xn,
+                             core->d_next, core->w, core->iw) != 0)
+                return FAIL(core, CORE_ERROR, "the event equations could not be evaluated at "
+                            "t = %.17g", s->time);
+            for (int i = 0; i < MODEL_NX; ++i) {
+                if (!isfinite(core->xn[i]))
+                    return FAIL(core, CORE_ERROR, "reinit makes state %d %g at t = %.17g", i,
+                                core->xn[i], s->time);
+                if (core->xn[i] != s->x[i]) {
+                    s->x[i] = core->xn[i];
+                    changed = *x_changed = 1;
+                }
+            }
+            for (int i = 0; i < MODEL_ND; ++i) {
+                if (!isfinite(core->d_next[i]))
+                    return FAIL(core, CORE_ERROR, "discrete variable %d becomes %g at t = %.17g",
+                                i, core->d_next[i], s->time);
+                if (core->d_next[i] != s->d[i]) {
+                    s->d[i] = core->d_next[i];
+                    changed = 1;
+                }
+            }
+            core->cache_valid = 0;
+            if (!changed) break;
+        }
+        for (int k = 0; k < MODEL_NS; ++k) samples[k] = 0.0;
+    }
+    for (int k = 0; k < MODEL_NS; ++k) /* ticks from the start, not summed: no drift */
+        while (ticks && sample_due(s, k)) {
+            s->sample_count[k] += 1.0;
+            s->next_sample[k] = s->sample_start[k] + s->sample_count[k] * s->sample_interval[k];
+        }
+    return CORE_OK;
+}
+
+int core_next_event_time(Core* core, double* t) {
+    int defined = 0;
+    for (int k = 0; k < MODEL_NS; ++k) {
+        if (!defined || core->s.next_sample[k] < *t) *t = core->s.next_sample[k];
+        defined = 1;
+    }
+    return defined;
+}
+
+static int relation_holds(int op, double z) {
+    switch (op) {
+        case 0: return z < 0.0;
+        case 1: return z <= 0.0;
+        case 2: return z > 0.0;
+        default: return z >= 0.0;
+    }
+}
+
+int core_crossed(Core* core, double t, const double* x) {
+    CoreState* s = &core->s;
+    if (MODEL_NR == 0) return 0;
+    if (model_indicators(t, x, s->u, s->p, s->d, core->ind, core->w, core->iw) != 0) return -1;
+    for (int k = 0; k < MODEL_NR; ++k)
+        if (relation_holds(model_relation_ops[k], core->ind[k]) != (s->d[model_relation_flags[k]] != 0.0))
+            return 1;
+    return 0;
 }
 
 CoreStatus core_terminate(Core* core) {
@@ -162,9 +282,10 @@ static CoreStatus refresh(Core* core, int what) {
     CoreState* s = &core->s;
     int rc = 0;
     if (core->cache_valid & what) return CORE_OK;
-    if (what == CACHE_XDOT) rc = model_derivatives(s->time, s->x, s->u, s->p, core->xdot, core->w, core->iw);
-    if (what == CACHE_Y) rc = model_outputs(s->time, s->x, s->u, s->p, core->y, core->w, core->iw);
-    if (what == CACHE_Z) rc = model_locals(s->time, s->x, s->u, s->p, core->z, core->w, core->iw);
+    if (what == CACHE_XDOT) rc = model_derivatives(s->time, s->x, s->u, s->p, s->d, core->xdot, core->w, core->iw);
+    if (what == CACHE_Y) rc = model_outputs(s->time, s->x, s->u, s->p, s->d, core->y, core->w, core->iw);
+    if (what == CACHE_Z) rc = model_locals(s->time, s->x, s->u, s->p, s->d, core->z, core->w, core->iw);
+    if (what == CACHE_IND) rc = model_indicators(s->time, s->x, s->u, s->p, s->d, core->ind, core->w, core->iw);
     if (what == CACHE_C) rc = model_calculated_parameters(s->p, core->c, core->w, core->iw);
     if (rc != 0)
         return FAIL(core, CORE_ERROR, "model equations could not be evaluated at t = %.17g", s->time);
@@ -197,6 +318,11 @@ CoreStatus core_get_real(Core* core, const unsigned int vr[], size_t n, double v
             case VAR_CALCULATED:
                 status = refresh(core, CACHE_C);
                 value[k] = core->c[v->index];
+                break;
+            case VAR_DISCRETE: value[k] = core->s.d[v->index]; break;
+            case VAR_INDICATOR:
+                status = refresh(core, CACHE_IND);
+                value[k] = core->ind[v->index];
                 break;
             default:
                 return FAIL(core, CORE_ERROR, "get real: %s (value reference %u) is not a Real",
@@ -306,8 +432,32 @@ CoreStatus core_do_step(Core* core, double t, double h) {
         return FAIL(core, CORE_ERROR, "do step: step size %g is below the resolution of the time "
                     "%.17g (t + h == t)", h, t);
     s->time = t;
-    status = integrate(core, t_end);
-    core->cache_valid = 0;
+    /* Integrate to each event in turn: sample ticks (the integrator stops there) and state
+     * events (the integrator stops just past the crossing); the event iteration, and on. A
+     * tick at t + h is handled in this step: the outputs at a communication point are the
+     * values after an event there (as Model Exchange importers report them). */
+    for (long events = 0;; ++events) {
+        double tick, target = t_end;
+        int x_changed = 0;
+        if (events > CORE_MAX_STEPS) {
+            s->mode = MODE_ERROR;
+            return FAIL(core, CORE_ERROR, "more than %d events in the step from t = %.17g: the "
+                        "model chatters at t = %.17g", CORE_MAX_STEPS, t, s->time);
+        }
+        int timed = core_next_event_time(core, &tick) && tick <= t_end + 1e-12 * fmax(1.0, fabs(t_end));
+        if (timed) target = fmin(t_end, fmax(tick, s->time));
+        status = integrate(core, target);
+        core->cache_valid = 0;
+        if (status == CORE_OK && !timed) break;
+        if (status != CORE_OK && status != CORE_EVENT) break;
+        if (status == CORE_OK) s->time = target;
+        if (core_event_iteration(core, 0, 1, &x_changed) != CORE_OK) {
+            status = CORE_ERROR;
+            break;
+        }
+        status = CORE_OK;
+        if (s->time >= t_end) break;
+    }
     if (status == CORE_OK) s->time = t_end;
     if (status == CORE_ERROR) s->mode = MODE_ERROR;
     if (status != CORE_ERROR) s->last_successful_time = s->time;
@@ -375,8 +525,10 @@ CoreStatus core_get_nominals(Core* core, double nominals[], size_t n) {
 }
 
 CoreStatus core_get_event_indicators(Core* core, double z[], size_t n) {
-    (void)z;
-    return check_count(core, n, 0, "get event indicators");
+    if (check_count(core, n, MODEL_NR, "get event indicators") != CORE_OK) return CORE_ERROR;
+    if (refresh(core, CACHE_IND) != CORE_OK) return CORE_ERROR;
+    memcpy(z, core->ind, n * sizeof(double));
+    return CORE_OK;
 }
 
 CoreStatus core_directional_derivative(Core* core, const unsigned int unknowns[], size_t n_unknown,
@@ -399,7 +551,7 @@ CoreStatus core_directional_derivative(Core* core, const unsigned int unknowns[]
         else return FAIL(core, CORE_ERROR, "directional derivative: known %s is not a state or "
                          "an input", v->name);
     }
-    if (model_directional(s->time, s->x, s->u, s->p, dx, du, dxdot, dy, core->w, core->iw) != 0)
+    if (model_directional(s->time, s->x, s->u, s->p, s->d, dx, du, dxdot, dy, core->w, core->iw) != 0)
         return FAIL(core, CORE_ERROR, "directional derivatives could not be evaluated at t = %.17g",
                     s->time);
     for (size_t k = 0; k < n_unknown; ++k) {
@@ -458,6 +610,11 @@ static const char* invalid_field(const CoreState* s) {
         if (!isfinite(s->u[i])) return "input value";
     for (int i = 0; i < MODEL_NP; ++i)
         if (!isfinite(s->p[i])) return "parameter value";
+    for (int i = 0; i < MODEL_ND; ++i)
+        if (!isfinite(s->d[i])) return "discrete value";
+    for (int i = 0; i < MODEL_NS; ++i)
+        if (!isfinite(s->next_sample[i]) || !isfinite(s->sample_interval[i]) ||
+            !isfinite(s->sample_start[i]) || !(s->sample_count[i] >= 0.0)) return "sample time";
     if (s->solver != SOLVER_DOPRI5 && s->solver != SOLVER_RK4) return "solver";
     if (s->substeps < 1 || s->substeps > CORE_MAX_STEPS) return "RK4 sub-step count";
     if (!(s->tolerance > 0.0) || !isfinite(s->tolerance)) return "tolerance";

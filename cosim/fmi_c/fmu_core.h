@@ -10,17 +10,19 @@
 #include <stddef.h>
 #include "model_config.h"
 
-/* Numeric values equal to fmi2Status and fmi3Status. */
-typedef enum { CORE_OK = 0, CORE_WARNING = 1, CORE_DISCARD = 2, CORE_ERROR = 3, CORE_FATAL = 4 } CoreStatus;
+/* Numeric values equal to fmi2Status and fmi3Status; CORE_EVENT (never returned to an
+ * importer) is the integrator stopping at a state event. */
+typedef enum { CORE_OK = 0, CORE_WARNING = 1, CORE_DISCARD = 2, CORE_ERROR = 3, CORE_FATAL = 4,
+               CORE_EVENT = 100 } CoreStatus;
 
 typedef enum {
     VAR_TIME, VAR_STATE, VAR_DERIVATIVE, VAR_INPUT, VAR_OUTPUT, VAR_PARAMETER,
-    VAR_CALCULATED, VAR_LOCAL, VAR_SOLVER, VAR_SUBSTEPS
+    VAR_CALCULATED, VAR_LOCAL, VAR_SOLVER, VAR_SUBSTEPS, VAR_DISCRETE, VAR_INDICATOR
 } VarKind;
 
 typedef struct {
     VarKind kind;
-    int index;   /* into x, u, y, p, c or z */
+    int index;   /* into x, u, y, p, c, z, d or the event indicators */
     int tunable; /* parameters: may change in step mode */
     const char* name;
 } VarInfo;
@@ -29,19 +31,34 @@ typedef struct {
 extern const VarInfo model_variables[MODEL_NVARS];
 extern const double model_parameter_defaults[MODEL_NP + 1];
 extern const double model_input_starts[MODEL_NU + 1];
-/* Each returns 0 on success; w and iw are work arrays of MODEL_SZ_W and MODEL_SZ_IW. */
-int model_derivatives(double t, const double* x, const double* u, const double* p, double* xdot,
-                      double* w, long long* iw);
-int model_outputs(double t, const double* x, const double* u, const double* p, double* y,
-                  double* w, long long* iw);
-int model_locals(double t, const double* x, const double* u, const double* p, double* z,
-                 double* w, long long* iw);
+/* Per event indicator: its relation (0 <, 1 <=, 2 >, 3 >=, of indicator and 0) and the
+ * index of its relation flag among the discrete variables d. */
+extern const int model_relation_ops[MODEL_NR + 1];
+extern const int model_relation_flags[MODEL_NR + 1];
+/* Each returns 0 on success; w and iw are work arrays of MODEL_SZ_W and MODEL_SZ_IW.
+ * d are the discrete variables (constant between events; none for a continuous model). */
+int model_derivatives(double t, const double* x, const double* u, const double* p, const double* d,
+                      double* xdot, double* w, long long* iw);
+int model_outputs(double t, const double* x, const double* u, const double* p, const double* d,
+                  double* y, double* w, long long* iw);
+int model_locals(double t, const double* x, const double* u, const double* p, const double* d,
+                 double* z, double* w, long long* iw);
 int model_start_states(const double* p, double* x0, double* w, long long* iw);
+int model_start_discrete(const double* p, double* d0, double* w, long long* iw);
 int model_calculated_parameters(const double* p, double* c, double* w, long long* iw);
 /* Forward directional derivatives (CasADi AD): dxdot = df/dx dx + df/du du, dy likewise. */
-int model_directional(double t, const double* x, const double* u, const double* p,
+int model_directional(double t, const double* x, const double* u, const double* p, const double* d,
                       const double* dx, const double* du, double* dxdot, double* dy,
                       double* w, long long* iw);
+/* Event indicators, and one step of the event iteration: (x, d) -> (x_next, d_next) with
+ * samples[k] = 1 where sample k ticks now and initial = 1 at the end of initialisation. */
+int model_indicators(double t, const double* x, const double* u, const double* p, const double* d,
+                     double* ind, double* w, long long* iw);
+int model_update(double t, const double* x, const double* u, const double* p, const double* d,
+                 const double* samples, double initial, double* x_next, double* d_next,
+                 double* w, long long* iw);
+/* Start and interval of each sample(start, interval). */
+int model_samples(const double* p, double* start, double* interval, double* w, long long* iw);
 
 /* ---- the instance ---- */
 /* MODE_STEP is Co-Simulation's step mode; MODE_EVENT and MODE_CONTINUOUS are Model
@@ -72,6 +89,11 @@ typedef struct {
     int substeps;
     double tolerance;
     double h;                /* Dormand-Prince step size carried between communication steps */
+    double d[MODEL_ND + 1];  /* discrete variables */
+    double next_sample[MODEL_NS + 1];     /* the next tick of each sample(): */
+    double sample_start[MODEL_NS + 1];    /* start + count * interval */
+    double sample_interval[MODEL_NS + 1];
+    double sample_count[MODEL_NS + 1];
     double last_successful_time;
     Mode mode;
 } CoreState;
@@ -91,6 +113,9 @@ typedef struct {
     double z[MODEL_NZ + 1];
     double c[MODEL_NC + 1];
     double k[7][MODEL_NX + 1]; /* integrator stages */
+    double dense[5][MODEL_NX + 1]; /* dense output of the last step (event location) */
+    double ind[MODEL_NR + 1];
+    double d_next[MODEL_ND + 1];
     double xs[MODEL_NX + 1];
     double xn[MODEL_NX + 1];
     double w[MODEL_SZ_W + 1];
@@ -120,7 +145,17 @@ CoreStatus core_no_variables(Core* core, size_t n, const char* type);
 
 CoreStatus core_do_step(Core* core, double t, double h);
 
-/* ---- Model Exchange (the model has no events: event iteration is trivial) ---- */
+/* ---- events ---- */
+/* The event iteration at the current time, to a fixed point; samples tick if ticks is set.
+ * Sets *x_changed when a state was reinitialised. */
+CoreStatus core_event_iteration(Core* core, int initial, int ticks, int* x_changed);
+/* The next sample tick after the current time, if the model has a sample(). */
+int core_next_event_time(Core* core, double* t);
+/* 1 if a relation's value at (t, x) differs from its flag (an event), 0 if not, -1 if the
+ * indicators cannot be evaluated. */
+int core_crossed(Core* core, double t, const double* x);
+
+/* ---- Model Exchange ---- */
 CoreStatus core_enter_event_mode(Core* core);
 CoreStatus core_enter_continuous_time_mode(Core* core);
 CoreStatus core_set_time(Core* core, double t);
@@ -144,9 +179,10 @@ CoreStatus core_serialize(Core* core, const void* state, unsigned char bytes[], 
 CoreStatus core_deserialize(Core* core, const unsigned char bytes[], size_t size, void** state);
 
 /* ---- integrators (integrators.c) ---- */
-/* Advance s->x from s->time to t_end. On CORE_DISCARD the state holds the last accepted
- * point (s->time < t_end); on CORE_ERROR it is not meaningful (the instance enters its
- * error state). */
+/* Advance s->x from s->time to t_end. On CORE_EVENT it stopped at a state event, at the
+ * first point past the crossing (s->time < t_end); on CORE_DISCARD the state holds the last
+ * accepted point (s->time < t_end); on CORE_ERROR it is not meaningful (the instance enters
+ * its error state). */
 CoreStatus integrate(Core* core, double t_end);
 
 #endif

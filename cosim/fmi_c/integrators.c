@@ -20,7 +20,7 @@ static const char* state_name(int i) {
 
 static int rhs(Core* core, double t, const double* x, double* dx) {
     CoreState* s = &core->s;
-    if (model_derivatives(t, x, s->u, s->p, dx, core->w, core->iw) != 0) return -1;
+    if (model_derivatives(t, x, s->u, s->p, s->d, dx, core->w, core->iw) != 0) return -1;
     return 0;
 }
 
@@ -34,6 +34,51 @@ static CoreStatus model_failed(Core* core, double t) {
     core_log(core, CORE_ERROR, "logStatusError",
              "model equations could not be evaluated at t = %.17g", t);
     return CORE_ERROR;
+}
+
+/* ------------------------------------------------------------------------ event location */
+
+/* The dense output of the last step from (t, x) over h at theta in [0, 1]: Hairer's contd5
+ * form x + theta (r1 + (1 - theta) (r2 + theta (r3 + (1 - theta) r4))); with r4 = 0 it is
+ * the cubic Hermite interpolant (used after an RK4 step). */
+static void dense_point(Core* core, const double* x, double theta, double* out) {
+    double (*r)[MODEL_NX + 1] = core->dense;
+    for (int i = 0; i < MODEL_NX; ++i)
+        out[i] = x[i] + theta * (r[1][i] + (1.0 - theta) * (r[2][i] + theta * (r[3][i] +
+                 (1.0 - theta) * r[4][i])));
+}
+
+/* Set the Hermite part of the dense output from the step's end values and slopes. */
+static void hermite(Core* core, const double* x, const double* xn, const double* f0,
+                    const double* f1, double h) {
+    double (*r)[MODEL_NX + 1] = core->dense;
+    for (int i = 0; i < MODEL_NX; ++i) {
+        r[1][i] = xn[i] - x[i];
+        r[2][i] = h * f0[i] - r[1][i];
+        r[3][i] = r[1][i] - h * f1[i] - r[2][i];
+        r[4][i] = 0.0;
+    }
+}
+
+/* A relation changed its value in the step (t, x) -> (t + h, dense output at 1): bisect on
+ * the dense output to the first point past the change (to the resolution of the time) and
+ * stop there. */
+static CoreStatus locate_event(Core* core, double t, double h, const double* x) {
+    CoreState* s = &core->s;
+    double lo = 0.0, hi = 1.0;
+    double* xe = core->k[6];
+    for (int n = 0; n < 200 && (hi - lo) * h > 4.0 * DBL_EPSILON * fmax(1.0, fabs(t)); ++n) {
+        double mid = 0.5 * (lo + hi);
+        dense_point(core, x, mid, xe);
+        int crossed = core_crossed(core, t + mid * h, xe);
+        if (crossed < 0) return model_failed(core, t + mid * h);
+        if (crossed) hi = mid;
+        else lo = mid;
+    }
+    dense_point(core, x, hi, xe);
+    for (int i = 0; i < MODEL_NX; ++i) s->x[i] = xe[i];
+    s->time = t + hi * h;
+    return CORE_EVENT;
 }
 
 /* ------------------------------------------------------------------------------- RK4 */
@@ -60,8 +105,16 @@ static CoreStatus rk4(Core* core, double t_end) {
                      "(RK4 step %g)", state_name(bad), t + h, h);
             return CORE_ERROR;
         }
+        double t_next = (n + 1 == s->substeps) ? t_end : t + h;
+        int crossed = core_crossed(core, t_next, core->xn);
+        if (crossed < 0) return model_failed(core, t_next);
+        if (crossed) {
+            if (rhs(core, t_next, core->xn, k[4])) return model_failed(core, t_next);
+            hermite(core, s->x, core->xn, k[0], k[4], t_next - t);
+            return locate_event(core, t, t_next - t, s->x);
+        }
         for (int i = 0; i < MODEL_NX; ++i) s->x[i] = core->xn[i];
-        t = (n + 1 == s->substeps) ? t_end : t + h;
+        t = t_next;
         s->time = t;
     }
     return CORE_OK;
@@ -119,6 +172,21 @@ static double starting_step(Core* core, double t, const double* f0) {
     return fmin(100 * h0, h1);
 }
 
+/* Hairer's dense output coefficients of Dormand-Prince 5(4) (contd5). */
+static const double D[7] = {-12715105075.0 / 11282082432.0, 0.0, 87487479700.0 / 32700410799.0,
+                            -10690763975.0 / 1880347072.0, 701980252875.0 / 199316789632.0,
+                            -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0};
+
+static void dopri5_dense(Core* core, const double* x, const double* xn, double h) {
+    double (*k)[MODEL_NX + 1] = core->k;
+    hermite(core, x, xn, k[0], k[6], h);
+    for (int i = 0; i < MODEL_NX; ++i) {
+        double acc = 0.0;
+        for (int j = 0; j < 7; ++j) acc += D[j] * k[j][i];
+        core->dense[4][i] = h * acc;
+    }
+}
+
 static CoreStatus dopri5(Core* core, double t_end) {
     CoreState* s = &core->s;
     double (*k)[MODEL_NX + 1] = core->k;
@@ -168,7 +236,16 @@ static CoreStatus dopri5(Core* core, double t_end) {
         if (!isfinite(norm)) norm = 1e10; /* a stage left the domain: retry smaller */
         double factor = norm == 0.0 ? 5.0 : fmin(5.0, fmax(0.2, 0.9 * pow(norm, -0.2)));
         if (norm <= 1.0) {
-            t = last ? t_end : t + hs;
+            double t_next = last ? t_end : t + hs;
+            int crossed = core_crossed(core, t_next, xn);
+            if (crossed < 0) return model_failed(core, t_next);
+            if (crossed) {
+                dopri5_dense(core, s->x, xn, hs);
+                for (int i = 0; i < MODEL_NX; ++i) xs[i] = s->x[i];
+                s->h = hs;
+                return locate_event(core, t, hs, xs);
+            }
+            t = t_next;
             for (int i = 0; i < MODEL_NX; ++i) {
                 s->x[i] = xn[i];
                 k[0][i] = k[6][i];
@@ -184,7 +261,11 @@ static CoreStatus dopri5(Core* core, double t_end) {
 }
 
 CoreStatus integrate(Core* core, double t_end) {
-    if (MODEL_NX == 0) {
+    if (MODEL_NX == 0) { /* relations on time only: located on time */
+        double t = core->s.time;
+        int crossed = core_crossed(core, t_end, core->s.x);
+        if (crossed < 0) return model_failed(core, t_end);
+        if (crossed) return locate_event(core, t, t_end - t, core->s.x);
         core->s.time = t_end;
         return CORE_OK;
     }

@@ -7,7 +7,7 @@ model SpasmTorque "Patient spasm torque B of study A, eq. 1: b_i = beta_i(t - T0
   Real beta[5](each unit="1") "Onset profile beta_i(t - T0)";
 equation
   for i in 1:5 loop
-    beta[i] = if time < T0 then 0 else 1 - exp(-sigma[i]*(time - T0));
+    beta[i] = if noEvent(time < T0) then 0 else 1 - exp(-sigma[i]*(time - T0));
     tau[i] = beta[i]*amplitude[i];
   end for;
   annotation(Documentation(info="<html>

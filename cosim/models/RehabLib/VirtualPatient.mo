@@ -39,8 +39,8 @@ model VirtualPatient "Virtual patient holding the WAM's end effector (study B): 
   Real noise(unit="1") "Relative force noise";
 equation
   phase = time - floor(time/(2*(T_move + T_pause)))*2*(T_move + T_pause);
-  tau = if phase < T_move + T_pause then min(phase/T_move, 1) else max(1 - (phase - T_move - T_pause)/T_move, 0);
-  tau_rate = if phase < T_move then 1/T_move else (if phase < T_move + T_pause then 0 else (if phase < 2*T_move + T_pause then -1/T_move else 0));
+  tau = if noEvent(phase < T_move + T_pause) then min(phase/T_move, 1) else max(1 - (phase - T_move - T_pause)/T_move, 0);
+  tau_rate = if noEvent(phase < T_move) then 1/T_move else (if noEvent(phase < T_move + T_pause) then 0 else (if noEvent(phase < 2*T_move + T_pause) then -1/T_move else 0));
   s = 10*tau^3 - 15*tau^4 + 6*tau^5;
   s_rate = (30*tau^2 - 60*tau^3 + 30*tau^4)*tau_rate;
   for k in 1:3 loop
