@@ -307,7 +307,6 @@ def _assemble(dae: DAE, steps, w) -> ExplicitODE:
                      ca.vertcat(dae.time, *[v.symbol for v in dae.all_variables()])):
         raise CausalizationError(f"{dae.name}: start values may depend on parameters only")
     x0 = ca.Function("x0", [dae.parameter_vector()], [starts], ["p"], ["x0"])
-    d0 = ca.Function("d0", [dae.parameter_vector()], [d_starts], ["p"], ["d0"])
 
     n_x = len(dae.states)
     value_of = dict(zip((v.name for v in dae.algebraics), w_values[n_x:]))

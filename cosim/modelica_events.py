@@ -266,10 +266,9 @@ class EventPass:
             values assigned so far, pre() as the value before the step."""
             if flags:
                 sx = ca.substitute(sx, ca.vertcat(*flags), ca.vertcat(*literal))
-            if env:
-                keys = list(env)
-                sx = ca.substitute(sx, ca.vertcat(*[k for k, _ in (env[n] for n in keys)]),
-                                   ca.vertcat(*[v for _, v in (env[n] for n in keys)]))
+            if env:  # name -> (symbol, its value so far)
+                symbols, values = zip(*env.values())
+                sx = ca.substitute(sx, ca.vertcat(*symbols), ca.vertcat(*values))
             if pre_syms:
                 sx = ca.substitute(sx, ca.vertcat(*pre_syms), ca.vertcat(*pre_vals))
             return sx
