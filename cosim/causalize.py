@@ -27,6 +27,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_bipartite_matching
 
 from .modelica import DAE, ModelicaError
+from .state_aliases import merge_aliased_states
 
 __all__ = ["CausalizationError", "BLTBlock", "HybridFunctions", "ExplicitODE", "causalize"]
 
@@ -128,6 +129,7 @@ class ExplicitODE:
 
 def causalize(dae: DAE) -> ExplicitODE:
     """Bring ``dae`` into explicit ODE form; see the module docstring for the method."""
+    dae = merge_aliased_states(dae)
     unknowns = [*dae.derivatives, *[v.symbol for v in dae.algebraics]]
     names = [s.name() for s in unknowns]
     w = ca.vertcat(*unknowns)

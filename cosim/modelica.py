@@ -136,6 +136,7 @@ def load(source: str | Path, class_name: str) -> DAE:
     qualified = _resolve_class(tree, class_name, source)
     where = f"{source}: class {qualified}"
     flat = _flatten(tree, qualified, where)
+    _symbols_as_references(flat.classes[qualified])
     _resolve_end(flat.classes[qualified], where)
     _expand_array_literals(flat.classes[qualified])
     _algorithm_as_equations(flat.classes[qualified], files, qualified, where)
@@ -292,6 +293,19 @@ def _flatten(tree, qualified: str, where: str):
 
 
 # ------------------------------------------------------------------ supported subset
+
+
+def _symbols_as_references(flat_class) -> None:
+    """pymoca writes the equation ``f = 0`` of an unconnected flow variable with the variable's
+    declaration (a Symbol, which links back into the class tree) as its left side: a plain
+    reference to it instead, as in every other equation."""
+    from pymoca import ast
+
+    for eq in flat_class.equations:
+        for side in ("left", "right"):
+            value = getattr(eq, side, None)
+            if isinstance(value, ast.Symbol):
+                setattr(eq, side, ast.ComponentRef(name=value.name))
 
 
 def _resolve_end(flat_class, where: str) -> None:
