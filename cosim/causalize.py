@@ -29,7 +29,7 @@ from scipy.sparse.csgraph import maximum_bipartite_matching
 from .modelica import DAE, ModelicaError
 from .state_aliases import merge_aliased_states
 
-__all__ = ["CausalizationError", "BLTBlock", "HybridFunctions", "ExplicitODE", "causalize"]
+__all__ = ["CausalizationError", "BLTBlock", "GeneratedFunctions", "ExplicitODE", "causalize"]
 
 
 class CausalizationError(ModelicaError):
@@ -52,9 +52,11 @@ class BLTBlock:
 
 
 @dataclass
-class HybridFunctions:
-    """A model with events: continuous part over ``(t, x, u, p, d)``, ``d`` its discrete
-    variables (see :mod:`cosim.modelica_events`), and the event functions."""
+class GeneratedFunctions:
+    """What the FMU's C code is generated from: the model over ``(t, x, u, p, d)``, ``d`` its
+    discrete variables (none for a continuous model; see :mod:`cosim.modelica_events`), its
+    event functions, and nonlinear loops solved by a code-generatable Newton iteration.
+    ``f``, ``g`` and ``algebraics`` also give :attr:`loop_error` (so that C shares one solve)."""
 
     f: ca.Function
     g: ca.Function
@@ -66,10 +68,21 @@ class HybridFunctions:
     """One event iteration step ``(t, x, u, p, d, samples, initial) -> (x, d)``."""
     samples: ca.Function
     """``p -> (start, interval)`` of each ``sample()``."""
-    relation_ops: list[int]
-    relation_flags: list[int]
-    exported: int
+    loop_error: ca.Function
+    """Largest residual of a nonlinear loop's solution, relative to its equation's scale
+    (0 without loops): above :data:`LOOP_TOLERANCE`, Newton did not converge."""
+    relation_ops: list[int] = field(default_factory=list)
+    relation_flags: list[int] = field(default_factory=list)
+    exported: int = 0
     """The first ``exported`` discrete variables are the model's; the rest are flags."""
+
+    @property
+    def n_discrete(self) -> int:
+        return self.d0.size1_out(0)
+
+    @property
+    def n_samples(self) -> int:
+        return self.samples.size1_out(0)
 
 
 @dataclass
@@ -86,9 +99,10 @@ class ExplicitODE:
     x0: ca.Function
     """Start values of the states as a function of the parameters."""
     blocks: list[BLTBlock] = field(default_factory=list)
-    hybrid: HybridFunctions | None = None
-    """For a model with events: its functions over the discrete variables too (then
-    :attr:`f`, :attr:`g` and :attr:`algebraics` hold the discrete variables at their start)."""
+    generated: GeneratedFunctions | None = None
+    """The functions over the discrete variables too, for code generation (:attr:`f`,
+    :attr:`g` and :attr:`algebraics` read relations literally, the model's discrete
+    variables at their start values)."""
 
     @property
     def name(self) -> str:
@@ -294,14 +308,19 @@ def _choose_tear(unknown, remaining, incidence, is_derivative) -> int:
 
 
 def _assemble(dae: DAE, steps, w) -> ExplicitODE:
-    if any(isinstance(s, _Implicit) for s in steps):
-        (t, x, u, p, d), w_values = _values_mx(dae, steps, ca.vertsplit(w))
+    implicit = any(isinstance(s, _Implicit) for s in steps)
+    if implicit:
+        args = _mx_arguments(dae)
+        w_values, _ = _values_mx(dae, steps, ca.vertsplit(w), args, "newton")
+        w_code, loop_error = _values_mx(dae, steps, ca.vertsplit(w), args, "fast_newton")
     else:
-        t, x, u, p = dae.time, _vector(dae.states), _vector(dae.inputs), dae.parameter_vector()
-        d = dae.discrete_vector()
+        args = (dae.time, _vector(dae.states), _vector(dae.inputs), dae.parameter_vector(),
+                dae.discrete_vector())
         syms = [s for step in steps for s in step.symbols]
         defs = [d for step in steps for d in step.definitions]
         _, w_values = ca.substitute_inplace(syms, defs, ca.vertsplit(w), False)
+        w_code, loop_error = w_values, ca.DM(0)
+    t, x, u, p, d = args
 
     starts = _vector(dae.states, lambda v: v.start)
     d_starts = _vector(dae.discrete, lambda v: v.start)
@@ -310,78 +329,110 @@ def _assemble(dae: DAE, steps, w) -> ExplicitODE:
         raise CausalizationError(f"{dae.name}: start values may depend on parameters only")
     x0 = ca.Function("x0", [dae.parameter_vector()], [starts], ["p"], ["x0"])
 
-    n_x = len(dae.states)
-    value_of = dict(zip((v.name for v in dae.algebraics), w_values[n_x:]))
-    value_of.update(zip((v.name for v in dae.states), ca.vertsplit(x)))
-    value_of.update(zip((v.name for v in dae.inputs), ca.vertsplit(u)))
-    value_of.update(zip((v.name for v in dae.discrete), ca.vertsplit(d)))
-    outputs = {"xdot": ca.vertcat(*w_values[:n_x]),
-               "y": ca.vertcat(*[value_of[n] for n in dae.outputs]), "z": ca.vertcat(*w_values[n_x:])}
-    hybrid = _hybrid(dae, (t, x, u, p, d), w, w_values, outputs) if dae.discrete else None
-    args, arg_names = [t, x, u, p], ["t", "x", "u", "p"]
-    view = ca.Function("d_view", args, [_continuous_view(hybrid, t, x, u, p) if hybrid else d])
-    if hybrid:
+    generated = _generated(dae, args, w, _outputs(dae, args, w_code), loop_error)
+    outputs = _outputs(dae, args, w_values)
+    names = ["t", "x", "u", "p"]
+    view = ca.Function("d_view", [t, x, u, p], [_continuous_view(generated, t, x, u, p)])
+    if dae.discrete:
         outputs = {k: ca.substitute(v, d, view(t, x, u, p)) for k, v in outputs.items()}
-    f = ca.Function("f", args, [outputs["xdot"]], arg_names, ["xdot"])
-    g = ca.Function("g", args, [outputs["y"]], arg_names, ["y"])
-    z = ca.Function("z", args, [outputs["z"]], arg_names, ["z"])
-    ode = ExplicitODE(dae, f, g, z, x0, [s.block for s in steps], hybrid)
+    f = ca.Function("f", [t, x, u, p], [outputs["xdot"]], names, ["xdot"])
+    g = ca.Function("g", [t, x, u, p], [outputs["y"]], names, ["y"])
+    z = ca.Function("z", [t, x, u, p], [outputs["z"]], names, ["z"])
+    ode = ExplicitODE(dae, f, g, z, x0, [s.block for s in steps], generated)
     _check_finite_defaults(ode)
     _check_residual(ode, w, view)
     return ode
 
 
-def _continuous_view(hybrid: HybridFunctions, t, x, u, p):
+def _outputs(dae: DAE, args, w_values) -> dict:
+    """Derivatives, outputs and algebraic variables from the unknowns' values."""
+    _, x, u, _, d = args
+    n_x = len(dae.states)
+    value_of = dict(zip((v.name for v in dae.algebraics), w_values[n_x:]))
+    value_of.update(zip((v.name for v in dae.states), ca.vertsplit(x)))
+    value_of.update(zip((v.name for v in dae.inputs), ca.vertsplit(u)))
+    value_of.update(zip((v.name for v in dae.discrete), ca.vertsplit(d)))
+    return {"xdot": ca.vertcat(*w_values[:n_x]), "y": ca.vertcat(*[value_of[n] for n in dae.outputs]),
+            "z": ca.vertcat(*w_values[n_x:]), "w": ca.vertcat(*w_values)}
+
+
+def _continuous_view(generated: GeneratedFunctions, t, x, u, p):
     """The discrete variables as the CasADi model's own f, g and z see them: relations
     literal (as if in noEvent), the model's discrete variables at their start values."""
-    d = hybrid.d0(p)
-    flags = hybrid.relation_flags
-    no_samples = ca.DM.zeros(hybrid.samples.size1_out(0))
+    d = generated.d0(p)
+    flags = generated.relation_flags
+    if not flags:
+        return d
+    no_samples = ca.DM.zeros(generated.n_samples)
     for _ in range(2):  # a relation on a variable that depends on another relation's flag
-        _, d_next = hybrid.update(t, x, u, p, d, no_samples, 0)
+        _, d_next = generated.update(t, x, u, p, d, no_samples, 0)
         d = ca.vertcat(*[d_next[k] if k in flags else d[k] for k in range(d.numel())])
     return d
 
 
-def _hybrid(dae: DAE, args, w, w_values, outputs) -> "HybridFunctions":
-    """The functions of a model with discrete variables ``d``, over ``(t, x, u, p, d)``."""
-    t, x, u, p, d = args
-    ev = dae.events
+def _generated(dae: DAE, args, w, outputs, loop_error) -> GeneratedFunctions:
+    """The functions over ``(t, x, u, p, d)`` the FMU is generated from."""
     names = ["t", "x", "u", "p", "d"]
-    event_args = [dae.time, _vector(dae.states), _vector(dae.inputs), dae.parameter_vector(),
-                  dae.discrete_vector(), w, ev.sample_flags, ev.initial_flag]
-    events = ca.Function("events", event_args, [ev.indicators, ev.update_x, ev.update_d])
-    s, init = ca.MX.sym("s", ev.sample_flags.numel()), ca.MX.sym("init")
-    if isinstance(t, ca.SX):
-        s, init = ca.SX.sym("s", ev.sample_flags.numel()), ca.SX.sym("init")
-    indicators, x_new, d_new = events(t, x, u, p, d, ca.vertcat(*w_values), s, init)
-    return HybridFunctions(
-        f=ca.Function("f", list(args), [outputs["xdot"]], names, ["xdot"]),
-        g=ca.Function("g", list(args), [outputs["y"]], names, ["y"]),
-        algebraics=ca.Function("z", list(args), [outputs["z"]], names, ["z"]),
+    args = list(args)
+    symbolic = ca.SX if isinstance(args[0], ca.SX) else ca.MX
+    ev = dae.events
+    n_samples = ev.sample_flags.numel() if ev else 0
+    s, init = symbolic.sym("s", n_samples), symbolic.sym("init")
+    if ev:
+        event_args = [dae.time, _vector(dae.states), _vector(dae.inputs), dae.parameter_vector(),
+                      dae.discrete_vector(), w, ev.sample_flags, ev.initial_flag]
+        events = ca.Function("events", event_args, [ev.indicators, ev.update_x, ev.update_d])
+        indicators, x_next, d_next = events(*args, outputs["w"], s, init)
+        start, interval = ev.sample_start, ev.sample_interval
+    else:
+        indicators, x_next, d_next = symbolic(0, 1), args[1], args[4]
+        start = interval = ca.SX(0, 1)  # (over the parameters' SX symbols, as the events')
+    return GeneratedFunctions(
+        f=ca.Function("f", args, [outputs["xdot"], loop_error], names, ["xdot", "loop_error"]),
+        g=ca.Function("g", args, [outputs["y"], loop_error], names, ["y", "loop_error"]),
+        algebraics=ca.Function("z", args, [outputs["z"], loop_error], names, ["z", "loop_error"]),
         d0=ca.Function("d0", [dae.parameter_vector()], [_vector(dae.discrete, lambda v: v.start)]),
-        indicators=ca.Function("indicators", list(args), [indicators], names, ["indicators"]),
-        update=ca.Function("update", [*args, s, init], [x_new, d_new],
+        indicators=ca.Function("indicators", args, [indicators], names, ["indicators"]),
+        update=ca.Function("update", [*args, s, init], [x_next, d_next],
                            [*names, "samples", "initial"], ["x_next", "d_next"]),
-        samples=ca.Function("samples", [dae.parameter_vector()], [ev.sample_start, ev.sample_interval],
+        samples=ca.Function("samples", [dae.parameter_vector()], [start, interval],
                             ["p"], ["start", "interval"]),
-        relation_ops=list(ev.relation_ops), relation_flags=list(ev.relation_flags),
-        exported=ev.exported)
+        loop_error=ca.Function("loop_error", args, [loop_error], names, ["error"]),
+        relation_ops=list(ev.relation_ops) if ev else [],
+        relation_flags=list(ev.relation_flags) if ev else [],
+        exported=ev.exported if ev else 0)
 
 
 def _vector(variables, attribute=lambda v: v.symbol):
     return ca.vertcat(*[attribute(v) for v in variables]) if variables else ca.SX(0, 1)
 
 
-def _values_mx(dae: DAE, steps, unknowns):
-    """MX arguments (t, x, u, p) and the unknowns' values when a Newton rootfinder is needed."""
-    args = (ca.MX.sym("t"), ca.MX.sym("x", len(dae.states)), ca.MX.sym("u", len(dae.inputs)),
+def _mx_arguments(dae: DAE):
+    return (ca.MX.sym("t"), ca.MX.sym("x", len(dae.states)), ca.MX.sym("u", len(dae.inputs)),
             ca.MX.sym("p", len(dae.parameters)), ca.MX.sym("d", len(dae.discrete)))
+
+
+LOOP_TOLERANCE = 1e-8
+"""A nonlinear loop's residual at its Newton solution above this, relative to the scale of its
+equations (``1 + |J w|``), is a failed solve."""
+
+
+def _values_mx(dae: DAE, steps, unknowns, args, plugin: str):
+    """The unknowns' values over MX ``args`` when Newton's method is needed, and the largest
+    relative residual of a loop's solution. ``plugin`` "newton" raises where Newton fails
+    (the CasADi model); "fast_newton" can be generated as C (the FMU), its failure is seen
+    in that residual."""
     value = {dae.time.name(): args[0]}
     for group, vec in ((dae.states, args[1]), (dae.inputs, args[2]), (dae.parameters, args[3]),
                        (dae.discrete, args[4])):
         value.update({v.symbol.name(): vec[k] for k, v in enumerate(group)})
 
+    errors = []
+    options = {"abstol": 1e-12, "max_iter": 50}
+    if plugin == "newton":
+        options["error_on_fail"] = True
+    else:
+        options.update(abstolStep=1e-14, error_on_fail=False)
     for n, step in enumerate(steps):
         exprs = ca.vertcat(*step.definitions) if isinstance(step, _Assign) else step.residual
         deps = [s for s in ca.symvar(exprs) if s.name() in value]
@@ -390,12 +441,16 @@ def _values_mx(dae: DAE, steps, unknowns):
         if isinstance(step, _Assign):
             out = ca.Function(f"block{n}", [dep_sx], [exprs])(dep_mx)
         else:
-            residual = ca.Function(f"block{n}", [ca.vertcat(*step.symbols), dep_sx], [exprs])
-            solver = ca.rootfinder(f"newton{n}", "newton", residual,
-                                   {"abstol": 1e-12, "max_iter": 50, "error_on_fail": True})
+            unknown = ca.vertcat(*step.symbols)
+            residual = ca.Function(f"block{n}", [unknown, dep_sx], [exprs])
+            solver = ca.rootfinder(f"newton{n}", plugin, residual, options)
             out = solver(ca.DM(step.guess), dep_mx)
+            scale = 1 + ca.fabs(ca.jacobian(exprs, unknown) @ unknown)
+            relative = ca.Function(f"loop{n}", [unknown, dep_sx], [ca.mmax(ca.fabs(exprs) / scale)])
+            errors.append(relative(out, dep_mx))
         value.update({s.name(): out[k] for k, s in enumerate(step.symbols)})
-    return args, [value[s.name()] for s in unknowns]
+    loop_error = ca.mmax(ca.vertcat(*errors)) if errors else ca.MX(0)
+    return [value[s.name()] for s in unknowns], loop_error
 
 
 RESIDUAL_TOLERANCE = 1e-8

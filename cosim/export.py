@@ -38,7 +38,7 @@ from pathlib import Path
 import casadi as ca
 
 from .atomic import write_atomic
-from .causalize import ExplicitODE, causalize
+from .causalize import LOOP_TOLERANCE, ExplicitODE, causalize
 from .model_description import FmuInterface, fmu_interface, model_description_xml
 from .modelica import load
 from .paths import c_sources_path, cache_dir, library_path
@@ -157,7 +157,6 @@ def export_fmu(ode: ExplicitODE, path: str | Path, fmi_version: int = 2,
         raise ValueError(f"model identifier {identifier!r} is not a valid C identifier")
     token = token or "{" + str(uuid.uuid4()) + "}"
     check_representable(ode)
-    _check_no_newton(ode)
     interface = fmu_interface(ode)
     with tempfile.TemporaryDirectory(prefix="rehab-cosim-fmu-") as tmp:
         sources = Path(tmp) / "sources"
@@ -179,16 +178,6 @@ def export_fmu(ode: ExplicitODE, path: str | Path, fmi_version: int = 2,
                     zf.write(file, file.relative_to(tmp).as_posix())
         write_atomic(path, archive.read_bytes())
     return path
-
-
-def _check_no_newton(ode: ExplicitODE) -> None:
-    """CasADi cannot generate C for its Newton rootfinder: refuse before gcc does."""
-    nonlinear = [b for b in ode.blocks if b.kind == "nonlinear"]
-    if nonlinear:
-        names = "; ".join(", ".join(b.variables) for b in nonlinear)
-        raise ExportError(f"cannot export {ode.name}: {len(nonlinear)} nonlinear algebraic "
-                          f"loop(s) ({names}) need a Newton solver, which the FMU code generator "
-                          "does not provide; the CasADi model (cosim.causalize) solves them")
 
 
 def default_port_map(ode: ExplicitODE) -> str:
@@ -220,37 +209,35 @@ def _toml_string(text: str) -> str:
 
 def _casadi_functions(ode: ExplicitODE, interface: FmuInterface) -> list[ca.Function]:
     """The model's functions, named as model.c calls them; every one over the discrete
-    variables ``d`` too (none for a continuous model)."""
-    t, x, u, p = (ca.SX.sym(n, ode.f.size1_in(k)) for k, n in enumerate(("t", "x", "u", "p")))
-    h = ode.hybrid
-    d = ca.SX.sym("d", h.d0.size1_out(0) if h else 0)
+    variables ``d`` too (none for a continuous model). f, y and z also give the largest
+    relative residual of a nonlinear loop's Newton solution."""
+    gen = ode.generated
+    # MX where Newton's method is in the graph (one solve shared by every output), else SX.
+    sym = ca.MX if gen.f.is_a("MXFunction") else ca.SX
+    t, x, u, p = (sym.sym(n, ode.f.size1_in(k)) for k, n in enumerate(("t", "x", "u", "p")))
+    d = sym.sym("d", gen.n_discrete)
     args = [t, x, u, p, d]
-    f, g, z_fn = (h.f, h.g, h.algebraics) if h else (ode.f, ode.g, ode.algebraics)
-    y = g(*args) if h else g(t, x, u, p)
-    z = z_fn(*args) if h else z_fn(t, x, u, p)
-    xdot = f(*args) if h else f(t, x, u, p)
+    (xdot, f_error), (y, y_error), (z, z_error) = gen.f(*args), gen.g(*args), gen.algebraics(*args)
     calculated = ode.dae.calculated
     c_expr = ca.vertcat(*[q.expression for q in calculated]) if calculated else ca.SX(0, 1)
     c = ca.Function("cg_c", [ode.dae.parameter_vector()], [c_expr])
-    dx, du = ca.SX.sym("dx", x.numel()), ca.SX.sym("du", u.numel())
+    dx, du = sym.sym("dx", x.numel()), sym.sym("du", u.numel())
     known, seed = ca.vertcat(x, u), ca.vertcat(dx, du)
-    y_out = y[interface.output_rows] if interface.output_rows else ca.SX(0, 1)
-    s, init = ca.SX.sym("s", h.samples.size1_out(0) if h else 0), ca.SX.sym("init")
-    empty = ca.SX(0, 1)
-    x_next, d_next = h.update(*args, s, init) if h else (x, empty)
-    start, interval = h.samples(p) if h else (empty, empty)
+    empty = sym(0, 1)
+    y_out = y[interface.output_rows] if interface.output_rows else empty
+    s, init = sym.sym("s", gen.n_samples), sym.sym("init")
     return [
-        ca.Function("cg_f", args, [xdot]),
-        ca.Function("cg_y", args, [y_out]),
-        ca.Function("cg_z", args, [z[interface.local_rows] if interface.local_rows else empty]),
+        ca.Function("cg_f", args, [xdot, f_error]),
+        ca.Function("cg_y", args, [y_out, y_error]),
+        ca.Function("cg_z", args, [z[interface.local_rows] if interface.local_rows else empty, z_error]),
         ca.Function("cg_x0", [p], [ode.x0(p)]),
-        ca.Function("cg_d0", [p], [h.d0(p) if h else empty]),
+        ca.Function("cg_d0", [p], [gen.d0(p)]),
         ca.Function("cg_c", [p], [c(p)]),
         ca.Function("cg_jvp", [*args, dx, du],
                     [ca.jtimes(xdot, known, seed), ca.jtimes(y_out, known, seed)]),
-        ca.Function("cg_ind", args, [h.indicators(*args) if h else empty]),
-        ca.Function("cg_upd", [*args, s, init], [x_next, d_next]),
-        ca.Function("cg_smp", [p], [start, interval]),
+        ca.Function("cg_ind", args, [gen.indicators(*args)]),
+        ca.Function("cg_upd", [*args, s, init], list(gen.update(*args, s, init))),
+        ca.Function("cg_smp", [p], list(gen.samples(p))),
     ]
 
 
@@ -265,8 +252,8 @@ def _write_sources(ode, interface, sources: Path, fmi_version, identifier, token
         "NX": len(ode.state_names), "NU": len(ode.input_names), "NP": len(ode.parameter_names),
         "NY": len(interface.output_rows), "NZ": len(interface.local_rows),
         "NC": len(ode.dae.calculated), "NVARS": len(interface.variables),
-        "ND": len(ode.dae.discrete), "NR": len(ode.hybrid.relation_ops) if ode.hybrid else 0,
-        "NS": ode.hybrid.samples.size1_out(0) if ode.hybrid else 0,
+        "ND": ode.generated.n_discrete, "NR": len(ode.generated.relation_ops),
+        "NS": ode.generated.n_samples,
         "SZ_ARG": max(fn.sz_arg() for fn in functions), "SZ_RES": max(fn.sz_res() for fn in functions),
         "SZ_W": max(fn.sz_w() for fn in functions), "SZ_IW": max(fn.sz_iw() for fn in functions),
     }
@@ -330,28 +317,41 @@ const VarInfo model_variables[MODEL_NVARS] = {{
 
 const double model_parameter_defaults[MODEL_NP + 1] = {{{_doubles(ode.parameters())}}};
 const double model_input_starts[MODEL_NU + 1] = {{{_doubles([0.0] * len(ode.input_names))}}};
-const int model_relation_ops[MODEL_NR + 1] = {{{_ints(ode.hybrid.relation_ops if ode.hybrid else [])}}};
-const int model_relation_flags[MODEL_NR + 1] = {{{_ints(ode.hybrid.relation_flags if ode.hybrid else [])}}};
+const int model_relation_ops[MODEL_NR + 1] = {{{_ints(ode.generated.relation_ops)}}};
+const int model_relation_flags[MODEL_NR + 1] = {{{_ints(ode.generated.relation_flags)}}};
+
+/* 0, the CasADi function's failure, or MODEL_LOOP_FAILED if a nonlinear loop's Newton
+ * iteration left a residual above the tolerance. */
+static int loop_status(int rc, double loop_error) {{
+    if (rc != 0) return rc;
+    return (loop_error <= {LOOP_TOLERANCE!r}) ? 0 : MODEL_LOOP_FAILED;
+}}
 
 int model_derivatives(double t, const double* x, const double* u, const double* p, const double* d,
                       double* xdot, double* w, long long* iw) {{
     const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p, d}};
-    double* res[MODEL_SZ_RES] = {{xdot}};
-    return cg_f(arg, res, iw, w, 0);
+    double loop_error = 0.0;
+    double* res[MODEL_SZ_RES] = {{xdot, &loop_error}};
+    int rc = cg_f(arg, res, iw, w, 0); /* (before loop_error is read) */
+    return loop_status(rc, loop_error);
 }}
 
 int model_outputs(double t, const double* x, const double* u, const double* p, const double* d,
                   double* y, double* w, long long* iw) {{
     const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p, d}};
-    double* res[MODEL_SZ_RES] = {{y}};
-    return cg_y(arg, res, iw, w, 0);
+    double loop_error = 0.0;
+    double* res[MODEL_SZ_RES] = {{y, &loop_error}};
+    int rc = cg_y(arg, res, iw, w, 0); /* (before loop_error is read) */
+    return loop_status(rc, loop_error);
 }}
 
 int model_locals(double t, const double* x, const double* u, const double* p, const double* d,
                  double* z, double* w, long long* iw) {{
     const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p, d}};
-    double* res[MODEL_SZ_RES] = {{z}};
-    return cg_z(arg, res, iw, w, 0);
+    double loop_error = 0.0;
+    double* res[MODEL_SZ_RES] = {{z, &loop_error}};
+    int rc = cg_z(arg, res, iw, w, 0); /* (before loop_error is read) */
+    return loop_status(rc, loop_error);
 }}
 
 int model_start_states(const double* p, double* x0, double* w, long long* iw) {{

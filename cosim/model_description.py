@@ -78,7 +78,7 @@ def fmu_interface(ode: ExplicitODE) -> FmuInterface:
     algebraic_names = [v.name for v in dae.algebraics]
     output_rows = [k for k, n in enumerate(dae.outputs) if n not in state_names]
     non_state_outputs = {dae.outputs[k] for k in output_rows}
-    exported = dae.discrete[:ode.hybrid.exported] if ode.hybrid else []
+    exported = dae.discrete[:ode.generated.exported]
     discrete_names = {v.name for v in exported}
     bad = non_state_outputs - set(algebraic_names) - discrete_names
     if bad:
@@ -131,7 +131,7 @@ def fmu_interface(ode: ExplicitODE) -> FmuInterface:
             rows.append(dict(name=v.name, kind="discrete", index=i, causality="local",
                              variability="discrete", initial="calculated", start=None,
                              unit=v.unit, description=v.description))
-    for i in range(len(ode.hybrid.relation_ops) if ode.hybrid else 0):
+    for i in range(len(ode.generated.relation_ops)):
         rows.append(dict(name=f"{INDICATOR_NAME}[{i + 1}]", kind="indicator", index=i,
                          causality="local", variability="continuous", initial="calculated",
                          start=None, description="Event indicator: left minus right side of a "
@@ -160,12 +160,12 @@ def _tunable_parameters(ode: ExplicitODE) -> list[bool]:
     """A parameter is tunable when the equations use it; fixed when only start values do."""
     args = [ca.SX.sym(n, ode.f.size1_in(k)) for k, n in enumerate(("t", "x", "u", "p"))]
     exprs = ca.vertcat(ode.f(*args), ode.g(*args), ode.algebraics(*args))
-    h = ode.hybrid
-    if h:
-        d = ca.SX.sym("d", h.d0.size1_out(0))
-        s, init = ca.SX.sym("s", h.samples.size1_out(0)), ca.SX.sym("init")
-        exprs = ca.vertcat(exprs, h.f(*args, d), h.indicators(*args, d), *h.update(*args, d, s, init),
-                           *h.samples(args[3]))
+    gen = ode.generated
+    if gen.n_discrete:
+        d = ca.SX.sym("d", gen.n_discrete)
+        s, init = ca.SX.sym("s", gen.n_samples), ca.SX.sym("init")
+        exprs = ca.vertcat(exprs, gen.f(*args, d)[0], gen.indicators(*args, d),
+                           *gen.update(*args, d, s, init), *gen.samples(args[3]))
     p = args[3]
     return [bool(ca.depends_on(exprs, p[k])) for k in range(p.numel())]
 

@@ -250,27 +250,6 @@ def test_a_huge_array_is_refused_before_it_is_expanded(tmp_path):
         load(path, "Big")
 
 
-def test_a_nonlinear_loop_is_inspected_but_refused_at_build_naming_its_variables(tmp_path, capsys):
-    path = write(tmp_path, "loop.mo", """\
-        model Loop
-          Real x(start = 1);
-          Real z(start = 0.5);
-          Real w(start = 0.5);
-          output Real y = z;
-        equation
-          der(x) = -z;
-          z + sin(z) + w = x;
-          w^3 + w = z;
-        end Loop;
-        """)
-    assert main(["inspect", "Loop", "--source", str(path)]) == 0
-    assert "1 nonlinear" in capsys.readouterr().out
-    assert main(["build", "Loop", "--source", str(path), "--out", str(tmp_path / "out")]) == 1
-    err = capsys.readouterr().err
-    assert "cannot export Loop: 1 nonlinear algebraic loop(s) (z, w) need a Newton solver" in err
-    assert "gcc" not in err and not list(tmp_path.rglob("*.fmu"))
-
-
 DERIVATIVE_CASES = [
     # (equation of x, x' by hand as a function of (t, x, u, p))
     ("der(L*x) = u - R*x", lambda t, x, u: (u - 2.0 * x) / 0.5),       # L, R parameters

@@ -254,7 +254,8 @@ static int relation_holds(int op, double z) {
 int core_crossed(Core* core, double t, const double* x) {
     CoreState* s = &core->s;
     if (MODEL_NR == 0) return 0;
-    if (model_indicators(t, x, s->u, s->p, s->d, core->ind, core->w, core->iw) != 0) return -1;
+    core->failure = model_indicators(t, x, s->u, s->p, s->d, core->ind, core->w, core->iw);
+    if (core->failure != 0) return -1;
     for (int k = 0; k < MODEL_NR; ++k)
         if (relation_holds(model_relation_ops[k], core->ind[k]) != (s->d[model_relation_flags[k]] != 0.0))
             return 1;
@@ -264,6 +265,12 @@ int core_crossed(Core* core, double t, const double* x) {
 CoreStatus core_terminate(Core* core) {
     core->s.mode = MODE_TERMINATED;
     return CORE_OK;
+}
+
+const char* core_failure(int rc) {
+    return rc == MODEL_LOOP_FAILED
+        ? "the Newton iteration of a nonlinear algebraic loop did not converge"
+        : "model equations could not be evaluated";
 }
 
 /* ------------------------------------------------------------------------ variable access */
@@ -287,8 +294,7 @@ static CoreStatus refresh(Core* core, int what) {
     if (what == CACHE_Z) rc = model_locals(s->time, s->x, s->u, s->p, s->d, core->z, core->w, core->iw);
     if (what == CACHE_IND) rc = model_indicators(s->time, s->x, s->u, s->p, s->d, core->ind, core->w, core->iw);
     if (what == CACHE_C) rc = model_calculated_parameters(s->p, core->c, core->w, core->iw);
-    if (rc != 0)
-        return FAIL(core, CORE_ERROR, "model equations could not be evaluated at t = %.17g", s->time);
+    if (rc != 0) return FAIL(core, CORE_ERROR, "%s at t = %.17g", core_failure(rc), s->time);
     core->cache_valid |= what;
     return CORE_OK;
 }

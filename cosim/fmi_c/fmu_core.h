@@ -35,6 +35,11 @@ extern const double model_input_starts[MODEL_NU + 1];
  * index of its relation flag among the discrete variables d. */
 extern const int model_relation_ops[MODEL_NR + 1];
 extern const int model_relation_flags[MODEL_NR + 1];
+/* Returned by model_derivatives, model_outputs and model_locals when a nonlinear algebraic
+ * loop's Newton iteration did not converge. */
+#define MODEL_LOOP_FAILED 2
+/* The message of a failed model function's return code. */
+const char* core_failure(int rc);
 /* Each returns 0 on success; w and iw are work arrays of MODEL_SZ_W and MODEL_SZ_IW.
  * d are the discrete variables (constant between events; none for a continuous model). */
 int model_derivatives(double t, const double* x, const double* u, const double* p, const double* d,
@@ -108,6 +113,7 @@ typedef struct {
     CoreLogger logger;
     void* logger_env;
     int cache_valid; /* bit mask of CACHE_* */
+    int failure;     /* return code of the last failed model function */
     double xdot[MODEL_NX + 1];
     double y[MODEL_NY + 1];
     double z[MODEL_NZ + 1];

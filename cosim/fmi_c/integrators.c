@@ -20,8 +20,8 @@ static const char* state_name(int i) {
 
 static int rhs(Core* core, double t, const double* x, double* dx) {
     CoreState* s = &core->s;
-    if (model_derivatives(t, x, s->u, s->p, s->d, dx, core->w, core->iw) != 0) return -1;
-    return 0;
+    core->failure = model_derivatives(t, x, s->u, s->p, s->d, dx, core->w, core->iw);
+    return core->failure != 0;
 }
 
 static int first_nonfinite(const double* v) {
@@ -31,8 +31,7 @@ static int first_nonfinite(const double* v) {
 }
 
 static CoreStatus model_failed(Core* core, double t) {
-    core_log(core, CORE_ERROR, "logStatusError",
-             "model equations could not be evaluated at t = %.17g", t);
+    core_log(core, CORE_ERROR, "logStatusError", "%s at t = %.17g", core_failure(core->failure), t);
     return CORE_ERROR;
 }
 
