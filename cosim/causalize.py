@@ -12,7 +12,8 @@ blocks are solved in order:
   matrix is the mass matrix ``M(q)``;
 * a nonlinear block is solved at run time by CasADi's Newton rootfinder.
 
-Structurally singular and high-index systems are rejected with the equations and
+Higher-index systems are first reduced (:mod:`cosim.index_reduction`, after
+:mod:`cosim.state_aliases`); structurally singular ones are rejected with the equations and
 variables at fault.
 """
 
@@ -27,6 +28,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_bipartite_matching
 
 from .modelica import DAE, ModelicaError
+from .index_reduction import reduce_index
 from .state_aliases import merge_aliased_states
 
 __all__ = ["CausalizationError", "BLTBlock", "GeneratedFunctions", "ExplicitODE", "causalize"]
@@ -143,7 +145,7 @@ class ExplicitODE:
 
 def causalize(dae: DAE) -> ExplicitODE:
     """Bring ``dae`` into explicit ODE form; see the module docstring for the method."""
-    dae = merge_aliased_states(dae)
+    dae = reduce_index(merge_aliased_states(dae))
     unknowns = [*dae.derivatives, *[v.symbol for v in dae.algebraics]]
     names = [s.name() for s in unknowns]
     w = ca.vertcat(*unknowns)
@@ -169,8 +171,8 @@ def _check_structure(dae: DAE, incidence: ca.Sparsity, names: list[str]) -> None
         raise CausalizationError(
             f"{dae.name}: {len(free_eqs)} equation(s) contain no derivative or algebraic "
             f"unknown, only states, inputs and parameters: {shown}. Such a constraint on the "
-            "states makes the DAE high-index; index reduction is not supported, so write the "
-            "model in minimal coordinates (e.g. joint angles)."
+            "states makes the DAE high-index, and index reduction could not resolve it: check "
+            "the equation, or write the model in minimal coordinates (e.g. joint angles)."
         )
     graph = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
     match = maximum_bipartite_matching(graph, perm_type="column")
@@ -434,7 +436,12 @@ def _values_mx(dae: DAE, steps, unknowns, args, plugin: str):
     else:
         options.update(abstolStep=1e-14, error_on_fail=False)
     for n, step in enumerate(steps):
-        exprs = ca.vertcat(*step.definitions) if isinstance(step, _Assign) else step.residual
+        if isinstance(step, _Assign):  # (a torn block's assignments use its tear variables)
+            _, explicit = ca.substitute_inplace(step.symbols, list(step.definitions),
+                                                list(step.definitions), False)
+            exprs = ca.vertcat(*explicit)
+        else:
+            exprs = step.residual
         deps = [s for s in ca.symvar(exprs) if s.name() in value]
         dep_sx = ca.vertcat(*deps) if deps else ca.SX(0, 1)
         dep_mx = ca.vertcat(*[value[s.name()] for s in deps]) if deps else ca.MX(0, 1)

@@ -85,9 +85,10 @@ def test_nonlinear_block_solved_by_newton(tmp_path):
         assert float(ode.algebraics(0, [x], [], ode.parameters())) == pytest.approx(z, rel=1e-10)
 
 
-def test_high_index_pendulum_is_rejected(tmp_path):
-    with pytest.raises(CausalizationError, match=r"high-index") as info:
-        compile_text(tmp_path, "Pendulum", """\
+def test_a_high_index_pendulum_is_reduced_with_the_states_its_start_suits(tmp_path):
+    """Started horizontal (x = L, y = 0), y determines x well: y and vy are the states
+    (tests/test_index_reduction.py checks the motion)."""
+    ode = compile_text(tmp_path, "Pendulum", """\
             model Pendulum
               parameter Real L = 1 "length";
               Real x(start=1) "x";
@@ -103,7 +104,7 @@ def test_high_index_pendulum_is_rejected(tmp_path):
               x^2 + y^2 = L^2;
             end Pendulum;
             """)
-    assert "x^2" in str(info.value) or "sq(x)" in str(info.value)
+    assert ode.state_names == ["y", "vy"]
 
 
 def test_structurally_singular_system_is_rejected(tmp_path):
@@ -115,7 +116,7 @@ def test_structurally_singular_system_is_rejected(tmp_path):
               Real z1 "z1";
               Real z2 "z2";
             equation
-              der(x) = -x + z1;
+              der(x) = -x;
               z2 = x;
               z2 = 2*x;
             end Singular;
