@@ -77,6 +77,11 @@ class GeneratedFunctions:
     relation_flags: list[int] = field(default_factory=list)
     exported: int = 0
     """The first ``exported`` discrete variables are the model's; the rest are flags."""
+    initial_states: ca.Function | None = None
+    """With initial equations: ``(t, x, u, p) -> (x0, error)``, the states that satisfy them
+    (Newton's method from ``x``, whose fixed states it keeps), and its relative residual."""
+    free_states: list[int] = field(default_factory=list)
+    """The states the initial equations determine (the others keep their start values)."""
 
     @property
     def n_discrete(self) -> int:
@@ -332,6 +337,8 @@ def _assemble(dae: DAE, steps, w) -> ExplicitODE:
     x0 = ca.Function("x0", [dae.parameter_vector()], [starts], ["p"], ["x0"])
 
     generated = _generated(dae, args, w, _outputs(dae, args, w_code), loop_error)
+    if dae.initial.numel():
+        x0, generated.initial_states = _initialization(dae, w, generated)
     outputs = _outputs(dae, args, w_values)
     names = ["t", "x", "u", "p"]
     view = ca.Function("d_view", [t, x, u, p], [_continuous_view(generated, t, x, u, p)])
@@ -344,6 +351,68 @@ def _assemble(dae: DAE, steps, w) -> ExplicitODE:
     _check_finite_defaults(ode)
     _check_residual(ode, w, view)
     return ode
+
+
+def _initialization(dae: DAE, w, generated: GeneratedFunctions):
+    """The initial states from the initial equations: a Newton solve for the states not
+    fixed (as many as there are initial equations, chosen by a matching), the rest at their
+    start values. Returns ``x0(p)`` (at t = 0 and zero inputs; raises where Newton fails)
+    and the generatable ``(t, x, u, p) -> (x0, error)`` for the FMU."""
+    n_eq, free = dae.initial.numel(), [k for k, fixed in enumerate(dae.fixed) if not fixed]
+    if n_eq > len(free):
+        raise CausalizationError(f"{dae.name}: the initialisation is over-determined: {n_eq} initial "
+                                 f"equation(s) for {len(free)} state(s) not fixed")
+    G = ca.Function("G", [dae.time, _vector(dae.states), _vector(dae.inputs), dae.parameter_vector(),
+                          dae.discrete_vector(), w], [dae.initial])
+    t, x, u, p = (ca.MX.sym(n, k) for n, k in (("t", 1), ("x", len(dae.states)),
+                                               ("u", len(dae.inputs)), ("p", len(dae.parameters))))
+    known = ca.vertcat(t, x, u, p)
+
+    def residual_of(unknown, chosen):
+        state = ca.vertcat(*[unknown[chosen.index(k)] if k in chosen else x[k] for k in range(len(dae.states))])
+        d = generated.d0(p)
+        xdot, _ = generated.f(t, state, u, p, d)
+        z, _ = generated.algebraics(t, state, u, p, d)
+        return state, G(t, state, u, p, d, ca.vertcat(xdot, z))
+
+    every = ca.MX.sym("x_free", len(free))
+    free = _matched_states(dae, free, ca.jacobian(residual_of(every, free)[1], every).sparsity())
+    generated.free_states = free
+    unknown = ca.MX.sym("x_free", len(free))
+    _, residual = residual_of(unknown, free)
+    solved = {}
+    for plugin in ("newton", "fast_newton"):
+        options = {"abstol": 1e-12, "max_iter": 50}
+        options.update({"error_on_fail": True} if plugin == "newton" else
+                       {"abstolStep": 1e-14, "error_on_fail": False})
+        solve = ca.rootfinder(f"initial_{plugin}", plugin,
+                              ca.Function("init", [unknown, known], [residual]), options)
+        x_free = solve(x[free], known)
+        values = ca.vertcat(*[x_free[free.index(k)] if k in free else x[k] for k in range(len(dae.states))])
+        scale = 1 + ca.mmax(ca.fabs(ca.jacobian(residual, unknown) @ unknown))
+        error = ca.Function("init_error", [unknown, known], [ca.mmax(ca.fabs(residual)) / scale])
+        solved[plugin] = (values, error(x_free, known))
+    starts = ca.Function("starts", [dae.parameter_vector()], [_vector(dae.states, lambda v: v.start)])
+    at_zero = ca.Function("x0_at", [t, x, u, p], [solved["newton"][0]])
+    x0 = ca.Function("x0", [p], [at_zero(0, starts(p), ca.DM.zeros(u.numel()), p)], ["p"], ["x0"])
+    initial_states = ca.Function("initial_states", [t, x, u, p], list(solved["fast_newton"]),
+                                 ["t", "x", "u", "p"], ["x0", "error"])
+    return x0, initial_states
+
+
+def _matched_states(dae: DAE, free: list[int], sparsity: ca.Sparsity) -> list[int]:
+    """The free states the initial equations determine, one per equation (a matching on how
+    the equations, through the model's, depend on them); the others keep their starts."""
+    n_eq = dae.initial.numel()
+    rows, cols = sparsity.get_triplet()
+    graph = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_eq, len(free)))
+    match = maximum_bipartite_matching(graph, perm_type="column")
+    if (match < 0).any():
+        k = int(np.flatnonzero(match < 0)[0])
+        raise CausalizationError(f"{dae.name}: the initial equations do not determine the states: "
+                                 f"initial equation 0 = {dae.initial[k]} has no state left to fix "
+                                 "(the others are fixed, or taken by other initial equations)")
+    return sorted(free[c] for c in match)
 
 
 def _outputs(dae: DAE, args, w_values) -> dict:

@@ -230,7 +230,7 @@ def _casadi_functions(ode: ExplicitODE, interface: FmuInterface) -> list[ca.Func
         ca.Function("cg_f", args, [xdot, f_error]),
         ca.Function("cg_y", args, [y_out, y_error]),
         ca.Function("cg_z", args, [z[interface.local_rows] if interface.local_rows else empty, z_error]),
-        ca.Function("cg_x0", [p], [ode.x0(p)]),
+        ca.Function("cg_x0", [p], [_start_values(ode)(p) if gen.initial_states else ode.x0(p)]),
         ca.Function("cg_d0", [p], [gen.d0(p)]),
         ca.Function("cg_c", [p], [c(p)]),
         ca.Function("cg_jvp", [*args, dx, du],
@@ -238,7 +238,16 @@ def _casadi_functions(ode: ExplicitODE, interface: FmuInterface) -> list[ca.Func
         ca.Function("cg_ind", args, [gen.indicators(*args)]),
         ca.Function("cg_upd", [*args, s, init], list(gen.update(*args, s, init))),
         ca.Function("cg_smp", [p], list(gen.samples(p))),
+        ca.Function("cg_init", [t, x, u, p], list(gen.initial_states(t, x, u, p)) if gen.initial_states
+                    else [x, sym(0)]),
     ]
+
+
+def _start_values(ode: ExplicitODE) -> ca.Function:
+    """The states' start values (the guesses of the initial equations' Newton solve)."""
+    starts = [v.start for v in ode.dae.states]
+    return ca.Function("starts", [ode.dae.parameter_vector()],
+                       [ca.vertcat(*starts) if starts else ca.SX(0, 1)])
 
 
 def _write_sources(ode, interface, sources: Path, fmi_version, identifier, token, interfaces) -> None:
@@ -253,7 +262,7 @@ def _write_sources(ode, interface, sources: Path, fmi_version, identifier, token
         "NY": len(interface.output_rows), "NZ": len(interface.local_rows),
         "NC": len(ode.dae.calculated), "NVARS": len(interface.variables),
         "ND": ode.generated.n_discrete, "NR": len(ode.generated.relation_ops),
-        "NS": ode.generated.n_samples,
+        "NS": ode.generated.n_samples, "HAS_INITIAL_EQUATIONS": int(ode.generated.initial_states is not None),
         "SZ_ARG": max(fn.sz_arg() for fn in functions), "SZ_RES": max(fn.sz_res() for fn in functions),
         "SZ_W": max(fn.sz_w() for fn in functions), "SZ_IW": max(fn.sz_iw() for fn in functions),
     }
@@ -358,6 +367,15 @@ int model_start_states(const double* p, double* x0, double* w, long long* iw) {{
     const double* arg[MODEL_SZ_ARG] = {{p}};
     double* res[MODEL_SZ_RES] = {{x0}};
     return cg_x0(arg, res, iw, w, 0);
+}}
+
+int model_initial_states(double t, const double* x, const double* u, const double* p, double* x0,
+                         double* w, long long* iw) {{
+    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p}};
+    double error = 0.0;
+    double* res[MODEL_SZ_RES] = {{x0, &error}};
+    int rc = cg_init(arg, res, iw, w, 0); /* (before error is read) */
+    return rc != 0 ? rc : (error <= {LOOP_TOLERANCE!r}) ? 0 : MODEL_INIT_FAILED;
 }}
 
 int model_start_discrete(const double* p, double* d0, double* w, long long* iw) {{

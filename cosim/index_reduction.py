@@ -300,8 +300,10 @@ class _Problem:
         if n_unknown != len(self.eqs):
             raise IndexReductionError(f"{self.dae.name}: index reduction left {len(self.eqs)} "
                                       f"equations for {n_unknown} unknowns")
+        fixed = dict(zip((v.name for v in self.dae.states), self.dae.fixed))
         return dataclasses.replace(self.dae, states=states, derivatives=derivatives,
-                                   algebraics=algebraics, residual=ca.vertcat(*self.eqs))
+                                   algebraics=algebraics, residual=ca.vertcat(*self.eqs),
+                                   fixed=[fixed.get(v.name, False) for v in states])
 
     def _is_state_derivative(self, j: int, dummies: set[int]) -> bool:
         parent = self.vars[j].parent

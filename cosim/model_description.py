@@ -90,11 +90,12 @@ def fmu_interface(ode: ExplicitODE) -> FmuInterface:
     rows: list[dict] = [dict(name="time", kind="time", index=0, causality="independent",
                              variability="continuous", initial=None, start=None, unit="s",
                              description="Simulation time")]
+    free = set(ode.generated.free_states)  # (solved from initial equations: start a guess)
     for i, v in enumerate(dae.states):
         rows.append(dict(name=v.name, kind="state", index=i,
                          causality="output" if v.name in outputs else "local",
-                         variability="continuous", initial="exact", start=float(x0[i]),
-                         unit=v.unit, description=v.description))
+                         variability="continuous", initial="approx" if i in free else "exact",
+                         start=float(x0[i]), unit=v.unit, description=v.description))
     for i, v in enumerate(dae.states):
         rows.append(dict(name=f"der({v.name})", kind="derivative", index=i, causality="local",
                          variability="continuous", initial="calculated", start=None,
@@ -189,6 +190,8 @@ def _dependencies(ode: ExplicitODE, variables: list[FmuVariable], output_rows: l
     runtime: dict[int, list[int]] = {}
     initial: dict[int, list[int]] = {}
     for v in variables:
+        if v.kind == "state" and v.initial == "approx":  # from the initial equations
+            initial[v.vr] = [vr[(kind, k)] for kind, sym in known[1:] for k in range(sym.numel())]
         if v.kind == "state" and v.causality == "output":
             runtime[v.vr] = [v.vr]
         elif v.kind in ("output", "derivative"):
@@ -366,4 +369,5 @@ def _variables_fmi3(root: ET.Element, interface: FmuInterface) -> None:
 
 def _initial_unknowns(interface: FmuInterface) -> list[FmuVariable]:
     return [v for v in interface.variables
-            if v.initial == "calculated" and v.kind in ("output", "derivative", "calculated")]
+            if v.initial == "calculated" and v.kind in ("output", "derivative", "calculated")
+            or v.initial == "approx" and v.kind == "state"]

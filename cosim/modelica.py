@@ -93,6 +93,11 @@ class DAE:
     then the relation and condition flags of :attr:`events`."""
     events: Events | None = None
     """The model's events (None for a purely continuous model)."""
+    initial: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
+    """Initial equations ``0 = G(t, x, der(x), z, u, p)`` beyond start values: with them, the
+    states not fixed are unknowns of the initialisation (their starts are guesses)."""
+    fixed: list[bool] = field(default_factory=list)
+    """Per state: ``fixed = true`` given."""
 
     def variable(self, name: str) -> Variable:
         """The state, algebraic or input called ``name``."""
@@ -594,10 +599,10 @@ def _check_supported(flat, tree, qualified: str, where: str, files: list[Path] =
             elif op not in _PYMOCA_BUILTINS | _OUR_BUILTINS | _EVENT_BUILTINS and not hasattr(ca.MX, op) and op not in functions:
                 self._found(f"call of the built-in function {op}(), which is not supported")
 
-    if cls.initial_equations:
-        finder_problem = ("initial equation other than a variable = an expression of parameters "
-                          "(a steady state der(x) = 0, an implicit condition); use start values "
-                          "with fixed=true")
+    plain = all(isinstance(eq, ast.Equation) for eq in cls.initial_equations)
+    if not plain or getattr(cls, "initial_statements", None):
+        finder_problem = ("initial equation other than 'expression = expression' (a for-, if- or "
+                          "when-equation, an initial algorithm)")
     elif getattr(cls, "statements", None):
         finder_problem = "algorithm section in a model (write equations instead)"
     else:
@@ -821,6 +826,8 @@ def _to_dae(model, flat_class, qualified: str, source: Path, where: str, events:
     a_values = sx_of([(a.start, a.symbol.shape) for a in model.alg_states])
     d_values = sx_of([(_start_or_zero(d.value), d.symbol.shape) for d in discrete_mx])
     residual = ca.vertcat(*[ca.vec(e) for e in syms.to_sx(model.equations)])
+    initial = ca.vertcat(*[ca.vec(e) for e in syms.to_sx(model.initial_equations)]) \
+        if model.initial_equations else ca.SX(0, 1)
     if events.pres:  # between events, pre(v) is v
         residual = ca.substitute(residual, ca.vertcat(*[introduced[id(p)] for p, _ in events.pres]),
                                  ca.vertcat(*syms.to_sx([o for _, o in events.pres])))
@@ -834,7 +841,7 @@ def _to_dae(model, flat_class, qualified: str, source: Path, where: str, events:
     def eliminate(expr: ca.SX) -> ca.SX:
         return ca.substitute(expr, ca.vertcat(*fixed_syms), ca.vertcat(*fixed_vals)) if bound else expr
 
-    residual = eliminate(residual)
+    residual, initial = eliminate(residual), eliminate(initial)
 
     def with_starts(variables, values):
         starts = ca.vertsplit(eliminate(ca.vertcat(*values))) if values else []
@@ -855,9 +862,19 @@ def _to_dae(model, flat_class, qualified: str, source: Path, where: str, events:
     output_names = [v.name for v in itertools.chain(states, algebraics, inputs, discrete)
                     if v.name.split("[")[0] in top_outputs]
     dae = DAE(qualified, source, time, states, derivatives, algebraics, inputs, output_names,
-              free, calculated, structural, residual, flat_class.comment or "", discrete, event_sx)
+              free, calculated, structural, residual, flat_class.comment or "", discrete, event_sx,
+              initial, _fixed_states(flat_class, states))
     _check_residual(dae, where)
     return dae
+
+
+def _fixed_states(flat_class, states: list[Variable]) -> list[bool]:
+    """Per state: whether ``fixed = true`` was given (its start is its initial value)."""
+    def fixed(name):
+        symbol = flat_class.symbols.get(name.split("[")[0])
+        return getattr(getattr(symbol, "fixed", None), "value", None) is True
+
+    return [fixed(v.name) for v in states]
 
 
 def _start_or_zero(value):

@@ -97,6 +97,7 @@ def _demote(dae: DAE, demoted: dict[int, tuple[int, float]]) -> DAE:
     return dataclasses.replace(
         dae,
         states=[dae.states[k] for k in keep],
+        fixed=[dae.fixed[k] for k in keep] if dae.fixed else [],
         derivatives=[dae.derivatives[k] for k in keep],
         algebraics=[*dae.algebraics, *[dae.states[index[key]] for key in demoted]],
         residual=ca.substitute(dae.residual, ca.vertcat(*old), ca.vertcat(*new)),

@@ -418,7 +418,8 @@ def test_what_an_algorithm_section_cannot_do_is_named(tmp_path, body, what):
 
 def test_initial_equations_that_give_a_value_become_start_values(tmp_path):
     """initial equation x = 3*a; v = -a: the states start there, for any a (by hand); a
-    steady state der(x) = 0 is still refused, with its line."""
+    steady state der(x) = 0, der(v) = 0 is solved (x = a, v = 0); der(x) = 0 with v = 0 fixes
+    v twice and leaves x open, which is named."""
     from cosim.causalize import causalize
 
     model = """\
@@ -437,9 +438,13 @@ def test_initial_equations_that_give_a_value_become_start_values(tmp_path):
     ode = causalize(load(path, "IE"))
     for a in (2.0, 5.0):
         assert np.asarray(ode.x0(ode.parameters(a=a)), float).ravel().tolist() == [3 * a, -a]
-    steady = write(tmp_path, "Steady.mo", model.replace("IE", "Steady").replace("{initial}", "der(x) = 0;\n  v = 0;"))
-    with pytest.raises(ModelicaError, match=r"Steady\.mo:5: unsupported construct: initial equation other than"):
-        load(steady, "Steady")
+    steady = write(tmp_path, "Steady.mo", model.replace("IE", "Steady").replace("{initial}", "der(x) = 0;\n  der(v) = 0;"))
+    ode = causalize(load(steady, "Steady"))
+    for a in (2.0, 5.0):
+        assert np.asarray(ode.x0(ode.parameters(a=a)), float).ravel() == pytest.approx([a, 0.0], abs=1e-12)
+    open_x = write(tmp_path, "Open.mo", model.replace("IE", "Open").replace("{initial}", "der(x) = 0;\n  v = 0;"))
+    with pytest.raises(ModelicaError, match=r"Open: the initial equations do not determine the states"):
+        causalize(load(open_x, "Open"))
 
 
 def test_cross_skew_and_product(tmp_path):

@@ -139,6 +139,14 @@ CoreStatus core_exit_initialization(Core* core) {
         if (!isfinite(s->x[i]))
             return FAIL(core, CORE_ERROR, "start value of state %d is not finite", i);
     }
+    if (MODEL_HAS_INITIAL_EQUATIONS) {
+        int rc = model_initial_states(s->time, s->x, s->u, s->p, x0, core->w, core->iw);
+        if (rc != 0)
+            return FAIL(core, CORE_ERROR, "%s at t = %.17g", rc == MODEL_INIT_FAILED
+                        ? "the initial equations could not be solved (Newton's method did not "
+                          "converge from the start values)" : core_failure(rc), s->time);
+        memcpy(s->x, x0, sizeof(s->x));
+    }
     s->h = 0.0;
     s->last_successful_time = s->time;
     core->cache_valid = 0;

@@ -38,6 +38,8 @@ extern const int model_relation_flags[MODEL_NR + 1];
 /* Returned by model_derivatives, model_outputs and model_locals when a nonlinear algebraic
  * loop's Newton iteration did not converge. */
 #define MODEL_LOOP_FAILED 2
+/* Returned by model_initial_states when Newton's method did not solve the initial equations. */
+#define MODEL_INIT_FAILED 3
 /* The message of a failed model function's return code. */
 const char* core_failure(int rc);
 /* Each returns 0 on success; w and iw are work arrays of MODEL_SZ_W and MODEL_SZ_IW.
@@ -50,6 +52,10 @@ int model_locals(double t, const double* x, const double* u, const double* p, co
                  double* z, double* w, long long* iw);
 int model_start_states(const double* p, double* x0, double* w, long long* iw);
 int model_start_discrete(const double* p, double* d0, double* w, long long* iw);
+/* The states that satisfy the initial equations (Newton's method from x, whose fixed states
+ * it keeps); x0 = x when the model has none. */
+int model_initial_states(double t, const double* x, const double* u, const double* p, double* x0,
+                         double* w, long long* iw);
 int model_calculated_parameters(const double* p, double* c, double* w, long long* iw);
 /* Forward directional derivatives (CasADi AD): dxdot = df/dx dx + df/du du, dy likewise. */
 int model_directional(double t, const double* x, const double* u, const double* p, const double* d,
