@@ -137,11 +137,18 @@ def load(source: str | Path, class_name: str) -> DAE:
     """
     source = Path(source)
     files = _modelica_files(source)
-    tree = _parse(files)
+    tree, conditional = _parse(files)
+    _indexed_bindings_as_expressions(tree)
     qualified = _resolve_class(tree, class_name, source)
     where = f"{source}: class {qualified}"
     flat = _flatten(tree, qualified, where)
+    _check_no_conditional_components(tree, qualified, flat.classes[qualified], conditional)
     _symbols_as_references(flat.classes[qualified])
+    _package_constants(tree, flat.classes[qualified], qualified)
+    _enumerations_as_integers(tree, flat.classes[qualified])
+    for cls in flat.classes.values():  # CasADi names a function by an identifier: P.f as P_f
+        if cls.type == "function":
+            cls.name = cls.name.replace(".", "_")
     _resolve_end(flat.classes[qualified], where)
     _expand_array_literals(flat.classes[qualified])
     _algorithm_as_equations(flat.classes[qualified], files, qualified, where)
@@ -190,9 +197,10 @@ def _check_nesting(path: Path, text: str) -> None:
 
 
 def _parse(files: list[Path]):
+    """The files parsed into one tree, and the conditional components of each file."""
     from pymoca import parser
 
-    tree = None
+    tree, conditional = None, {}
     for path in files:
         try:
             text = path.read_text(encoding="utf-8")
@@ -209,10 +217,11 @@ def _parse(files: list[Path]):
         except Exception as exc:  # pymoca raises bare exceptions for some grammar it lacks
             raise ModelicaError(f"{path}: pymoca cannot parse this file: {exc}") from None
         _check_end_names(text, path)
+        conditional[path] = _conditional_components(text)
         if parsed is None:
             continue
         tree = parsed if tree is None else (tree.extend(parsed) or tree)
-    return tree
+    return tree, conditional
 
 
 _TOKEN = re.compile(r"""//[^\n]*|/\*.*?\*/|"(?:\\.|[^"\\])*"|'(?:\\.|[^'\\])*'|[A-Za-z_][A-Za-z0-9_]*|\S""",
@@ -258,6 +267,128 @@ def _check_end_names(text: str, path: Path) -> None:
             k += 2
             continue
         k += 1
+
+
+_SECTIONS = {"equation": "equations", "algorithm": "equations", "public": "elements",
+             "protected": "elements"}
+
+
+def _conditional_components(text: str) -> list[tuple[str, str, int]]:
+    """The components declared with a condition (``Sub b(k = 1) if use_b;``) in ``text``, as
+    (enclosing class, component, line): in an element section, a declaration with an ``if``
+    outside brackets that is not an if-expression (no ``then`` after it)."""
+    found, statement, lines, line, position = [], [], [], 1, 0
+    section, classes, expect_name = "elements", [], False
+    for match in _TOKEN.finditer(text):
+        line += text.count("\n", position, match.start())
+        position = match.start()
+        token = match.group()
+        if token.startswith(("//", "/*", '"')):
+            continue
+        if expect_name and token not in _CLASS_PREFIXES:
+            classes.append(token)
+            expect_name = False
+            continue
+        if token in _SECTIONS:
+            section = _SECTIONS[token]
+            statement, lines = [], []
+            continue
+        if token in _CLASS_KEYWORDS and (not statement or statement[-1] not in ("(", ",", "=", ".", "end")):
+            section, statement, lines, expect_name = "elements", [], [], True
+            continue
+        if token != ";":
+            statement.append(token)
+            lines.append(line)
+            continue
+        if section == "elements" and statement and statement[0] != "end" and classes:
+            depth = 0
+            for k, word in enumerate(statement):
+                depth += (word in ("(", "[", "{")) - (word in (")", "]", "}"))
+                if depth == 0 and word == "if" and "then" not in statement[k:]:
+                    names = [w for w, d in _depths(statement[:k]) if d == 0 and _NAME.fullmatch(w)]
+                    if names:
+                        found.append((classes[-1], names[-1], lines[k]))
+                    break
+        if statement[:1] == ["end"] and len(statement) == 2 and classes and statement[1] == classes[-1]:
+            classes.pop()
+            section = "elements"  # back in the enclosing class's elements
+        elif "=" in statement[:2] and classes and len(statement) >= 1 and section == "elements" \
+                and statement[0] == "=":  # a short class definition (type T = Real ...;)
+            classes.pop()
+        statement, lines = [], []
+    return found
+
+
+def _depths(tokens):
+    depth = 0
+    for word in tokens:
+        if word in ("(", "[", "{"):
+            depth += 1
+            continue
+        if word in (")", "]", "}"):
+            depth -= 1
+            continue
+        yield word, depth
+
+
+def _indexed_bindings_as_expressions(tree) -> None:
+    """``Real a = x[1];``: pymoca 0.12's flattening drops the subscript of a binding that is
+    a bare reference (``a = x``, an unbalanced model); the same reference as the expression
+    ``+x[1]`` keeps it."""
+    from pymoca import ast
+
+    def visit(cls):
+        for symbol in cls.symbols.values():
+            for argument in getattr(symbol.class_modification, "arguments", []):
+                modification = argument.value
+                values = getattr(modification, "modifications", None)
+                if values and isinstance(values[0], ast.ComponentRef) and \
+                        any(i is not None for level in values[0].indices for i in level):
+                    values[0] = ast.Expression(operator="+", operands=[values[0]])
+        for inner in cls.classes.values():
+            visit(inner)
+
+    visit(tree)
+
+
+def _check_no_conditional_components(tree, qualified: str, flat_class, conditional: dict) -> None:
+    """UnsupportedConstruct naming file and line where the class contains a component that
+    a class it uses (itself, what it extends, its components' classes, and theirs) declares
+    with a condition: pymoca would keep the component whatever the condition."""
+    used = _used_classes(tree, qualified)
+    segments = {part for name in flat_class.symbols for part in name.split(".")[:-1]}
+    for path, components in conditional.items():
+        for cls, name, line in components:
+            if cls in used and name in segments:
+                raise UnsupportedConstruct(
+                    f"{path}:{line}: unsupported construct: conditional component {name} "
+                    "(declared with 'if'); declare it unconditionally, or leave it out")
+
+
+def _used_classes(tree, qualified: str) -> set[str]:
+    """Simple names of the classes ``qualified`` uses, found by their last name segment."""
+    by_name: dict[str, list] = {}
+
+    def index(cls):
+        for name, inner in cls.classes.items():
+            by_name.setdefault(name, []).append(inner)
+            index(inner)
+
+    index(tree)
+    start = qualified.rpartition(".")[2]
+    used, pending = set(), [start]
+    while pending:
+        name = pending.pop()
+        if name in used:
+            continue
+        used.add(name)
+        for cls in by_name.get(name, []):
+            for extends in getattr(cls, "extends", []):
+                pending.append(str(getattr(extends.component, "name", "")).rpartition(".")[2])
+            for symbol in cls.symbols.values():
+                type_name = getattr(symbol.type, "name", symbol.type)
+                pending.append(str(type_name).rpartition(".")[2])
+    return used
 
 
 def _class_names(tree, prefix: str = "") -> list[str]:
@@ -311,6 +442,107 @@ def _symbols_as_references(flat_class) -> None:
             value = getattr(eq, side, None)
             if isinstance(value, ast.Symbol):
                 setattr(eq, side, ast.ComponentRef(name=value.name))
+
+
+def _package_constants(tree, flat_class, qualified: str) -> None:
+    """Constants of the packages around the class (``constant Real g = 9.81;`` in its
+    package, ``P.Q.c`` by its full name) that the equations use: pymoca 0.12's flattening
+    leaves them undeclared. Each becomes a constant of the flat class, by the name used."""
+    from pymoca import ast
+
+    def referenced(node, out):
+        if isinstance(node, ast.ComponentRef) and not node.child:
+            out.add(node.name)
+        if isinstance(node, list):
+            for item in node:
+                referenced(item, out)
+        elif isinstance(node, ast.Node) and not isinstance(node, ast.Symbol):
+            for value in vars(node).values():
+                if isinstance(value, (list, ast.Node)):
+                    referenced(value, out)
+        return out
+
+    def find(name):
+        """The constant ``name`` refers to, from the innermost enclosing package out."""
+        parts = qualified.split(".")
+        for depth in range(len(parts) - 1, -1, -1):
+            path = [*parts[:depth], *name.split(".")]
+            cls = tree
+            for part in path[:-1]:
+                cls = cls.classes.get(part) if cls is not None else None
+            symbol = cls.symbols.get(path[-1]) if cls is not None else None
+            if symbol is not None and {"constant", "parameter"} & set(symbol.prefixes):
+                return symbol
+        return None
+
+    pending = referenced([flat_class.equations, flat_class.initial_equations,
+                          list(flat_class.symbols.values())], set())
+    while pending:
+        name = pending.pop()
+        if name in flat_class.symbols or name == "time":
+            continue
+        symbol = find(name)
+        if symbol is None:
+            continue
+        constant = copy.copy(symbol)
+        constant.name = name
+        for argument in getattr(symbol.class_modification, "arguments", []):  # (= 9.81, unit, ...)
+            modification = argument.value
+            attribute = getattr(getattr(modification, "component", None), "name", None)
+            if attribute in ast.Symbol.ATTRIBUTES and getattr(modification, "modifications", None):
+                setattr(constant, attribute, modification.modifications[0])
+        flat_class.symbols[name] = constant
+        pending |= referenced(constant.value, set()) - set(flat_class.symbols)
+
+
+def _enumerations_as_integers(tree, flat_class) -> None:
+    """Enumeration types as Integer variables and their literals as their ordinals
+    (``type Mode = enumeration(Off, On)``: ``Mode.On`` is 2), as the Modelica specification
+    defines ``Integer(Mode.On)``; pymoca 0.12 leaves the literals undeclared."""
+    from pymoca import ast
+
+    literals: dict[str, dict[str, int]] = {}
+
+    def collect(cls, prefix):
+        for name, inner in cls.classes.items():
+            full = f"{prefix}{name}"
+            values = list(inner.symbols.values())
+            if values and all(isinstance(v, ast.EnumerationLiteral) for v in values):
+                ordinals = {v.name: v.ordinal for v in values}
+                literals[full] = literals[name] = ordinals
+            collect(inner, full + ".")
+
+    collect(tree, "")
+    if not literals:
+        return
+
+    def ordinal(node):
+        if not isinstance(node, ast.ComponentRef):
+            return None
+        if node.child and len(node.child) == 1 and node.name in literals and not node.child[0].child:
+            return literals[node.name].get(node.child[0].name)
+        enum, _, literal = node.name.rpartition(".")
+        return literals.get(enum, {}).get(literal) if not node.child else None
+
+    def replaced(node):
+        value = ordinal(node)
+        if value is not None:
+            return ast.Primary(value=value)
+        if isinstance(node, list):
+            return [replaced(item) for item in node]
+        if isinstance(node, ast.Node) and not isinstance(node, ast.Symbol):
+            for key, item in vars(node).items():
+                if isinstance(item, (list, ast.Node)):
+                    setattr(node, key, replaced(item))
+        return node
+
+    for symbol in flat_class.symbols.values():
+        if isinstance(symbol.type, str) and symbol.type.split(".")[-1] in literals:
+            symbol.type = "Integer"
+        for attribute in ast.Symbol.ATTRIBUTES:
+            setattr(symbol, attribute, replaced(getattr(symbol, attribute)))
+    flat_class.equations = replaced(flat_class.equations)
+    flat_class.initial_equations = replaced(flat_class.initial_equations)
 
 
 def _resolve_end(flat_class, where: str) -> None:
@@ -593,9 +825,9 @@ def _check_supported(flat, tree, qualified: str, where: str, files: list[Path] =
                 op = op.name
             if not isinstance(op, str) or not op[:1].isalpha():
                 return
-            if "." in op:
-                self._found(f"call of the package-qualified function {op}(); "
-                            "declare functions at the top level or inline them")
+            if "." in op and op not in functions:
+                self._found(f"call of the package-qualified function {op}(), which is not "
+                            "declared in the sources given")
             elif op not in _PYMOCA_BUILTINS | _OUR_BUILTINS | _EVENT_BUILTINS and not hasattr(ca.MX, op) and op not in functions:
                 self._found(f"call of the built-in function {op}(), which is not supported")
 
@@ -685,6 +917,15 @@ def _generate(flat, qualified: str, where: str, events: EventPass):
             if op == "/" and len(tree.operands) == 2:
                 lhs, rhs = (ca.MX(self.get_mx(o)) for o in tree.operands)
                 self.src[tree] = lhs / rhs
+            elif op == "size" and len(tree.operands) == 2:  # size(A, k): A's k-th dimension
+                shape = ca.MX(self.get_mx(tree.operands[0])).shape
+                k = int(self.get_mx(tree.operands[1]))
+                if not 1 <= k <= 2:
+                    raise ModelicaError(f"{where}: size(..., {k}) of an array of at most 2 dimensions")
+                self.src[tree] = ca.MX(shape[k - 1])
+            elif op in ("min", "max") and len(tree.operands) == 1:  # of an array's elements
+                array = ca.MX(self.get_mx(tree.operands[0]))
+                self.src[tree] = ca.mmax(array) if op == "max" else ca.mmin(array)
             elif op in _OUR_BUILTINS:
                 self.src[tree] = _builtin(op, [ca.MX(self.get_mx(o)) for o in tree.operands], where)
             else:

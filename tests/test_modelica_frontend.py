@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
-from cosim.modelica import ModelicaError, library_path, load
+from cosim.modelica import ModelicaError, UnsupportedConstruct, library_path, load
 
 REHABLIB_CLASSES = ["SerialChain", "Exoskeleton5DOF", "SpasmTorque", "BoundedDisturbance",
                     "PatientLimb5", "ExoPatient", "WAM4DOF", "VirtualPatient"]
@@ -95,7 +95,10 @@ def test_unsupported_construct_is_named_with_its_file_and_line(tmp_path, body, l
     assert main(["build", "Odd", "--source", str(path), "--out", str(tmp_path / "out")]) == 2
 
 
-def test_package_qualified_function_is_named(tmp_path):
+def test_a_package_function_is_called_by_its_qualified_name(tmp_path):
+    """(It was refused; pymoca's flattening has it, under its qualified name.)"""
+    from cosim.causalize import causalize
+
     path = write(tmp_path, "P.mo", """\
         package P
           function sq
@@ -111,8 +114,8 @@ def test_package_qualified_function_is_named(tmp_path):
           end M;
         end P;
         """)
-    with pytest.raises(ModelicaError, match=r"package-qualified function P\.sq\(\)"):
-        load(path, "M")
+    ode = causalize(load(path, "M"))
+    assert ode.rhs(0.0, [3.0], [], ode.parameters())[0] == pytest.approx(-9.0, rel=1e-15)
 
 
 def test_unbalanced_model(tmp_path):
@@ -470,3 +473,32 @@ def test_cross_skew_and_product(tmp_path):
     assert out["p"] == pytest.approx(np.prod(x), rel=1e-14)
     skew = np.array([[0, -x[2], x[1]], [x[2], 0, -x[0]], [-x[1], x[0], 0]])
     np.testing.assert_allclose([[out[f"S[{i},{j}]"] for j in (1, 2, 3)] for i in (1, 2, 3)], skew, atol=1e-15)
+
+
+def test_a_conditional_component_is_refused_with_its_line(tmp_path):
+    """pymoca 0.12 drops a component's condition (it kept the component whatever the
+    condition: a silently wrong model); a binding that is an if-expression is no condition."""
+    path = write(tmp_path, "Cond.mo", """\
+        package Cond
+          model Part
+            Real x(start = 1);
+          equation
+            der(x) = -x;
+          end Part;
+          model Uses
+            parameter Boolean use_b = false;
+            parameter Real k = if use_b then 1 else 2 "an if-expression";
+            Part a;
+            Part b(x(start = 2)) if use_b "conditional";
+          end Uses;
+          model Fine
+            parameter Real k = if 1 > 0 then 1 else 2;
+            Part b;
+          end Fine;
+        end Cond;
+        """)
+    with pytest.raises(UnsupportedConstruct, match=r"Cond\.mo:11: unsupported construct: "
+                                                   r"conditional component b") as info:
+        load(path, "Uses")
+    assert_clean(info)
+    assert [v.name for v in load(path, "Fine").states] == ["b.x"]

@@ -1,0 +1,38 @@
+"""Language features, one small model each (tests/modelica/Language.mo), compiled to FMI 2 and
+3 FMUs, run through both interfaces by the master, against SciPy integrating the model's
+equations written here by hand."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from cosim.export import build
+from cosim.fmu_tools import SimulationSettings, simulate
+
+SOURCE = Path(__file__).parent / "modelica" / "Language.mo"
+RUNS = [(2, "cs"), (2, "me"), (3, "cs"), (3, "me")]
+
+# model: (right-hand side by hand, initial state, outputs from the state by hand)
+BY_HAND = {
+    "RecordParameters": (lambda t, x: [-2 / 2 * x[0]], [1.0], lambda x: {"x": x[0]}),
+    "EnumerationSwitch": (lambda t, x: [-x[0]], [1.0], lambda x: {"x": x[0]}),
+    "PackageScope": (lambda t, x: [-9.81 * x[0] ** 2 / 10], [1.0], lambda x: {"x": x[0]}),
+    "Redeclared": (lambda t, x: [-3 * x[0]], [1.0], lambda x: {"x": x[0]}),
+    "MatrixOscillator": (lambda t, x: [x[1], -4 * x[0] - 0.2 * x[1]], [1.0, 0.0],
+                         lambda x: {"x1": x[0], "spread": np.max(x, axis=0) - np.min(x, axis=0),
+                                    "energy": x[0] ** 2 + x[1] ** 2}),
+}
+
+
+@pytest.mark.parametrize("model", sorted(BY_HAND))
+@pytest.mark.parametrize("version, interface", RUNS)
+def test_the_model_runs_as_its_equations_by_hand(tmp_path, model, version, interface):
+    rhs, x0, outputs = BY_HAND[model]
+    fmu = build(model, version, tmp_path, SOURCE).path
+    result = simulate(fmu, SimulationSettings(stop_time=2.0, step=0.02, tolerance=1e-9,
+                                              interface=interface))
+    states = solve_ivp(rhs, (0, 2), x0, t_eval=result.time, rtol=1e-12, atol=1e-12).y
+    for name, expected in outputs(states).items():
+        assert np.abs(result.column(name)[:, 0] - expected).max() < 1e-6, name
