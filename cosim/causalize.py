@@ -77,6 +77,10 @@ class GeneratedFunctions:
     relation_flags: list[int] = field(default_factory=list)
     exported: int = 0
     """The first ``exported`` discrete variables are the model's; the rest are flags."""
+    assertions: ca.Function | None = None
+    """``(t, x, u, p, d) -> hold``: each assertion's condition (0 where it fails)."""
+    messages: list[str] = field(default_factory=list)
+    """Each assertion's message."""
     initial_states: ca.Function | None = None
     """With initial equations: ``(t, x, u, p) -> (x0, error)``, the states that satisfy them
     (Newton's method from ``x``, whose fixed states it keeps), and its relative residual."""
@@ -458,7 +462,12 @@ def _generated(dae: DAE, args, w, outputs, loop_error) -> GeneratedFunctions:
     else:
         indicators, x_next, d_next = symbolic(0, 1), args[1], args[4]
         start = interval = ca.SX(0, 1)  # (over the parameters' SX symbols, as the events')
+    conditions = ca.vertcat(*[c for c, _ in dae.assertions]) if dae.assertions else ca.SX(0, 1)
+    assertions = ca.Function("a", [dae.time, _vector(dae.states), _vector(dae.inputs),
+                                   dae.parameter_vector(), dae.discrete_vector(), w], [conditions])
     return GeneratedFunctions(
+        assertions=ca.Function("assertions", args, [assertions(*args, outputs["w"])], names, ["hold"]),
+        messages=[m for _, m in dae.assertions],
         f=ca.Function("f", args, [outputs["xdot"], loop_error], names, ["xdot", "loop_error"]),
         g=ca.Function("g", args, [outputs["y"], loop_error], names, ["y", "loop_error"]),
         algebraics=ca.Function("z", args, [outputs["z"], loop_error], names, ["z", "loop_error"]),

@@ -238,6 +238,7 @@ def _casadi_functions(ode: ExplicitODE, interface: FmuInterface) -> list[ca.Func
         ca.Function("cg_ind", args, [gen.indicators(*args)]),
         ca.Function("cg_upd", [*args, s, init], list(gen.update(*args, s, init))),
         ca.Function("cg_smp", [p], list(gen.samples(p))),
+        ca.Function("cg_asrt", args, [gen.assertions(*args)]),
         ca.Function("cg_init", [t, x, u, p], list(gen.initial_states(t, x, u, p)) if gen.initial_states
                     else [x, sym(0)]),
     ]
@@ -263,6 +264,7 @@ def _write_sources(ode, interface, sources: Path, fmi_version, identifier, token
         "NC": len(ode.dae.calculated), "NVARS": len(interface.variables),
         "ND": ode.generated.n_discrete, "NR": len(ode.generated.relation_ops),
         "NS": ode.generated.n_samples, "HAS_INITIAL_EQUATIONS": int(ode.generated.initial_states is not None),
+        "NA": len(ode.generated.messages),
         "SZ_ARG": max(fn.sz_arg() for fn in functions), "SZ_RES": max(fn.sz_res() for fn in functions),
         "SZ_W": max(fn.sz_w() for fn in functions), "SZ_IW": max(fn.sz_iw() for fn in functions),
     }
@@ -311,6 +313,10 @@ def _ints(values) -> str:
     return ", ".join(str(int(v)) for v in values) or "0"
 
 
+def _strings(values) -> str:
+    return ", ".join(_c_string(v) for v in values) or "0"
+
+
 def _model_c(ode: ExplicitODE, interface: FmuInterface) -> str:
     rows = ",\n".join(
         f"    {{{_KIND[v.kind]}, {v.index}, {int(v.variability == 'tunable')}, {_c_string(v.name)}}}"
@@ -328,6 +334,14 @@ const double model_parameter_defaults[MODEL_NP + 1] = {{{_doubles(ode.parameters
 const double model_input_starts[MODEL_NU + 1] = {{{_doubles([0.0] * len(ode.input_names))}}};
 const int model_relation_ops[MODEL_NR + 1] = {{{_ints(ode.generated.relation_ops)}}};
 const int model_relation_flags[MODEL_NR + 1] = {{{_ints(ode.generated.relation_flags)}}};
+const char* const model_assertion_messages[MODEL_NA + 1] = {{{_strings(ode.generated.messages)}}};
+
+int model_assertions(double t, const double* x, const double* u, const double* p, const double* d,
+                     double* hold, double* w, long long* iw) {{
+    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p, d}};
+    double* res[MODEL_SZ_RES] = {{hold}};
+    return cg_asrt(arg, res, iw, w, 0);
+}}
 
 /* 0, the CasADi function's failure, or MODEL_LOOP_FAILED if a nonlinear loop's Newton
  * iteration left a residual above the tolerance. */

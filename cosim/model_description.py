@@ -226,8 +226,9 @@ def model_description_xml(ode: ExplicitODE, interface: FmuInterface, fmi_version
     if fmi_version == 2:
         root.set("numberOfEventIndicators", str(len(interface.of_kind("indicator"))))
 
+    steps = bool(ode.generated.messages)  # assertions are checked after integrator steps
     if "me" in interfaces:  # the schemas order ModelExchange before CoSimulation
-        _interface_element(root, "ModelExchange", fmi_version, identifier, source_files)
+        _interface_element(root, "ModelExchange", fmi_version, identifier, source_files, steps)
     if "cs" in interfaces:
         _interface_element(root, "CoSimulation", fmi_version, identifier, source_files)
 
@@ -246,7 +247,7 @@ def model_description_xml(ode: ExplicitODE, interface: FmuInterface, fmi_version
 
 
 def _interface_element(root: ET.Element, tag: str, fmi_version: int, identifier: str,
-                       source_files: list[str]) -> None:
+                       source_files: list[str], needs_steps: bool = False) -> None:
     element = ET.SubElement(root, tag, modelIdentifier=identifier)
     if fmi_version == 2:
         capabilities = dict(canGetAndSetFMUstate="true", canSerializeFMUstate="true",
@@ -257,9 +258,9 @@ def _interface_element(root: ET.Element, tag: str, fmi_version: int, identifier:
                             providesDirectionalDerivatives="true")
     if tag == "ModelExchange":
         if fmi_version == 2:
-            capabilities["completedIntegratorStepNotNeeded"] = "true"
+            capabilities["completedIntegratorStepNotNeeded"] = "false" if needs_steps else "true"
         else:
-            capabilities["needsCompletedIntegratorStep"] = "false"
+            capabilities["needsCompletedIntegratorStep"] = "true" if needs_steps else "false"
     else:
         capabilities.update(canHandleVariableCommunicationStepSize="true", maxOutputDerivativeOrder="0")
         if fmi_version == 2:

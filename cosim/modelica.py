@@ -98,6 +98,8 @@ class DAE:
     states not fixed are unknowns of the initialisation (their starts are guesses)."""
     fixed: list[bool] = field(default_factory=list)
     """Per state: ``fixed = true`` given."""
+    assertions: list[tuple[ca.SX, str]] = field(default_factory=list)
+    """``assert(condition, message)``: the condition (non-zero: holds) and the message."""
 
     def variable(self, name: str) -> Variable:
         """The state, algebraic or input called ``name``."""
@@ -1102,9 +1104,10 @@ def _to_dae(model, flat_class, qualified: str, source: Path, where: str, events:
     top_outputs += [n for n in events.discrete if "." not in n and "output" in flat_class.symbols[n].prefixes]
     output_names = [v.name for v in itertools.chain(states, algebraics, inputs, discrete)
                     if v.name.split("[")[0] in top_outputs]
+    assertions = [(eliminate(c), m) for c, m in events.assertions_sx(syms.to_sx)]
     dae = DAE(qualified, source, time, states, derivatives, algebraics, inputs, output_names,
               free, calculated, structural, residual, flat_class.comment or "", discrete, event_sx,
-              initial, _fixed_states(flat_class, states))
+              initial, _fixed_states(flat_class, states), assertions)
     _check_residual(dae, where)
     return dae
 

@@ -92,6 +92,8 @@ class EventPass:
     samples: list[tuple[ca.MX, ca.MX, ca.MX]] = field(default_factory=list)
     initial: ca.MX = field(default_factory=lambda: ca.MX.sym("$initial"))
     translated: dict = field(default_factory=dict)
+    assertions: list = field(default_factory=list)
+    """``assert(condition, message)`` equations: (condition AST, message)."""
 
     @property
     def hybrid(self) -> bool:
@@ -108,6 +110,10 @@ class EventPass:
 
         kept, probes = [], []
         for eq in flat_class.equations:
+            if isinstance(eq, ast.Function) and eq.name == "assert":
+                self.assertions.append((eq.arguments[0], _message(eq.arguments[1:], self.refuse)))
+                probes.append(eq.arguments[0])
+                continue
             if not isinstance(eq, ast.WhenEquation):
                 kept.append(eq)
                 continue
@@ -170,8 +176,9 @@ class EventPass:
                     visit(value, inside)
 
         visit([flat_class.equations, [w.conditions for w in self.whens]], False)
-        # A when-body is evaluated at events only: its relations generate none.
-        visit([b[2] for w in self.whens for body in w.bodies for b in body], True)
+        # A when-body is evaluated at events only, an assertion after steps: no events.
+        visit([[b[2] for w in self.whens for body in w.bodies for b in body],
+               [condition for condition, _ in self.assertions]], True)
 
     # ------------------------------------------------------------------- inside pymoca
 
@@ -236,10 +243,21 @@ class EventPass:
         return False
 
     def translate_probes(self, gen) -> None:
-        """After pymoca's walk: the MX of every when condition and body expression."""
+        """After pymoca's walk: the MX of every when condition and body expression, and of
+        every assertion's condition."""
+        nodes = [condition for condition, _ in self.assertions]
         for w in self.whens:
-            for node in [*w.conditions, *[b[2] for body in w.bodies for b in body]]:
-                self.translated[id(node)] = ca.MX(gen.get_mx(node))
+            nodes += [*w.conditions, *[b[2] for body in w.bodies for b in body]]
+        for node in nodes:
+            self.translated[id(node)] = ca.MX(gen.get_mx(node))
+
+    def assertions_sx(self, mx_to_sx) -> list[tuple[ca.SX, str]]:
+        """Each ``assert(condition, message)`` as (condition, message); the condition is
+        literal (an assertion generates no event)."""
+        if not self.assertions:
+            return []
+        conditions = mx_to_sx([self.translated[id(c)] for c, _ in self.assertions])
+        return [(c, message) for c, (_, message) in zip(conditions, self.assertions)]
 
     # ------------------------------------------------------------------- into the DAE
 
@@ -317,6 +335,15 @@ class EventPass:
             exported=len(discrete),
         )
         return events, flag_vars + [v for v, _ in condition_vars]
+
+
+def _message(arguments, refuse) -> str:
+    """An assertion's message: a string literal (a level argument is ignored)."""
+    from pymoca import ast
+
+    if arguments and isinstance(arguments[0], ast.Primary) and isinstance(arguments[0].value, str):
+        return arguments[0].value.strip('"')
+    refuse("assert() with a message that is not a string literal", r"\bassert\s*\(")
 
 
 def _relation(op: str, a, b):

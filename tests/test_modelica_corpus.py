@@ -36,3 +36,17 @@ def test_the_model_runs_as_its_equations_by_hand(tmp_path, model, version, inter
     states = solve_ivp(rhs, (0, 2), x0, t_eval=result.time, rtol=1e-12, atol=1e-12).y
     for name, expected in outputs(states).items():
         assert np.abs(result.column(name)[:, 0] - expected).max() < 1e-6, name
+
+
+@pytest.mark.parametrize("version, interface", RUNS)
+def test_a_failed_assertion_is_an_fmu_error_with_its_message(tmp_path, version, interface):
+    """assert(x > 0.5, ...) with x = exp(-t): checked after every integrator step (CS) or
+    completed step (ME), it fails within a step of t = ln 2."""
+    from cosim.master import CosimulationError
+
+    fmu = build("Asserted", version, tmp_path, SOURCE).path
+    with pytest.raises(CosimulationError, match=r"Asserted.*assertion failed at t = 0\.69[0-9]*: "
+                                                r"x fell below 0\.5") as info:
+        simulate(fmu, SimulationSettings(stop_time=2.0, step=0.001, tolerance=1e-9,
+                                         interface=interface))
+    assert np.log(2) - 0.001 <= info.value.time <= np.log(2) + 0.001

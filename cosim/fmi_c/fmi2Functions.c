@@ -235,7 +235,7 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStat
     CHECK(c, MODE_CONTINUOUS, "fmi2CompletedIntegratorStep");
     *enterEventMode = fmi2False;
     *terminateSimulation = fmi2False;
-    return fmi2OK;
+    return (fmi2Status)core_check_assertions(CORE(c), CORE(c)->s.time, CORE(c)->s.x);
 }
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {

@@ -419,7 +419,7 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c, fmi3Boolean noSetFMUState
     CHECK(c, MODE_CONTINUOUS, "fmi3CompletedIntegratorStep");
     *enterEventMode = fmi3False;
     *terminateSimulation = fmi3False;
-    return fmi3OK;
+    return (fmi3Status)core_check_assertions(CORE(c), CORE(c)->s.time, CORE(c)->s.x);
 }
 
 fmi3Status fmi3SetTime(fmi3Instance c, fmi3Float64 time) {

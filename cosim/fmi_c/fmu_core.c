@@ -191,7 +191,7 @@ CoreStatus core_event_iteration(Core* core, int initial, int ticks, int* x_chang
     CoreState* s = &core->s;
     double samples[MODEL_NS + 1] = {0};
     int ticking = 0;
-    if (MODEL_ND == 0) return CORE_OK;
+    if (MODEL_ND == 0) return core_check_assertions(core, s->time, s->x);
     for (int k = 0; k < MODEL_NS; ++k) {
         samples[k] = ticks && sample_due(s, k);
         ticking |= samples[k] != 0.0;
@@ -233,11 +233,24 @@ CoreStatus core_event_iteration(Core* core, int initial, int ticks, int* x_chang
         }
         for (int k = 0; k < MODEL_NS; ++k) samples[k] = 0.0;
     }
+    if (core_check_assertions(core, s->time, s->x) != CORE_OK) return CORE_ERROR;
     for (int k = 0; k < MODEL_NS; ++k) /* ticks from the start, not summed: no drift */
         while (ticks && sample_due(s, k)) {
             s->sample_count[k] += 1.0;
             s->next_sample[k] = s->sample_start[k] + s->sample_count[k] * s->sample_interval[k];
         }
+    return CORE_OK;
+}
+
+CoreStatus core_check_assertions(Core* core, double t, const double* x) {
+    CoreState* s = &core->s;
+    if (MODEL_NA == 0) return CORE_OK;
+    if (model_assertions(t, x, s->u, s->p, s->d, core->hold, core->w, core->iw) != 0)
+        return FAIL(core, CORE_ERROR, "the assertions could not be evaluated at t = %.17g", t);
+    for (int k = 0; k < MODEL_NA; ++k)
+        if (core->hold[k] == 0.0)
+            return FAIL(core, CORE_ERROR, "assertion failed at t = %.17g: %s", t,
+                        model_assertion_messages[k]);
     return CORE_OK;
 }
 

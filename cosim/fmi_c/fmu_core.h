@@ -68,6 +68,10 @@ int model_indicators(double t, const double* x, const double* u, const double* p
 int model_update(double t, const double* x, const double* u, const double* p, const double* d,
                  const double* samples, double initial, double* x_next, double* d_next,
                  double* w, long long* iw);
+/* Each assertion's condition (hold[k] = 0: assertion k fails) and its message. */
+extern const char* const model_assertion_messages[MODEL_NA + 1];
+int model_assertions(double t, const double* x, const double* u, const double* p, const double* d,
+                     double* hold, double* w, long long* iw);
 /* Start and interval of each sample(start, interval). */
 int model_samples(const double* p, double* start, double* interval, double* w, long long* iw);
 
@@ -128,6 +132,7 @@ typedef struct {
     double dense[5][MODEL_NX + 1]; /* dense output of the last step (event location) */
     double ind[MODEL_NR + 1];
     double d_next[MODEL_ND + 1];
+    double hold[MODEL_NA + 1];
     double xs[MODEL_NX + 1];
     double xn[MODEL_NX + 1];
     double w[MODEL_SZ_W + 1];
@@ -166,6 +171,9 @@ int core_next_event_time(Core* core, double* t);
 /* 1 if a relation's value at (t, x) differs from its flag (an event), 0 if not, -1 if the
  * indicators cannot be evaluated. */
 int core_crossed(Core* core, double t, const double* x);
+
+/* CORE_ERROR, with the message of the first assertion that fails at (t, x), else CORE_OK. */
+CoreStatus core_check_assertions(Core* core, double t, const double* x);
 
 /* ---- Model Exchange ---- */
 CoreStatus core_enter_event_mode(Core* core);

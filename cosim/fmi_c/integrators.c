@@ -105,6 +105,7 @@ static CoreStatus rk4(Core* core, double t_end) {
             return CORE_ERROR;
         }
         double t_next = (n + 1 == s->substeps) ? t_end : t + h;
+        if (core_check_assertions(core, t_next, core->xn) != CORE_OK) return CORE_ERROR;
         int crossed = core_crossed(core, t_next, core->xn);
         if (crossed < 0) return model_failed(core, t_next);
         if (crossed) {
@@ -236,6 +237,7 @@ static CoreStatus dopri5(Core* core, double t_end) {
         double factor = norm == 0.0 ? 5.0 : fmin(5.0, fmax(0.2, 0.9 * pow(norm, -0.2)));
         if (norm <= 1.0) {
             double t_next = last ? t_end : t + hs;
+            if (core_check_assertions(core, t_next, xn) != CORE_OK) return CORE_ERROR;
             int crossed = core_crossed(core, t_next, xn);
             if (crossed < 0) return model_failed(core, t_next);
             if (crossed) {

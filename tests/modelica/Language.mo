@@ -55,4 +55,10 @@ package Language "Models of the Modelica language features the front end takes, 
   equation
     der(x) = A*x;
   end MatrixOscillator;
+  model Asserted "der(x) = -x, asserting x > 0.5: fails just after t = ln 2"
+    output Real x(start = 1, fixed = true);
+  equation
+    der(x) = -x;
+    assert(x > 0.5, "x fell below 0.5");
+  end Asserted;
 end Language;
