@@ -772,7 +772,7 @@ _PYMOCA_BUILTINS = {
 }
 _OUR_BUILTINS = {"cross", "skew", "product"}
 """Built-ins :func:`_generate` translates itself (pymoca 0.12 has none of them)."""
-_EVENT_BUILTINS = {"pre", "edge", "change", "sample", "initial", "noEvent", "smooth"}
+_EVENT_BUILTINS = {"pre", "edge", "change", "sample", "initial", "noEvent", "smooth", "homotopy"}
 """Event operators, translated by :mod:`cosim.modelica_events`."""
 
 
@@ -827,7 +827,9 @@ def _check_supported(flat, tree, qualified: str, where: str, files: list[Path] =
                 op = op.name
             if not isinstance(op, str) or not op[:1].isalpha():
                 return
-            if "." in op and op not in functions:
+            if op == "delay":  # (pymoca 0.12 makes the delayed value an input of the model)
+                self._found("call of the built-in function delay(), which is not supported yet")
+            elif "." in op and op not in functions:
                 self._found(f"call of the package-qualified function {op}(), which is not "
                             "declared in the sources given")
             elif op not in _PYMOCA_BUILTINS | _OUR_BUILTINS | _EVENT_BUILTINS and not hasattr(ca.MX, op) and op not in functions:
@@ -936,7 +938,7 @@ def _generate(flat, qualified: str, where: str, events: EventPass):
     try:
         gen = Generator(flat, qualified, _merge_default_options({"check_balanced": False}))
         generator.GeneratorWalker().walk(gen, flat)
-        events.translate_probes(gen)
+        events.translate_probes(gen, flat.classes[qualified])
     except UnsupportedConstruct:
         raise
     except KeyError as exc:

@@ -201,6 +201,8 @@ class EventPass:
             return operands[0]
         if op == "smooth" and len(operands) == 2:
             return operands[1]
+        if op == "homotopy" and len(operands) == 2:  # (MLS 3.7.4.4: a tool may use the actual)
+            return operands[0]
         if op == "pre" and len(operands) == 1:
             return self._pre(ca.MX(operands[0]))
         if op == "edge" and len(operands) == 1:
@@ -242,14 +244,18 @@ class EventPass:
                 return True
         return False
 
-    def translate_probes(self, gen) -> None:
+    def translate_probes(self, gen, flat_class) -> None:
         """After pymoca's walk: the MX of every when condition and body expression, and of
-        every assertion's condition."""
+        every assertion's condition (a bare reference is looked up in ``flat_class``)."""
         nodes = [condition for condition, _ in self.assertions]
         for w in self.whens:
             nodes += [*w.conditions, *[b[2] for body in w.bodies for b in body]]
-        for node in nodes:
-            self.translated[id(node)] = ca.MX(gen.get_mx(node))
+        gen.entered_classes.append(flat_class)
+        try:
+            for node in nodes:
+                self.translated[id(node)] = ca.MX(gen.get_mx(node))
+        finally:
+            gen.entered_classes.pop()
 
     def assertions_sx(self, mx_to_sx) -> list[tuple[ca.SX, str]]:
         """Each ``assert(condition, message)`` as (condition, message); the condition is

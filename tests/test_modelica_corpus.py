@@ -20,6 +20,7 @@ BY_HAND = {
     "EnumerationSwitch": (lambda t, x: [-x[0]], [1.0], lambda x: {"x": x[0]}),
     "PackageScope": (lambda t, x: [-9.81 * x[0] ** 2 / 10], [1.0], lambda x: {"x": x[0]}),
     "Redeclared": (lambda t, x: [-3 * x[0]], [1.0], lambda x: {"x": x[0]}),
+    "ImportedFunction": (lambda t, x: [-2 * x[0]], [1.0], lambda x: {"x": x[0]}),
     "MatrixOscillator": (lambda t, x: [x[1], -4 * x[0] - 0.2 * x[1]], [1.0, 0.0],
                          lambda x: {"x1": x[0], "spread": np.max(x, axis=0) - np.min(x, axis=0),
                                     "energy": x[0] ** 2 + x[1] ** 2}),
@@ -36,6 +37,16 @@ def test_the_model_runs_as_its_equations_by_hand(tmp_path, model, version, inter
     states = solve_ivp(rhs, (0, 2), x0, t_eval=result.time, rtol=1e-12, atol=1e-12).y
     for name, expected in outputs(states).items():
         assert np.abs(result.column(name)[:, 0] - expected).max() < 1e-6, name
+
+
+@pytest.mark.parametrize("version, interface", RUNS)
+def test_an_if_equation_switches_at_its_event(tmp_path, version, interface):
+    """x = -1 + 2 t until x = 0 at t = 0.5, then t - 0.5: exactly, the integrator stopping there."""
+    fmu = build("IfEquation", version, tmp_path, SOURCE).path
+    result = simulate(fmu, SimulationSettings(stop_time=1.0, step=0.05, tolerance=1e-9,
+                                              interface=interface))
+    t = result.time
+    assert np.abs(result.column("x")[:, 0] - np.where(t < 0.5, -1 + 2 * t, t - 0.5)).max() < 1e-9
 
 
 @pytest.mark.parametrize("version, interface", RUNS)

@@ -61,4 +61,27 @@ package Language "Models of the Modelica language features the front end takes, 
     der(x) = -x;
     assert(x > 0.5, "x fell below 0.5");
   end Asserted;
+  model IfEquation "if x > 0 then der(x) = 1 else der(x) = 2, from x = -1: the switch at t = 0.5"
+    output Real x(start = -1, fixed = true);
+  equation
+    if x > 0 then
+      der(x) = 1;
+    else
+      der(x) = 2;
+    end if;
+  end IfEquation;
+  model ImportedFunction "import of a package function: der(x) = -2 x"
+    import Language.Tools.twice;
+    output Real x(start = 1, fixed = true);
+  equation
+    der(x) = -twice(x);
+  end ImportedFunction;
+  package Tools
+    function twice
+      input Real a;
+      output Real b;
+    algorithm
+      b := 2*a;
+    end twice;
+  end Tools;
 end Language;
