@@ -66,6 +66,7 @@ class GeneratedFunctions:
     d0: ca.Function
     """Start values of the discrete variables, from the parameters."""
     indicators: ca.Function
+    """``(t, x, u, p, d) -> [a - b; 1 + |a| + |b|]``: each relation's indicator, then its scale."""
     update: ca.Function
     """One event iteration step ``(t, x, u, p, d, samples, initial) -> (x, d)``."""
     samples: ca.Function
@@ -456,7 +457,8 @@ def _generated(dae: DAE, args, w, outputs, loop_error) -> GeneratedFunctions:
     if ev:
         event_args = [dae.time, _vector(dae.states), _vector(dae.inputs), dae.parameter_vector(),
                       dae.discrete_vector(), w, ev.sample_flags, ev.initial_flag]
-        events = ca.Function("events", event_args, [ev.indicators, ev.update_x, ev.update_d])
+        events = ca.Function("events", event_args, [ca.vertcat(ev.indicators, ev.scales), ev.update_x,
+                                                    ev.update_d])
         indicators, x_next, d_next = events(*args, outputs["w"], s, init)
         start, interval = ev.sample_start, ev.sample_interval
     else:

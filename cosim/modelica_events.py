@@ -40,6 +40,8 @@ class Events:
 
     indicators: ca.SX
     """One event indicator per relation flag: ``a - b`` of relation ``a op b``."""
+    scales: ca.SX
+    """Each indicator's scale, ``1 + |a| + |b|`` (for Model Exchange's hysteresis)."""
     relation_ops: list[int]
     """Each indicator's relation, an index into :data:`RELATIONS`."""
     relation_flags: list[int]
@@ -330,6 +332,7 @@ class EventPass:
         samples = mx_to_sx([e for s in self.samples for e in s[:2]]) if self.samples else []
         events = Events(
             indicators=ca.vertcat(*[a - b for a, b in zip(lhs, rhs)]) if flags else ca.SX(0, 1),
+            scales=ca.vertcat(*[1 + ca.fabs(a) + ca.fabs(b) for a, b in zip(lhs, rhs)]) if flags else ca.SX(0, 1),
             relation_ops=[RELATIONS.index(r.op) for r in self.relations],
             relation_flags=[len(discrete) + k for k in range(len(flags))],
             update_x=ca.vertcat(*update_x) if update_x else ca.SX(0, 1),

@@ -12,7 +12,8 @@ from cosim.export import build
 from cosim.fmu_tools import SimulationSettings, simulate
 
 SOURCE = Path(__file__).parent / "modelica" / "Language.mo"
-RUNS = [(2, "cs"), (2, "me"), (3, "cs"), (3, "me")]
+RUNS = [(2, "cs"), (3, "me"),  # the default suite; the other two in the slow one
+        pytest.param(2, "me", marks=pytest.mark.slow), pytest.param(3, "cs", marks=pytest.mark.slow)]
 
 # model: (right-hand side by hand, initial state, outputs from the state by hand)
 BY_HAND = {
@@ -24,6 +25,23 @@ BY_HAND = {
     "MatrixOscillator": (lambda t, x: [x[1], -4 * x[0] - 0.2 * x[1]], [1.0, 0.0],
                          lambda x: {"x1": x[0], "spread": np.max(x, axis=0) - np.min(x, axis=0),
                                     "energy": x[0] ** 2 + x[1] ** 2}),
+    "RLCircuit": (lambda t, x: [(4 - 2 * x[0]) / 0.5], [0.0], lambda x: {"i": x[0]}),
+    "ForChain": (lambda t, x: [-x[0], x[0] - x[1], x[1] - x[2], x[2] - x[3]], [1.0, 0, 0, 0],
+                 lambda x: {"last": x[3]}),
+    "AlgorithmSection": (lambda t, x: [-0.5 * x[0] if x[0] < 0.5 else -x[0]], [1.0],
+                         lambda x: {"x": x[0]}),
+    "FunctionLoop": (lambda t, x: [-(1 + 2 * x[0] + 3 * x[0] ** 2) / 10], [1.0], lambda x: {"x": x[0]}),
+    "MatrixImplicit": (lambda t, x: list(np.linalg.solve([[2, 0.5], [0.5, 1]], -np.asarray(x))),
+                       [1.0, -1.0], lambda x: {"v1": x[0], "v2": x[1]}),
+    "InitialValue": (lambda t, x: [-x[0]], [3.0], lambda x: {"x": x[0]}),
+    "CalculatedParameter": (lambda t, x: [-1.5 * x[0]], [1.0], lambda x: {"x": x[0]}),
+    "ExtendsModified": (lambda t, x: [3 * (2 - x[0])], [0.0], lambda x: {"x": x[0]}),
+    "CrossProduct": (lambda t, x: list(np.cross([0, 0, 2], x)), [1.0, 0, 0],
+                     lambda x: {"w1": x[0], "w2": x[1]}),
+    "TimeDriven": (lambda t, x: [np.sin(t) - x[0]], [0.0], lambda x: {"x": x[0]}),
+    "CoulombDrive": (lambda t, x: [1 - 0.4 * np.sign(x[0])], [0.1], lambda x: {"v": x[0]}),
+    "MinimalArm": (lambda t, x: [x[1], (-9.81 * 0.5 * np.sin(x[0]) - 0.1 * x[1]) / 0.25], [1.0, 0.0],
+                   lambda x: {"q": x[0]}),
 }
 
 

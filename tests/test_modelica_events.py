@@ -123,10 +123,12 @@ def test_a_sampled_pi_follows_its_difference_equation(fmus, version, interface):
 @pytest.mark.parametrize("version, interface", RUNS)
 def test_relations_switch_exactly_where_they_change(fmus, version, interface):
     """if time >= 1.5 and x < 0.5: x = 0, then t - 1.5, then 0.5 from t = 2 on, exactly
-    (the integrator stops at both switches); noEvent(...) is the same relation, literal."""
+    (the integrator stops at both switches); noEvent(...) is the same relation, literal.
+    Model Exchange's indicators are shifted by 1e-9 of their scale (the hysteresis that
+    makes an importer stopping on a crossing see it): the switches move by ~3e-9 s."""
     time, y = run(fmus("TimedStep", version), interface, stop=3.0, step=0.1)
     expected = np.clip(time - 1.5, 0.0, 0.5)
-    assert np.abs(y["x"] - expected).max() < 1e-9
+    assert np.abs(y["x"] - expected).max() < (1e-9 if interface == "cs" else 1e-8)
 
 
 def test_the_fmu_declares_its_event_indicators(fmus):

@@ -349,7 +349,7 @@ CoreStatus core_get_real(Core* core, const unsigned int vr[], size_t n, double v
             case VAR_DISCRETE: value[k] = core->s.d[v->index]; break;
             case VAR_INDICATOR:
                 status = refresh(core, CACHE_IND);
-                value[k] = core->ind[v->index];
+                value[k] = core->ind[v->index]; /* (without Model Exchange's hysteresis) */
                 break;
             default:
                 return FAIL(core, CORE_ERROR, "get real: %s (value reference %u) is not a Real",
@@ -551,10 +551,21 @@ CoreStatus core_get_nominals(Core* core, double nominals[], size_t n) {
     return CORE_OK;
 }
 
+/* Model Exchange's indicators carry a hysteresis: relation k's is shifted by a small
+ * fraction of its scale away from its current value, so that where the importer finds it
+ * zero, the relation has changed (unshifted, an importer stopping exactly on a crossing,
+ * a - b = 0, would see no change and miss the event for good). */
+#define HYSTERESIS 1e-9
+
 CoreStatus core_get_event_indicators(Core* core, double z[], size_t n) {
     if (check_count(core, n, MODEL_NR, "get event indicators") != CORE_OK) return CORE_ERROR;
     if (refresh(core, CACHE_IND) != CORE_OK) return CORE_ERROR;
-    memcpy(z, core->ind, n * sizeof(double));
+    for (size_t k = 0; k < n; ++k) {
+        int greater = model_relation_ops[k] >= 2; /* > or >= */
+        int holds = core->s.d[model_relation_flags[k]] != 0.0;
+        double shift = HYSTERESIS * core->ind[MODEL_NR + k];
+        z[k] = core->ind[k] + (holds == greater ? shift : -shift);
+    }
     return CORE_OK;
 }
 

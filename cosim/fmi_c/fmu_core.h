@@ -61,7 +61,8 @@ int model_calculated_parameters(const double* p, double* c, double* w, long long
 int model_directional(double t, const double* x, const double* u, const double* p, const double* d,
                       const double* dx, const double* du, double* dxdot, double* dy,
                       double* w, long long* iw);
-/* Event indicators, and one step of the event iteration: (x, d) -> (x_next, d_next) with
+/* Event indicators (a - b of each relation, then their scales 1 + |a| + |b|), and one step
+ * of the event iteration: (x, d) -> (x_next, d_next) with
  * samples[k] = 1 where sample k ticks now and initial = 1 at the end of initialisation. */
 int model_indicators(double t, const double* x, const double* u, const double* p, const double* d,
                      double* ind, double* w, long long* iw);
@@ -130,7 +131,7 @@ typedef struct {
     double c[MODEL_NC + 1];
     double k[7][MODEL_NX + 1]; /* integrator stages */
     double dense[5][MODEL_NX + 1]; /* dense output of the last step (event location) */
-    double ind[MODEL_NR + 1];
+    double ind[2 * MODEL_NR + 1]; /* indicators, then their scales */
     double d_next[MODEL_ND + 1];
     double hold[MODEL_NA + 1];
     double xs[MODEL_NX + 1];
