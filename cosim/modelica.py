@@ -770,7 +770,7 @@ _PYMOCA_BUILTINS = {
     "diagonal", "cat", "delay", "_pymoca_interp1d", "_pymoca_interp2d",
     "min", "max", "abs", "and", "or", "not",
 }
-_OUR_BUILTINS = {"cross", "skew", "product"}
+_OUR_BUILTINS = {"cross", "skew", "product", "atan2"}
 """Built-ins :func:`_generate` translates itself (pymoca 0.12 has none of them)."""
 _EVENT_BUILTINS = {"pre", "edge", "change", "sample", "initial", "noEvent", "smooth", "homotopy"}
 """Event operators, translated by :mod:`cosim.modelica_events`."""
@@ -835,6 +835,23 @@ def _check_supported(flat, tree, qualified: str, where: str, files: list[Path] =
             elif op not in _PYMOCA_BUILTINS | _OUR_BUILTINS | _EVENT_BUILTINS and not hasattr(ca.MX, op) and op not in functions:
                 self._found(f"call of the built-in function {op}(), which is not supported")
 
+    for name, function in flat.classes.items():
+        if function.type == "function" and _has_while(function.statements):
+            raise UnsupportedConstruct(f"{_located(files, name, 'while') or where}: unsupported "
+                                       f"construct: a while-loop in function {name} (write it "
+                                       "with a for-loop of a fixed length)")
+    for symbol in _class_of(tree, qualified).symbols.values():  # (as written: flattening drops it)
+        values = [getattr(argument.value, "modifications", [None])[0]
+                  for argument in getattr(symbol.class_modification, "arguments", [])
+                  if getattr(getattr(argument.value, "component", None), "name", None) == "value"]
+        value = values[0] if values else None
+        if isinstance(value, ast.Expression) and isinstance(value.operator, (str, ast.ComponentRef)):
+            op = value.operator.name if isinstance(value.operator, ast.ComponentRef) else value.operator
+            if _is_record(tree, op):
+                raise UnsupportedConstruct(
+                    f"{_located(files, qualified, 'record constructor') or where}: unsupported "
+                    f"construct: the record constructor {op}(...) as the binding of {symbol.name}; "
+                    "give the record's fields as modifiers instead")
     plain = all(isinstance(eq, ast.Equation) for eq in cls.initial_equations)
     if not plain or getattr(cls, "initial_statements", None):
         finder_problem = ("initial equation other than 'expression = expression' (a for-, if- or "
@@ -850,7 +867,37 @@ def _check_supported(flat, tree, qualified: str, where: str, files: list[Path] =
                             f"construct: {finder_problem}")
 
 
+def _has_while(statements) -> bool:
+    from pymoca import ast
+
+    for st in statements:
+        if isinstance(st, ast.WhileStatement):
+            return True
+        blocks = getattr(st, "blocks", None) or [getattr(st, "statements", [])]
+        if any(_has_while(block) for block in blocks):
+            return True
+    return False
+
+
+def _is_record(tree, name: str) -> bool:
+    cls = tree
+    for part in name.split("."):
+        cls = cls.classes.get(part) if cls is not None else None
+    if cls is None:  # by its last name, anywhere
+        return any(n.rpartition(".")[2] == name.rpartition(".")[2] and _class_of(tree, n).type == "record"
+                   for n in _class_names(tree))
+    return cls.type == "record"
+
+
+def _class_of(tree, qualified: str):
+    cls = tree
+    for part in qualified.split("."):
+        cls = cls.classes[part]
+    return cls
+
+
 _KEYWORD_OF = {"initial equation": r"\binitial\s+equation\b", "algorithm": r"\balgorithm\b",
+               "while": r"\bwhile\b", "record constructor": r"=\s*[A-Za-z_][\w.]*\s*\(",
                "when-": r"\bwhen\b", "array or matrix literal": r"=\s*[{\[]"}
 
 
@@ -871,7 +918,7 @@ def _line_of(files, qualified: str, pattern: str) -> str | None:
     for path in files:
         lines = path.read_text(errors="replace").splitlines()
         start = next((k for k, line in enumerate(lines)
-                      if re.search(rf"\b(model|block|class|connector|record)\s+{re.escape(name)}\b", line)), None)
+                      if re.search(rf"\b(model|block|class|connector|record|function)\s+{re.escape(name)}\b", line)), None)
         if start is None:
             continue
         for k in range(start, len(lines)):
@@ -950,13 +997,15 @@ def _generate(flat, qualified: str, where: str, events: EventPass):
 
 
 def _builtin(name: str, args: list, where: str):
-    """cross(a, b) and skew(a) of 3-vectors, product(a) of an array's elements."""
+    """cross(a, b) and skew(a) of 3-vectors, product(a) of an array's elements, atan2(y, x)."""
     if name in ("cross", "skew") and not all(a.numel() == 3 for a in args):
         raise ModelicaError(f"{where}: {name}() takes 3-vectors")
     if name == "cross" and len(args) == 2:
         return ca.cross(ca.vec(args[0]), ca.vec(args[1]))
     if name == "skew" and len(args) == 1:
         return ca.skew(ca.vec(args[0]))
+    if name == "atan2" and len(args) == 2:
+        return ca.atan2(args[0], args[1])
     if name == "product" and len(args) == 1:
         result = ca.MX(1)
         for element in ca.vertsplit(ca.vec(args[0])):

@@ -40,6 +40,7 @@ BY_HAND = {
                      lambda x: {"w1": x[0], "w2": x[1]}),
     "TimeDriven": (lambda t, x: [np.sin(t) - x[0]], [0.0], lambda x: {"x": x[0]}),
     "CoulombDrive": (lambda t, x: [1 - 0.4 * np.sign(x[0])], [0.1], lambda x: {"v": x[0]}),
+    "MultipleOutputs": (lambda t, x: [np.arctan2(1, x[0]) - np.hypot(x[0], 1)], [1.0], lambda x: {"x": x[0]}),
     "MinimalArm": (lambda t, x: [x[1], (-9.81 * 0.5 * np.sin(x[0]) - 0.1 * x[1]) / 0.25], [1.0, 0.0],
                    lambda x: {"q": x[0]}),
 }

@@ -502,3 +502,20 @@ def test_a_conditional_component_is_refused_with_its_line(tmp_path):
         load(path, "Uses")
     assert_clean(info)
     assert [v.name for v in load(path, "Fine").states] == ["b.x"]
+
+
+@pytest.mark.parametrize("body, line, construct", [
+    ("  function f\n    input Real a;\n    output Real y;\n  algorithm\n    y := 1;\n"
+     "    while y < a loop\n      y := 2*y;\n    end while;\n  end f;\n  model M\n"
+     "    Real x(start = 1);\n  equation\n    der(x) = -f(x);\n  end M;", 7,
+     r"a while-loop in function P\.f"),
+    ("  record R\n    Real a;\n  end R;\n  model M\n    parameter R r = R(a = 1);\n"
+     "    Real x(start = 1);\n  equation\n    der(x) = -r.a*x;\n  end M;", 6,
+     r"the record constructor R\(\.\.\.\) as the binding of r"),
+])
+def test_what_pymoca_would_mistranslate_is_refused_with_its_line(tmp_path, body, line, construct):
+    """(A while-loop in a function was a pymoca exception; a record constructor binding said
+    'parameter r.a has no value'.)"""
+    path = write(tmp_path, "P.mo", f"package P\n{body}\nend P;\n")
+    with pytest.raises(UnsupportedConstruct, match=rf"P\.mo:{line}: unsupported construct: {construct}"):
+        load(path, "M")

@@ -194,4 +194,21 @@ package Language "Models of the Modelica language features the front end takes, 
     der(q) = w;
     m*l^2*der(w) = -m*9.81*l*sin(q) - b*w;
   end MinimalArm;
+  function polar "Two outputs: the radius and angle of (x, y)"
+    input Real x;
+    input Real y;
+    output Real r;
+    output Real phi;
+  algorithm
+    r := sqrt(x^2 + y^2);
+    phi := atan2(y, x);
+  end polar;
+  model MultipleOutputs "(r, phi) = polar(x, 1); der(x) = phi - r"
+    output Real x(start = 1, fixed = true);
+    Real r;
+    Real phi;
+  equation
+    (r, phi) = polar(x, 1);
+    der(x) = phi - r;
+  end MultipleOutputs;
 end Language;
