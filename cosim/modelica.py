@@ -155,6 +155,7 @@ def load(source: str | Path, class_name: str) -> DAE:
     _expand_array_literals(flat.classes[qualified])
     _algorithm_as_equations(flat.classes[qualified], files, qualified, where)
     _initial_values_as_starts(flat.classes[qualified])
+    _unroll_loops_with_relations(flat.classes[qualified], where)
     events = _event_pass(flat.classes[qualified], files, qualified, where)
     _check_supported(flat, tree, qualified, where, files)
     model = _generate(flat, qualified, where, events)
@@ -774,6 +775,64 @@ _OUR_BUILTINS = {"cross", "skew", "product", "atan2"}
 """Built-ins :func:`_generate` translates itself (pymoca 0.12 has none of them)."""
 _EVENT_BUILTINS = {"pre", "edge", "change", "sample", "initial", "noEvent", "smooth", "homotopy"}
 """Event operators, translated by :mod:`cosim.modelica_events`."""
+
+
+def _unroll_loops_with_relations(flat_class, where: str) -> None:
+    """A for-equation whose body has a relation as one equation per index value (pymoca 0.12
+    translates the body once, for a symbolic index: its relation would be one event for all
+    elements). Loops without relations stay loops."""
+    from pymoca import ast
+
+    def has_relation(node):
+        if isinstance(node, list):
+            return any(has_relation(n) for n in node)
+        if not isinstance(node, ast.Node):
+            return False
+        if isinstance(node, ast.Expression):
+            op = node.operator.name if isinstance(node.operator, ast.ComponentRef) else node.operator
+            if op in ("noEvent", "smooth"):
+                return False
+            if op in RELATIONS:
+                return True
+        return any(has_relation(v) for v in vars(node).values() if isinstance(v, (list, ast.Node)))
+
+    def bound(node):
+        if isinstance(node, ast.Primary) and isinstance(node.value, (int, float)):
+            return int(node.value)
+        symbol = flat_class.symbols.get(getattr(node, "name", None)) if isinstance(node, ast.ComponentRef) else None
+        value = getattr(symbol, "value", None)
+        if isinstance(value, ast.Primary) and isinstance(value.value, (int, float)):
+            return int(value.value)
+        raise UnsupportedConstruct(f"{where}: unsupported construct: a relation inside a for-equation "
+                                   "whose range is not of literal or Integer-parameter bounds")
+
+    def substituted(node, name, value):
+        if isinstance(node, ast.ComponentRef) and node.name == name and not node.child:
+            return ast.Primary(value=value)
+        if isinstance(node, list):
+            return [substituted(n, name, value) for n in node]
+        if isinstance(node, ast.Node):
+            for key, item in vars(node).items():
+                if isinstance(item, (list, ast.Node)):
+                    setattr(node, key, substituted(item, name, value))
+        return node
+
+    def unrolled(equations):
+        out = []
+        for eq in equations:
+            if not (isinstance(eq, ast.ForEquation) and has_relation(eq.equations)):
+                out.append(eq)
+                continue
+            if len(eq.indices) != 1 or not isinstance(eq.indices[0].expression, ast.Slice):
+                raise UnsupportedConstruct(f"{where}: unsupported construct: a relation inside a "
+                                           "for-equation over anything but a range")
+            r = eq.indices[0].expression
+            step = bound(r.step) if r.step is not None else 1
+            for i in range(bound(r.start), bound(r.stop) + (1 if step > 0 else -1), step):
+                out += unrolled([substituted(copy.deepcopy(e), eq.indices[0].name, i) for e in eq.equations])
+        return out
+
+    flat_class.equations = unrolled(flat_class.equations)
 
 
 def _event_pass(flat_class, files, qualified: str, where: str) -> EventPass:

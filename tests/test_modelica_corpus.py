@@ -41,6 +41,8 @@ BY_HAND = {
     "TimeDriven": (lambda t, x: [np.sin(t) - x[0]], [0.0], lambda x: {"x": x[0]}),
     "CoulombDrive": (lambda t, x: [1 - 0.4 * np.sign(x[0])], [0.1], lambda x: {"v": x[0]}),
     "MultipleOutputs": (lambda t, x: [np.arctan2(1, x[0]) - np.hypot(x[0], 1)], [1.0], lambda x: {"x": x[0]}),
+    "ForRelations": (lambda t, x: [-(v if v > 0.5 else 0.5 * v) for v in x], [1.0, 0.8, 0.6],
+                     lambda x: {"x1": x[0], "x3": x[2]}),
     "MinimalArm": (lambda t, x: [x[1], (-9.81 * 0.5 * np.sin(x[0]) - 0.1 * x[1]) / 0.25], [1.0, 0.0],
                    lambda x: {"q": x[0]}),
 }

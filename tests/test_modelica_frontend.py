@@ -80,8 +80,8 @@ def test_missing_source():
 @pytest.mark.parametrize("body, line, construct", [
     ("Real y[3,3];\nequation\n  y = outerProduct(x, x);\n  der(x) = -x;", 5,
      r"call of the built-in function outerProduct\(\)"),
-    ("Real c[3];\nequation\n  der(x) = -x;\n  for i in 1:3 loop\n    c[i] = if x[i] < 0.5 then 1 else 0;\n"
-     "  end for;", 6, r"a relation inside a for-equation"),
+    ("Real y;\nequation\n  der(x) = -x;\n  y = delay(x[1], 0.1);", 6,
+     r"call of the built-in function delay\(\), which is not supported yet"),
     ("Real y;\nequation\n  der(x) = -x;\nalgorithm\n  y := 0;\n  while y < 1 loop\n    y := y + 1;\n  end while;",
      6, r"while statement in an algorithm section"),
 ])

@@ -211,4 +211,14 @@ package Language "Models of the Modelica language features the front end takes, 
     (r, phi) = polar(x, 1);
     der(x) = phi - r;
   end MultipleOutputs;
+  model ForRelations "A relation inside a for-equation: one event per element"
+    parameter Integer n = 3;
+    Real x[n](start = {1, 0.8, 0.6}, each fixed = true);
+    output Real x1 = x[1];
+    output Real x3 = x[3];
+  equation
+    for i in 1:n loop
+      der(x[i]) = if x[i] > 0.5 then -x[i] else -0.5*x[i];
+    end for;
+  end ForRelations;
 end Language;
