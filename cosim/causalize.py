@@ -10,7 +10,12 @@ blocks are solved in order:
   derivatives preferred) are found from the small linear system that is left. For a
   Newton–Euler arm model the tear variables are the joint accelerations and that system's
   matrix is the mass matrix ``M(q)``;
-* a nonlinear block is solved at run time by CasADi's Newton rootfinder.
+* a nonlinear block is solved at run time by CasADi's Newton rootfinder (``newton`` in the
+  CasADi model, ``fast_newton`` with its residual checked in the FMU's generated C).
+
+A model with events has discrete variables ``d``: :class:`GeneratedFunctions` holds every
+function over ``(t, x, u, p, d)`` with the event functions, the start of the FMU's C code;
+initial equations beyond start values give the initial states by a Newton solve.
 
 Higher-index systems are first reduced (:mod:`cosim.index_reduction`, after
 :mod:`cosim.state_aliases`); structurally singular ones are rejected with the equations and

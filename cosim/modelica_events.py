@@ -259,6 +259,34 @@ class EventPass:
         finally:
             gen.entered_classes.pop()
 
+    def _when_updates(self, mx_to_sx, resolve, init, discrete, states):
+        """The when-branches in order: each fires on the rising edge of its condition (an
+        ``elsewhen`` only if no earlier branch of its clause fires; at initialisation only
+        through ``initial()``); returns the discrete variables' and states' new values (by
+        name: (symbol, value)) and the condition flags with their new values."""
+        d_env: dict[str, tuple] = {}
+        x_env: dict[str, tuple] = {}
+        by_name = {v.name: v for v in discrete}
+        state_by_name = {v.name: v for v in states}
+        condition_vars = []
+        for w in self.whens:
+            earlier = ca.SX(0)
+            for condition, body in zip(w.conditions, w.bodies):
+                c = resolve(mx_to_sx([self.translated[id(condition)]])[0], d_env) != 0
+                at_init = c * (1 - ca.substitute(c, init, 0))
+                flag = ca.SX.sym(f"$condition{len(condition_vars) + 1}")
+                condition_vars.append(((flag, "when condition"), c))
+                fire = ca.if_else(init, at_init, c * (1 - flag)) * (1 - earlier)
+                earlier = earlier + fire
+                for kind, name, node in body:
+                    value = resolve(mx_to_sx([self.translated[id(node)]])[0], {**d_env, **x_env})
+                    if kind == "reinit" and name not in state_by_name:
+                        self.refuse(f"reinit({name}, ...) of a variable that is not a state")
+                    env = d_env if kind == "assign" else x_env
+                    sym = (by_name if kind == "assign" else state_by_name)[name].symbol
+                    env[name] = (sym, ca.if_else(fire, value, env.get(name, (sym, sym))[1]))
+        return d_env, x_env, condition_vars
+
     def assertions_sx(self, mx_to_sx) -> list[tuple[ca.SX, str]]:
         """Each ``assert(condition, message)`` as (condition, message); the condition is
         literal (an assertion generates no event)."""
@@ -300,47 +328,22 @@ class EventPass:
             return sx
 
         init = sx_of(self.initial)
-        d_env: dict[str, tuple] = {}
-        x_env: dict[str, tuple] = {}
-        by_name = {v.name: v for v in discrete}
-        state_by_name = {v.name: v for v in states}
-        condition_vars = []
-        for w in self.whens:
-            earlier = ca.SX(0)
-            for k, (condition, body) in enumerate(zip(w.conditions, w.bodies)):
-                c = resolve(mx_to_sx([self.translated[id(condition)]])[0], d_env) != 0
-                at_init = c * (1 - ca.substitute(c, init, 0))
-                flag = ca.SX.sym(f"$condition{len(condition_vars) + 1}")
-                condition_vars.append(((flag, "when condition"), c))
-                edge = ca.if_else(init, at_init, c * (1 - flag))
-                fire = edge * (1 - earlier)
-                earlier = earlier + fire
-                for kind, name, node in body:
-                    value = resolve(mx_to_sx([self.translated[id(node)]])[0], {**d_env, **x_env})
-                    if kind == "assign":
-                        sym = by_name[name].symbol
-                        d_env[name] = (sym, ca.if_else(fire, value, d_env.get(name, (sym, sym))[1]))
-                    else:
-                        state = state_by_name.get(name)
-                        if state is None:
-                            self.refuse(f"reinit({name}, ...) of a variable that is not a state")
-                        sym = state.symbol
-                        x_env[name] = (sym, ca.if_else(fire, value, x_env.get(name, (sym, sym))[1]))
+        d_env, x_env, condition_vars = self._when_updates(mx_to_sx, resolve, init, discrete, states)
         update_d = [d_env.get(v.name, (None, v.symbol))[1] for v in discrete]
         update_d += literal + [c for _, c in condition_vars]
         update_x = [x_env.get(v.name, (None, v.symbol))[1] for v in states]
         samples = mx_to_sx([e for s in self.samples for e in s[:2]]) if self.samples else []
         events = Events(
-            indicators=ca.vertcat(*[a - b for a, b in zip(lhs, rhs)]) if flags else ca.SX(0, 1),
-            scales=ca.vertcat(*[1 + ca.fabs(a) + ca.fabs(b) for a, b in zip(lhs, rhs)]) if flags else ca.SX(0, 1),
+            indicators=_column([a - b for a, b in zip(lhs, rhs)]),
+            scales=_column([1 + ca.fabs(a) + ca.fabs(b) for a, b in zip(lhs, rhs)]),
             relation_ops=[RELATIONS.index(r.op) for r in self.relations],
             relation_flags=[len(discrete) + k for k in range(len(flags))],
-            update_x=ca.vertcat(*update_x) if update_x else ca.SX(0, 1),
-            update_d=ca.vertcat(*update_d) if update_d else ca.SX(0, 1),
-            sample_flags=ca.vertcat(*[sx_of(s[2]) for s in self.samples]) if self.samples else ca.SX(0, 1),
+            update_x=_column(update_x),
+            update_d=_column(update_d),
+            sample_flags=_column([sx_of(s[2]) for s in self.samples]),
             initial_flag=init,
-            sample_start=ca.vertcat(*samples[0::2]) if samples else ca.SX(0, 1),
-            sample_interval=ca.vertcat(*samples[1::2]) if samples else ca.SX(0, 1),
+            sample_start=_column(samples[0::2]),
+            sample_interval=_column(samples[1::2]),
             exported=len(discrete),
         )
         return events, flag_vars + [v for v, _ in condition_vars]
@@ -353,6 +356,10 @@ def _message(arguments, refuse) -> str:
     if arguments and isinstance(arguments[0], ast.Primary) and isinstance(arguments[0].value, str):
         return arguments[0].value.strip('"')
     refuse("assert() with a message that is not a string literal", r"\bassert\s*\(")
+
+
+def _column(items) -> ca.SX:
+    return ca.vertcat(*items) if len(items) else ca.SX(0, 1)
 
 
 def _relation(op: str, a, b):
