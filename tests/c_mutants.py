@@ -5,7 +5,7 @@ catch it: ``python tests/c_mutants.py [--only N,...]``.
 Each mutant is planted in the source (the snippet must occur exactly once), the named tests
 run in a fresh process (FMUs whose C changed are rebuilt: the build cache is keyed by the
 sources), and the file is restored whatever happens. Prints a table and the score; the
-results are in docs/reliability.md. Not part of the suite (it takes about half an hour).
+results are in docs/reliability.md. Not part of the suite (it takes about an hour).
 """
 
 import argparse
@@ -17,6 +17,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 NATIVE = ["tests/test_native_loop.py", "tests/test_fmi_batch.py"]
 FMU = ["tests/test_fmu_export.py", "tests/test_fmu_model_exchange.py", "tests/test_exoskeleton_dynamics.py"]
+EVENTS = ["tests/test_modelica_events.py", "tests/test_modelica_corpus.py"]
+LOOPS = ["tests/test_modelica_loops.py", "tests/test_modelica_initialization.py"]
 
 MUTANTS = [  # (file, original, mutant, tests)
     ("cosim/native/trial_loop.c", "x->source[i] * x->factor + x->offset", "x->source[i] * x->factor", NATIVE),
@@ -48,6 +50,25 @@ MUTANTS = [  # (file, original, mutant, tests)
      "if (!isfinite(t))", FMU),
     ("cosim/fmi_c/fmu_core.c", "if (status == CORE_OK) s->time = t_end;", "s->time = t_end;", FMU),
     ("cosim/fmi_c/fmu_core.c", "if (!(h > 0.0) || !isfinite(h))", "if (!isfinite(h))", FMU),
+    # events, loops and initial equations (the hybrid-model code of this round)
+    ("cosim/fmi_c/integrators.c", "if (crossed) hi = mid;", "if (crossed) lo = mid;", EVENTS),
+    ("cosim/fmi_c/integrators.c", "core->dense[4][i] = h * acc;", "core->dense[4][i] = 0.0;", EVENTS),
+    ("cosim/fmi_c/integrators.c", "r[3][i] = r[1][i] - h * f1[i] - r[2][i];",
+     "r[3][i] = r[1][i] - h * f0[i] - r[2][i];", EVENTS),
+    ("cosim/fmi_c/fmu_core.c", "case 0: return z < 0.0;", "case 0: return z <= 0.0;", EVENTS),
+    ("cosim/fmi_c/fmu_core.c", "for (int pass = 0; pass < (ticking ? 2 : 1); ++pass) {",
+     "for (int pass = 0; pass < 1; ++pass) {", EVENTS),
+    ("cosim/fmi_c/fmu_core.c", "return s->next_sample[k] <= s->time + 1e-12 * fmax(1.0, fabs(s->time));",
+     "return s->next_sample[k] < s->time;", EVENTS),
+    ("cosim/fmi_c/fmu_core.c", "tick <= t_end + 1e-12 * fmax(1.0, fabs(t_end));", "tick < t_end;", EVENTS),
+    ("cosim/fmi_c/fmu_core.c", "z[k] = core->ind[k] + (holds == greater ? shift : -shift);",
+     "z[k] = core->ind[k] + (holds == greater ? -shift : shift);", EVENTS),
+    ("cosim/fmi_c/fmu_core.c", "if (core->hold[k] == 0.0)", "if (core->hold[k] == 0.0 && 0)", EVENTS),
+    ("cosim/fmi_c/fmu_core.c", "s->sample_count[k] = fmax(ceil((s->time - start[k]) / interval - 1e-9), 0.0);",
+     "s->sample_count[k] = fmax(ceil((s->time - start[k]) / interval - 1e-9), 0.0) + 1.0;", EVENTS),
+    ("cosim/fmi_c/fmu_core.c", "changed = *x_changed = 1;", "*x_changed = 1;", EVENTS),
+    ("cosim/export.py", "return (loop_error <= {LOOP_TOLERANCE!r}) ? 0 : MODEL_LOOP_FAILED;", "return 0;", LOOPS),
+    ("cosim/fmi_c/fmu_core.c", "memcpy(s->x, x0, sizeof(s->x));\n    }", "}", LOOPS),
 ]
 
 
