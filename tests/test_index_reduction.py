@@ -15,7 +15,8 @@ from cosim.index_reduction import IndexReductionError, is_index_one
 from cosim.modelica import load
 
 MODELS = Path(__file__).parent / "modelica"
-RUNS = [(2, "cs"), (2, "me"), (3, "cs"), (3, "me")]
+RUNS = [(2, "cs"), (3, "me"),  # the default suite; the other two in the slow one
+        pytest.param(2, "me", marks=pytest.mark.slow), pytest.param(3, "cs", marks=pytest.mark.slow)]
 
 
 def run(tmp_path, model, version, interface, stop):

@@ -37,7 +37,8 @@ def test_a_dc_motor_of_connected_components_has_one_shaft_angle():
     assert ode.rhs(0.0, x, [], p) == pytest.approx([(10 - i - 0.5 * w) / 0.1, w, 0.5 * i / 0.01], rel=1e-14)
 
 
-@pytest.mark.parametrize("version, interface", [(2, "cs"), (2, "me"), (3, "cs"), (3, "me")])
+@pytest.mark.parametrize("version, interface", [(2, "cs"), (3, "me"), pytest.param(2, "me", marks=pytest.mark.slow),
+                                                pytest.param(3, "cs", marks=pytest.mark.slow)])
 def test_the_dc_motor_fmu_follows_the_hand_written_ode(tmp_path, version, interface):
     """Through the master, within 1e-6 of the hand-written ODE at rtol 1e-9."""
     fmu = build("DCMotor", version, tmp_path, MODELS / "Electromech.mo").path

@@ -14,7 +14,8 @@ from cosim.modelica import UnsupportedConstruct, load
 MODELS = Path(__file__).parent / "modelica"
 REFERENCE = Path(__file__).parent / "data" / "reference-fmus"
 G, E = 9.81, 0.7
-RUNS = [(2, "cs"), (2, "me"), (3, "cs"), (3, "me")]
+RUNS = [(2, "cs"), (3, "me"),  # the default suite; the other two in the slow one
+        pytest.param(2, "me", marks=pytest.mark.slow), pytest.param(3, "cs", marks=pytest.mark.slow)]
 
 
 @pytest.fixture(scope="module")
@@ -148,3 +149,23 @@ def test_an_unsupported_event_construct_is_refused_with_its_line(tmp_path):
                      "  when terminal() then\n    c = 1;\n  end when;\nend Odd;\n")
     with pytest.raises(UnsupportedConstruct, match=r"Odd\.mo:6: unsupported construct: .*terminal\(\)"):
         load(model, "Odd")
+
+
+@pytest.mark.parametrize("tolerance", [1e-4, 1e-5])
+def test_stopping_at_events_costs_no_accuracy(tmp_path, tolerance):
+    """x'' = -x against cos(t) over 20 s, with and without an event at each of its 6 zero
+    crossings, at a loose tolerance (long steps). The integrator restarts from the located
+    point, so that point is only as good as the dense output: Dormand-Prince's own (5th
+    order) keeps the error of the run within 1.5x the run without events; the cubic Hermite
+    interpolant made it 4-5x."""
+    errors = {}
+    for model in ("Plain", "Crossing"):
+        fmu = build(model, 2, tmp_path, MODELS / "Oscillators.mo").path
+        result = simulate(fmu, SimulationSettings(stop_time=20.0, step=0.5, tolerance=tolerance,
+                                                  interface="cs"))
+        errors[model] = np.abs(result.column("x")[:, 0] - np.cos(result.time)).max()
+        if model == "Crossing":
+            crossings = event_times(result.column("t_cross")[:, 0])
+            assert len(crossings) == 6
+            assert np.abs(crossings - (np.arange(1, 7) - 0.5) * np.pi).max() < 5 * errors["Plain"]
+    assert errors["Crossing"] < 1.5 * errors["Plain"]
