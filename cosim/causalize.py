@@ -87,6 +87,8 @@ class GeneratedFunctions:
     """``(t, x, u, p, d) -> hold``: each assertion's condition (0 where it fails)."""
     messages: list[str] = field(default_factory=list)
     """Each assertion's message."""
+    start_states: ca.Function | None = None
+    """``p -> x``: the states' start values (with initial equations, the guesses)."""
     initial_states: ca.Function | None = None
     """With initial equations: ``(t, x, u, p) -> (x0, error)``, the states that satisfy them
     (Newton's method from ``x``, whose fixed states it keeps), and its relative residual."""
@@ -347,6 +349,7 @@ def _assemble(dae: DAE, steps, w) -> ExplicitODE:
     x0 = ca.Function("x0", [dae.parameter_vector()], [starts], ["p"], ["x0"])
 
     generated = _generated(dae, args, w, _outputs(dae, args, w_code), loop_error)
+    generated.start_states = x0
     if dae.initial.numel():
         x0, generated.initial_states = _initialization(dae, w, generated)
     outputs = _outputs(dae, args, w_values)
@@ -402,9 +405,9 @@ def _initialization(dae: DAE, w, generated: GeneratedFunctions):
         scale = 1 + ca.mmax(ca.fabs(ca.jacobian(residual, unknown) @ unknown))
         error = ca.Function("init_error", [unknown, known], [ca.mmax(ca.fabs(residual)) / scale])
         solved[plugin] = (values, error(x_free, known))
-    starts = ca.Function("starts", [dae.parameter_vector()], [_vector(dae.states, lambda v: v.start)])
     at_zero = ca.Function("x0_at", [t, x, u, p], [solved["newton"][0]])
-    x0 = ca.Function("x0", [p], [at_zero(0, starts(p), ca.DM.zeros(u.numel()), p)], ["p"], ["x0"])
+    guess = generated.start_states(p)
+    x0 = ca.Function("x0", [p], [at_zero(0, guess, ca.DM.zeros(u.numel()), p)], ["p"], ["x0"])
     initial_states = ca.Function("initial_states", [t, x, u, p], list(solved["fast_newton"]),
                                  ["t", "x", "u", "p"], ["x0", "error"])
     return x0, initial_states

@@ -230,7 +230,7 @@ def _casadi_functions(ode: ExplicitODE, interface: FmuInterface) -> list[ca.Func
         ca.Function("cg_f", args, [xdot, f_error]),
         ca.Function("cg_y", args, [y_out, y_error]),
         ca.Function("cg_z", args, [z[interface.local_rows] if interface.local_rows else empty, z_error]),
-        ca.Function("cg_x0", [p], [_start_values(ode)(p) if gen.initial_states else ode.x0(p)]),
+        ca.Function("cg_x0", [p], [gen.start_states(p)]),
         ca.Function("cg_d0", [p], [gen.d0(p)]),
         ca.Function("cg_c", [p], [c(p)]),
         ca.Function("cg_jvp", [*args, dx, du],
@@ -242,13 +242,6 @@ def _casadi_functions(ode: ExplicitODE, interface: FmuInterface) -> list[ca.Func
         ca.Function("cg_init", [t, x, u, p], list(gen.initial_states(t, x, u, p)) if gen.initial_states
                     else [x, sym(0)]),
     ]
-
-
-def _start_values(ode: ExplicitODE) -> ca.Function:
-    """The states' start values (the guesses of the initial equations' Newton solve)."""
-    starts = [v.start for v in ode.dae.states]
-    return ca.Function("starts", [ode.dae.parameter_vector()],
-                       [ca.vertcat(*starts) if starts else ca.SX(0, 1)])
 
 
 def _write_sources(ode, interface, sources: Path, fmi_version, identifier, token, interfaces) -> None:
@@ -343,38 +336,33 @@ int model_assertions(double t, const double* x, const double* u, const double* p
     return cg_asrt(arg, res, iw, w, 0);
 }}
 
-/* 0, the CasADi function's failure, or MODEL_LOOP_FAILED if a nonlinear loop's Newton
- * iteration left a residual above the tolerance. */
-static int loop_status(int rc, double loop_error) {{
+typedef int (*CasadiFunction)(const double** arg, double** res, long long* iw, double* w, int mem);
+
+/* fn over (t, x, u, p, d) into out: 0, fn's failure, or MODEL_LOOP_FAILED if a nonlinear
+ * loop's Newton iteration left a residual (fn's second output) above the tolerance. */
+static int loop_checked(CasadiFunction fn, double t, const double* x, const double* u,
+                        const double* p, const double* d, double* out, double* w, long long* iw) {{
+    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p, d}};
+    double loop_error = 0.0;
+    double* res[MODEL_SZ_RES] = {{out, &loop_error}};
+    int rc = fn(arg, res, iw, w, 0);
     if (rc != 0) return rc;
     return (loop_error <= {LOOP_TOLERANCE!r}) ? 0 : MODEL_LOOP_FAILED;
 }}
 
 int model_derivatives(double t, const double* x, const double* u, const double* p, const double* d,
                       double* xdot, double* w, long long* iw) {{
-    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p, d}};
-    double loop_error = 0.0;
-    double* res[MODEL_SZ_RES] = {{xdot, &loop_error}};
-    int rc = cg_f(arg, res, iw, w, 0); /* (before loop_error is read) */
-    return loop_status(rc, loop_error);
+    return loop_checked(cg_f, t, x, u, p, d, xdot, w, iw);
 }}
 
 int model_outputs(double t, const double* x, const double* u, const double* p, const double* d,
                   double* y, double* w, long long* iw) {{
-    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p, d}};
-    double loop_error = 0.0;
-    double* res[MODEL_SZ_RES] = {{y, &loop_error}};
-    int rc = cg_y(arg, res, iw, w, 0); /* (before loop_error is read) */
-    return loop_status(rc, loop_error);
+    return loop_checked(cg_y, t, x, u, p, d, y, w, iw);
 }}
 
 int model_locals(double t, const double* x, const double* u, const double* p, const double* d,
                  double* z, double* w, long long* iw) {{
-    const double* arg[MODEL_SZ_ARG] = {{&t, x, u, p, d}};
-    double loop_error = 0.0;
-    double* res[MODEL_SZ_RES] = {{z, &loop_error}};
-    int rc = cg_z(arg, res, iw, w, 0); /* (before loop_error is read) */
-    return loop_status(rc, loop_error);
+    return loop_checked(cg_z, t, x, u, p, d, z, w, iw);
 }}
 
 int model_start_states(const double* p, double* x0, double* w, long long* iw) {{

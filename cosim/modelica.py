@@ -528,16 +528,10 @@ def _enumerations_as_integers(tree, flat_class) -> None:
         return literals.get(enum, {}).get(literal) if not node.child else None
 
     def replaced(node):
-        value = ordinal(node)
-        if value is not None:
-            return ast.Primary(value=value)
-        if isinstance(node, list):
-            return [replaced(item) for item in node]
-        if isinstance(node, ast.Node) and not isinstance(node, ast.Symbol):
-            for key, item in vars(node).items():
-                if isinstance(item, (list, ast.Node)):
-                    setattr(node, key, replaced(item))
-        return node
+        def literal(n):
+            value = ordinal(n)
+            return None if value is None else ast.Primary(value=value)
+        return _replaced(node, literal)
 
     for symbol in flat_class.symbols.values():
         if isinstance(symbol.type, str) and symbol.type.split(".")[-1] in literals:
@@ -546,6 +540,24 @@ def _enumerations_as_integers(tree, flat_class) -> None:
             setattr(symbol, attribute, replaced(getattr(symbol, attribute)))
     flat_class.equations = replaced(flat_class.equations)
     flat_class.initial_equations = replaced(flat_class.initial_equations)
+
+
+def _replaced(node, replacement):
+    """``node`` (an AST node or a list of them) with every node for which ``replacement``
+    gives a value replaced by it, changed in place below (not into declarations, which link
+    back into the class tree)."""
+    from pymoca import ast
+
+    new = replacement(node)
+    if new is not None:
+        return new
+    if isinstance(node, list):
+        return [_replaced(item, replacement) for item in node]
+    if isinstance(node, ast.Node) and not isinstance(node, ast.Symbol):
+        for key, item in vars(node).items():
+            if isinstance(item, (list, ast.Node)):
+                setattr(node, key, _replaced(item, replacement))
+    return node
 
 
 def _resolve_end(flat_class, where: str) -> None:
@@ -557,15 +569,7 @@ def _resolve_end(flat_class, where: str) -> None:
         return isinstance(node, ast.ComponentRef) and node.name == "end" and not node.child
 
     def substituted(node, size):
-        if is_end(node):
-            return size
-        if isinstance(node, list):
-            return [substituted(item, size) for item in node]
-        if isinstance(node, ast.Node):
-            for key, value in vars(node).items():
-                if isinstance(value, (list, ast.Node)):
-                    setattr(node, key, substituted(value, size))
-        return node
+        return _replaced(node, lambda n: size if is_end(n) else None)
 
     def size_of(ref, position):
         symbol = flat_class.symbols.get(ref.name)
@@ -807,15 +811,10 @@ def _unroll_loops_with_relations(flat_class, where: str) -> None:
                                    "whose range is not of literal or Integer-parameter bounds")
 
     def substituted(node, name, value):
-        if isinstance(node, ast.ComponentRef) and node.name == name and not node.child:
-            return ast.Primary(value=value)
-        if isinstance(node, list):
-            return [substituted(n, name, value) for n in node]
-        if isinstance(node, ast.Node):
-            for key, item in vars(node).items():
-                if isinstance(item, (list, ast.Node)):
-                    setattr(node, key, substituted(item, name, value))
-        return node
+        def index(n):
+            plain = isinstance(n, ast.ComponentRef) and n.name == name and not n.child
+            return ast.Primary(value=value) if plain else None
+        return _replaced(node, index)
 
     def unrolled(equations):
         out = []

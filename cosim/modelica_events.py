@@ -199,7 +199,7 @@ class EventPass:
             flag = ca.MX.sym(f"$relation{len(self.relations) + 1}")
             self.relations.append(_Relation(op, lhs, rhs, flag))
             return flag
-        if op in ("noEvent",) and len(operands) == 1:
+        if op == "noEvent" and len(operands) == 1:
             return operands[0]
         if op == "smooth" and len(operands) == 2:
             return operands[1]
@@ -223,9 +223,9 @@ class EventPass:
             return flag
         if op == "initial" and not operands:
             return self.initial
-        if op in ("terminal", "delay", "reinit", "sample", "pre", "edge", "change", "initial"):
-            self.refuse(f"{op}() here", rf"\b{op}\s*\(")
-        return None
+        if op in RELATIONS:
+            return None  # (literal: pymoca translates it)
+        self.refuse(f"{op}() with {len(operands)} argument(s)", rf"\b{op}\s*\(")
 
     def _pre(self, operand: ca.MX) -> ca.MX:
         if operand.numel() != 1:
